@@ -1,0 +1,5 @@
+"""Shared type aliases."""
+
+import jax
+
+Array = jax.Array

@@ -1,0 +1,116 @@
+"""What every task provides: a batched, jittable evaluation of policies.
+
+A task maps policy parameters ``theta`` (DMP weights) and a task parameter
+``tau`` to a :class:`RolloutResult`. ``evaluate`` is a pure function that may be
+called inside ``jit``/``vmap``/``scan`` (the learners do); ``rollout`` is the
+eager front door that checks shapes and ranges first and then calls a jitted
+``evaluate``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import jax.numpy as jnp
+import numpy as np
+
+from aicsm_jax._types import Array
+
+
+class RolloutResult(NamedTuple):
+    """Outcome of one batch of rollouts; every field has shape (B,)."""
+
+    reward_exp: Array  # (B,) eq. (41): exp(-150 d^2) exp(-0.0005 sum|v|), in [0, 1]
+    reward_lin: Array  # (B,) eq. (44): -150 d^2 - 0.0005 sum|v|, <= 0
+    distance: Array  # (B,) d of eqs. (41)/(44), metres
+    success: Array  # (B,) bool
+    diverged: Array  # (B,) bool: NaN or exploding state; rewards set to the worst
+
+
+# The worst rewards a diverged world is given (eq. 41 form and eq. 44 form).
+WORST_REWARD_EXP = 0.0
+WORST_REWARD_LIN = -150.0 * 2.0**2  # a 2 m miss
+
+
+def rewards_from(distance: Array, sum_abs_vel: Array) -> tuple[Array, Array]:
+    """Returns (R_exp, R_lin) of eqs. (41) and (44) from d (m) and sum |v| (rad/s)."""
+    r_lin = -150.0 * distance**2 - 0.0005 * sum_abs_vel
+    return jnp.exp(r_lin), r_lin
+
+
+@runtime_checkable
+class Task(Protocol):
+    """The interface the learners use.
+
+    Attributes:
+      name: ``"ball_in_cup"``, ``"basketball"``, ...
+      tau_values: (K,) evaluation grid tau_eval in task units (cm).
+      tau_low, tau_high: the admissible range of tau (task units).
+      tau0: the thesis's initial task parameter.
+      n_params: size of a policy parameter vector.
+      units: the task parameter's unit, e.g. ``"cm"``.
+    """
+
+    name: str
+    tau_values: np.ndarray
+    tau_low: float
+    tau_high: float
+    tau0: float
+    n_params: int
+    units: str
+
+    def demo_theta(self) -> np.ndarray:
+        """(n_params,) policy parameters fitted to the scripted demonstration."""
+        ...
+
+    def exploration_std(self) -> np.ndarray:
+        """(n_params,) a sensible PoWER exploration std for this task's parameters."""
+        ...
+
+    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
+        """Pure, jittable: (B, n_params) policies, (B,) task parameters -> result."""
+        ...
+
+    def rollout(self, thetas, taus) -> RolloutResult:
+        """Eager: validates inputs, then runs a jitted ``evaluate``."""
+        ...
+
+
+def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
+    """Validates shapes and ranges before anything is traced.
+
+    Returns the inputs as (B, n_params) and (B,) float32 arrays.
+
+    Raises:
+      ValueError: with what was expected and what came.
+    """
+    thetas = np.asarray(thetas, dtype=np.float32)
+    taus = np.asarray(taus, dtype=np.float32)
+    if thetas.ndim == 1:
+        thetas = thetas[None]
+    taus = np.atleast_1d(taus)
+    if thetas.ndim != 2 or thetas.shape[1] != task.n_params:
+        raise ValueError(
+            f"{task.name}: policy parameters must have shape (B, {task.n_params}), "
+            f"got {thetas.shape}"
+        )
+    if taus.ndim != 1:
+        raise ValueError(f"{task.name}: tau must have shape (B,), got {taus.shape}")
+    if taus.shape[0] == 1 and thetas.shape[0] > 1:
+        taus = np.repeat(taus, thetas.shape[0])
+    if thetas.shape[0] == 1 and taus.shape[0] > 1:
+        thetas = np.repeat(thetas, taus.shape[0], axis=0)
+    if taus.shape[0] != thetas.shape[0]:
+        raise ValueError(
+            f"{task.name}: got {thetas.shape[0]} policies but {taus.shape[0]} task "
+            "parameters"
+        )
+    if not np.all(np.isfinite(thetas)):
+        raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
+    bad = (taus < task.tau_low - 1e-6) | (taus > task.tau_high + 1e-6) | ~np.isfinite(taus)
+    if np.any(bad):
+        raise ValueError(
+            f"{task.name}: tau must lie in [{task.tau_low:g}, {task.tau_high:g}] "
+            f"{task.units}, got {taus[bad].tolist()}"
+        )
+    return thetas, taus
