@@ -1,0 +1,23 @@
+"""aicsm_jax: Active Incremental Learning of a Contextual Skill Model, in JAX + MJX.
+
+The public API:
+
+- math modules: :mod:`dmp`, :mod:`power`, :mod:`gp`, :mod:`csm`,
+  :mod:`learning_rate`, :mod:`acquisition`;
+- tasks: :func:`make_task` (``ball_in_cup``, ``basketball``, ``toy``);
+- learners: :class:`LearnerConfig`, :class:`Learner`, :func:`make_run`;
+- studies: :class:`StudySpec`, :func:`run_study`, :func:`load_results`.
+"""
+
+__version__ = "0.1.0"
+
+from aicsm_jax import acquisition, csm, dmp, gp, learning_rate, power  # noqa: E402
+from aicsm_jax.learners import History, Learner, LearnerConfig, make_run  # noqa: E402
+from aicsm_jax.study import StudySpec, load_results, run_study  # noqa: E402
+from aicsm_jax.tasks import make_task  # noqa: E402
+
+__all__ = [
+    "acquisition", "csm", "dmp", "gp", "learning_rate", "power",
+    "History", "Learner", "LearnerConfig", "make_run",
+    "StudySpec", "load_results", "run_study", "make_task",
+]

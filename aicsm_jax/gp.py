@@ -1,0 +1,395 @@
+"""Gaussian process regression: kernels, posterior, evidence, hyper-parameter fit.
+
+Thesis section 3.3, eqs. (25)-(30). Pure JAX; every function is written for one
+problem and vmaps over a batch of independent problems (``jax.vmap(fit)``).
+
+Kernels (``GPConfig.kind``), all scaled by an amplitude ``amp`` (a variance):
+  * ``rbf``: ``amp * exp(-0.5 |x - x'|^2 / l^2)``, eq. (25).
+  * ``dot``: ``amp * (sigma0^2 + x . x')^D``, eqs. (26)-(27); ``D = 2`` is GPDMP.
+  * ``spatiotemporal`` (da Silva et al. 2014): inputs are ``[task..., time]``;
+    ``amp * exp(-0.5 |s - s'|^2 / l^2) * exp(-0.5 (t - t')^2 / l_t^2)``.
+With ``noise=True`` a white-noise kernel ``noise * I`` is added to the training
+covariance, like scikit-learn's ``WhiteKernel``: it acts on the training
+diagonal only, never on a cross-covariance. ``GPConfig.jitter`` (scikit-learn's
+``alpha``) is added to the training diagonal for numerical stability.
+
+Fixed-capacity training sets: ``X (M, d)``, ``Y (M, k)`` and a boolean
+``mask (M,)``. Masked-out rows are removed exactly by the substitution
+``K <- K * m m^T + diag(1 - m)``, ``y <- y * m``, ``k(x, X) <- k(x, X) * m``:
+after a permutation the training covariance is ``blockdiag(K_valid, I)``, so
+its Cholesky factor is ``blockdiag(L_valid, I)``, the padded rows of ``alpha``
+are 0, they add ``log 1 = 0`` to the log-determinant, and ``n`` in the
+``n/2 log 2 pi`` term counts valid rows only. The answer equals the GP fitted
+on the valid rows alone. Padded rows may hold anything, NaN included: they are
+zeroed with ``jnp.where`` first, so neither values nor gradients see them.
+
+Multi-output ``Y (M, k)`` shares one kernel; the evidence is summed over the
+outputs, as in scikit-learn.
+
+Parameters are stored as logarithms (``GPParams``): amplitude and noise are
+variances (scikit-learn ``ConstantKernel.constant_value``,
+``WhiteKernel.noise_level``); lengthscales and ``sigma0`` are scales
+(``RBF.length_scale``, ``DotProduct.sigma_0``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import optax
+
+from aicsm_jax._types import Array
+
+KernelKind = Literal["rbf", "dot", "spatiotemporal"]
+
+_FIELDS = (
+    "log_amplitude",
+    "log_lengthscale",
+    "log_sigma0",
+    "log_noise",
+    "log_time_lengthscale",
+)
+_LOG_1E5 = math.log(1e5)
+
+
+@dataclasses.dataclass(frozen=True)
+class GPConfig:
+    """Static GP settings (hashable, static under jit).
+
+    Attributes:
+      kind: ``rbf``, ``dot`` or ``spatiotemporal`` (last input column is time).
+      exponent: D of the dot kernel, eq. (27); 2 is GPDMP.
+      noise: add a white-noise kernel (variance ``exp(log_noise)``).
+      center_y: subtract the masked mean of each target column before
+        regression and add it back in ``predict``, so one sample is predicted
+        everywhere; the evidence is then that of the centred targets.
+      jitter: added to the diagonal of the training covariance (scikit-learn's
+        ``alpha``); not part of the predictive variance.
+      n_steps: Adam steps per restart in ``fit``.
+      n_restarts: restarts in ``fit``; restart 0 starts at ``init``.
+      learning_rate: Adam's initial step (log units), cosine-decayed to 1 %.
+      restart_spread: restarts 1.. start at ``init + U(-s, s)`` (log units).
+      fixed: names of ``GPParams`` fields that ``fit`` leaves at ``init``.
+      *_bounds: (low, high) bounds of each log-parameter, as scikit-learn's
+        default (1e-5, 1e5) in natural units.
+    """
+
+    kind: KernelKind = "rbf"
+    exponent: int = 2
+    noise: bool = True
+    center_y: bool = False
+    jitter: float = 1e-6
+    n_steps: int = 300
+    n_restarts: int = 4
+    learning_rate: float = 0.1
+    restart_spread: float = 2.0
+    fixed: tuple[str, ...] = ()
+    amplitude_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
+    lengthscale_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
+    sigma0_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
+    noise_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
+    time_lengthscale_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
+
+    def __post_init__(self):
+        if self.kind not in ("rbf", "dot", "spatiotemporal"):
+            raise ValueError(
+                f"kind must be 'rbf', 'dot' or 'spatiotemporal', got {self.kind!r}"
+            )
+        if not isinstance(self.exponent, int) or self.exponent < 1:
+            raise ValueError(f"exponent must be an int >= 1, got {self.exponent!r}")
+        if self.n_steps < 1 or self.n_restarts < 1:
+            raise ValueError(
+                "n_steps and n_restarts must be >= 1, got "
+                f"{self.n_steps} and {self.n_restarts}"
+            )
+        bad = [f for f in self.fixed if f not in _FIELDS]
+        if bad:
+            raise ValueError(f"fixed must name fields of {_FIELDS}, got {bad}")
+        for name in (
+            "amplitude",
+            "lengthscale",
+            "sigma0",
+            "noise",
+            "time_lengthscale",
+        ):
+            lo, hi = getattr(self, name + "_bounds")
+            if not lo <= hi:
+                raise ValueError(f"{name}_bounds must have low <= high, got {lo, hi}")
+
+
+class GPParams(NamedTuple):
+    """Log hyper-parameters; fields a kernel kind does not use are ignored.
+
+    ``log_lengthscale`` may be () (isotropic) or (d,) / (d - 1,) for the
+    spatiotemporal kind (one lengthscale per input column, ARD).
+    """
+
+    log_amplitude: Array  # () log variance of the signal
+    log_lengthscale: Array  # () or (d,) log RBF lengthscale, input units
+    log_sigma0: Array  # () log sigma_0 of the dot kernel, eqs. (26)-(27)
+    log_noise: Array  # () log white-noise variance, target units^2
+    log_time_lengthscale: Array  # () log lengthscale over time (spatiotemporal)
+
+
+class GPPosterior(NamedTuple):
+    """What ``predict`` needs: the factorised training covariance, eqs. (29)-(30)."""
+
+    params: GPParams
+    X: Array  # (M, d) training inputs (padded rows arbitrary)
+    mask: Array  # (M,) bool, valid rows
+    chol: Array  # (M, M) lower Cholesky factor of the masked training covariance
+    alpha: Array  # (M, k) K^-1 (Y - y_mean), zero on padded rows
+    y_mean: Array  # (k,) subtracted target mean (zeros unless center_y)
+
+
+def default_params(
+    cfg: GPConfig,
+    amplitude: float = 1.0,
+    lengthscale: float = 1.0,
+    sigma0: float = 1.0,
+    noise: float = 1e-2,
+    time_lengthscale: float = 1.0,
+) -> GPParams:
+    """Returns ``GPParams`` from natural-unit values (variances and scales)."""
+    del cfg  # Same fields for every kind; kept for a uniform signature.
+
+    def f(v: float) -> Array:
+        return jnp.log(jnp.asarray(v, dtype=float))
+
+    return GPParams(f(amplitude), f(lengthscale), f(sigma0), f(noise), f(time_lengthscale))
+
+
+def _free(cfg: GPConfig) -> tuple[bool, ...]:
+    """Which ``GPParams`` fields the kernel uses and ``fit`` may change."""
+    used = {
+        "log_amplitude": True,
+        "log_lengthscale": cfg.kind in ("rbf", "spatiotemporal"),
+        "log_sigma0": cfg.kind == "dot",
+        "log_noise": cfg.noise,
+        "log_time_lengthscale": cfg.kind == "spatiotemporal",
+    }
+    return tuple(used[f] and f not in cfg.fixed for f in _FIELDS)
+
+
+def clip_params(cfg: GPConfig, params: GPParams) -> GPParams:
+    """Clips every log-parameter to its bounds in ``cfg``."""
+    bounds = (
+        cfg.amplitude_bounds,
+        cfg.lengthscale_bounds,
+        cfg.sigma0_bounds,
+        cfg.noise_bounds,
+        cfg.time_lengthscale_bounds,
+    )
+    return GPParams(*(jnp.clip(p, lo, hi) for p, (lo, hi) in zip(params, bounds)))
+
+
+def kernel(cfg: GPConfig, params: GPParams, x1: Array, x2: Array) -> Array:
+    """Returns k(x1, x2) (), noise-free, for inputs x1, x2 of shape (d,)."""
+    amp = jnp.exp(params.log_amplitude)
+    if cfg.kind == "rbf":
+        r2 = jnp.sum(((x1 - x2) / jnp.exp(params.log_lengthscale)) ** 2)
+        return amp * jnp.exp(-0.5 * r2)  # eq. (25)
+    if cfg.kind == "dot":
+        s0sq = jnp.exp(2.0 * params.log_sigma0)
+        return amp * (s0sq + jnp.dot(x1, x2)) ** cfg.exponent  # eqs. (26)-(27)
+    # Spatiotemporal (da Silva et al. 2014): task RBF times time RBF.
+    r2 = jnp.sum(((x1[:-1] - x2[:-1]) / jnp.exp(params.log_lengthscale)) ** 2)
+    t2 = ((x1[-1] - x2[-1]) / jnp.exp(params.log_time_lengthscale)) ** 2
+    return amp * jnp.exp(-0.5 * (r2 + t2))
+
+
+def gram(cfg: GPConfig, params: GPParams, X1: Array, X2: Array) -> Array:
+    """Returns the (n, m) cross-covariance k(X1, X2), without white noise."""
+    row = jax.vmap(kernel, in_axes=(None, None, None, 0))
+    return jax.vmap(row, in_axes=(None, None, 0, None))(cfg, params, X1, X2)
+
+
+def _check_data(cfg: GPConfig, X: Array, Y: Array, mask: Array) -> None:
+    """Static shape checks; valid under jit and vmap (shapes are static)."""
+    if X.ndim != 2:
+        raise ValueError(f"X must have shape (M, d), got {X.shape}")
+    if Y.ndim != 2 or Y.shape[0] != X.shape[0]:
+        raise ValueError(f"Y must have shape ({X.shape[0]}, k), got {Y.shape}")
+    if mask.shape != (X.shape[0],):
+        raise ValueError(f"mask must have shape ({X.shape[0]},), got {mask.shape}")
+    if cfg.kind == "spatiotemporal" and X.shape[1] < 2:
+        raise ValueError(
+            f"spatiotemporal inputs need [task..., time] columns (d >= 2), got d={X.shape[1]}"
+        )
+
+
+def _clean(X: Array, mask: Array) -> Array:
+    """Zeroes padded rows so that NaN or inf there cannot leak (not even in grads)."""
+    return jnp.where(mask[:, None], X, 0.0)
+
+
+def _masked_cov(cfg: GPConfig, params: GPParams, X: Array, mask: Array) -> Array:
+    """(M, M) training covariance with padded rows replaced by identity rows."""
+    m = mask.astype(X.dtype)
+    X = _clean(X, mask)
+    diag = cfg.jitter + (jnp.exp(params.log_noise) if cfg.noise else 0.0)
+    K = gram(cfg, params, X, X) * (m[:, None] * m[None, :])
+    return K + jnp.diag(diag * m + (1.0 - m))
+
+
+def _centre(cfg: GPConfig, Y: Array, mask: Array) -> tuple[Array, Array]:
+    """Returns (masked, centred targets (M, k), subtracted mean (k,))."""
+    m = mask.astype(Y.dtype)[:, None]
+    Y = _clean(Y, mask)
+    if cfg.center_y:
+        y_mean = jnp.sum(Y * m, axis=0) / jnp.maximum(jnp.sum(m), 1.0)
+    else:
+        y_mean = jnp.zeros(Y.shape[1], Y.dtype)
+    return (Y - y_mean) * m, y_mean
+
+
+def posterior(
+    cfg: GPConfig, params: GPParams, X: Array, Y: Array, mask: Array
+) -> GPPosterior:
+    """Factorises the training covariance for eqs. (29)-(30).
+
+    Args:
+      cfg: GP settings.
+      params: log hyper-parameters.
+      X: (M, d) training inputs.
+      Y: (M, k) training targets.
+      mask: (M,) bool, rows that belong to the training set.
+    """
+    _check_data(cfg, X, Y, mask)
+    Yc, y_mean = _centre(cfg, Y, mask)
+    L = jnp.linalg.cholesky(_masked_cov(cfg, params, X, mask))
+    alpha = jsl.cho_solve((L, True), Yc)
+    return GPPosterior(params, _clean(X, mask), mask, L, alpha, y_mean)
+
+
+def predict(
+    cfg: GPConfig, post: GPPosterior, x: Array, include_noise: bool = False
+) -> tuple[Array, Array]:
+    """Returns the predictive mean (k,) and variance () at one input x (d,).
+
+    The variance is that of the latent f (eq. 30). With ``include_noise`` the
+    white-noise variance is added, which is what scikit-learn's ``predict``
+    returns when a ``WhiteKernel`` is part of its kernel. The jitter never is.
+    """
+    if x.shape != post.X.shape[1:]:
+        raise ValueError(f"x must have shape {post.X.shape[1:]}, got {x.shape}")
+    params = post.params
+    k_star = jax.vmap(kernel, in_axes=(None, None, None, 0))(cfg, params, x, post.X)
+    k_star = k_star * post.mask.astype(k_star.dtype)
+    mean = k_star @ post.alpha + post.y_mean  # eq. (29)
+    v = jsl.solve_triangular(post.chol, k_star, lower=True)
+    var = jnp.maximum(kernel(cfg, params, x, x) - jnp.dot(v, v), 0.0)  # eq. (30)
+    if include_noise and cfg.noise:
+        var = var + jnp.exp(params.log_noise)
+    return mean, var
+
+
+def predict_batch(
+    cfg: GPConfig, post: GPPosterior, Xs: Array, include_noise: bool = False
+) -> tuple[Array, Array]:
+    """``predict`` vmapped over inputs Xs (n, d): mean (n, k), variance (n,)."""
+    return jax.vmap(predict, in_axes=(None, None, 0, None))(cfg, post, Xs, include_noise)
+
+
+def log_marginal_likelihood(
+    cfg: GPConfig, params: GPParams, X: Array, Y: Array, mask: Array
+) -> Array:
+    """Returns the log evidence () of the valid rows, summed over the k outputs.
+
+    ``-0.5 y^T K^-1 y - 0.5 log|K| - n/2 log(2 pi)`` per output (Rasmussen and
+    Williams eq. 2.30), with ``n`` the number of valid rows.
+    """
+    _check_data(cfg, X, Y, mask)
+    Yc, _ = _centre(cfg, Y, mask)
+    L = jnp.linalg.cholesky(_masked_cov(cfg, params, X, mask))
+    alpha = jsl.cho_solve((L, True), Yc)
+    n = jnp.sum(mask.astype(Y.dtype))
+    k = Y.shape[1]
+    return (
+        -0.5 * jnp.sum(Yc * alpha)
+        - k * jnp.sum(jnp.log(jnp.diagonal(L)))
+        - 0.5 * k * n * jnp.log(2.0 * jnp.pi)
+    )
+
+
+def fit(
+    key: Array,
+    cfg: GPConfig,
+    X: Array,
+    Y: Array,
+    mask: Array,
+    init: GPParams | None = None,
+) -> GPParams:
+    """Maximises the evidence over the log hyper-parameters (thesis 3.4.2, line 8).
+
+    Projected Adam (clipped to the bounds) for ``cfg.n_steps`` steps from
+    ``cfg.n_restarts`` starts, vmapped; returns the best parameters seen on
+    any restart. Non-finite evidence (a failed Cholesky) never wins and its
+    gradient is dropped. Jittable and vmappable over a batch of problems.
+
+    Args:
+      key: PRNG key for the restarts.
+      cfg: GP settings.
+      X: (M, d) inputs; Y: (M, k) targets; mask: (M,) bool valid rows.
+      init: start of restart 0 and value of the fixed fields; default
+        ``default_params(cfg)``.
+    """
+    _check_data(cfg, X, Y, mask)
+    if init is None:
+        init = default_params(cfg)
+    init = clip_params(cfg, GPParams(*(jnp.asarray(p, X.dtype) for p in init)))
+    free = _free(cfg)
+
+    def start(k: Array, i: Array) -> GPParams:
+        ks = jax.random.split(k, len(_FIELDS))
+        out = []
+        for kj, p, fr in zip(ks, init, free):
+            u = jax.random.uniform(
+                kj, p.shape, p.dtype, -cfg.restart_spread, cfg.restart_spread
+            )
+            out.append(jnp.where(fr & (i > 0), p + u, p))
+        return clip_params(cfg, GPParams(*out))
+
+    keys = jax.random.split(key, cfg.n_restarts)
+    starts = jax.vmap(start)(keys, jnp.arange(cfg.n_restarts))
+
+    def loss(p: GPParams) -> Array:
+        return -log_marginal_likelihood(cfg, p, X, Y, mask)
+
+    schedule = optax.cosine_decay_schedule(cfg.learning_rate, cfg.n_steps, alpha=0.01)
+    opt = optax.adam(schedule)
+    vg = jax.value_and_grad(loss)
+
+    def run(p0: GPParams) -> tuple[GPParams, Array]:
+        def step(carry, _):
+            p, s, best_p, best_v = carry
+            v, g = vg(p)
+            better = jnp.isfinite(v) & (v < best_v)
+            best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
+            best_v = jnp.where(better, v, best_v)
+            g = GPParams(
+                *(
+                    jnp.where(jnp.isfinite(gj) & fr, gj, 0.0)
+                    for gj, fr in zip(g, free)
+                )
+            )
+            u, s = opt.update(g, s, p)
+            p = clip_params(cfg, optax.apply_updates(p, u))
+            return (p, s, best_p, best_v), None
+
+        inf = jnp.asarray(jnp.inf, X.dtype)
+        carry = (p0, opt.init(p0), p0, inf)
+        (p, _, best_p, best_v), _ = jax.lax.scan(step, carry, None, cfg.n_steps)
+        v = loss(p)
+        better = jnp.isfinite(v) & (v < best_v)
+        best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
+        return best_p, jnp.where(better, v, best_v)
+
+    best_ps, best_vs = jax.vmap(run)(starts)
+    i = jnp.argmin(jnp.where(jnp.isfinite(best_vs), best_vs, jnp.inf))
+    return jax.tree.map(lambda a: a[i], best_ps)

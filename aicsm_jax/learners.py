@@ -1,0 +1,399 @@
+"""Algorithm 2 (active incremental learning of a CSM) and its baselines.
+
+Every learner is one pure function of a PRNG key. Its loop is a ``lax.scan`` over
+*policy updates*: every PoWER iteration counts as one update, for every learner
+alike, and after every update the history records the skill performance of the
+contextual skill model (CSM) over the whole evaluation grid.
+
+Learners (``LearnerConfig.learner``):
+- ``"active"``: the thesis's Algorithm 2. PoWER on tau0 for ``n_init_updates``;
+  fit the learning-rate model J(t) (eq. 34) to the eq. (44) rewards at tau0
+  after each of those updates; D = {(tau0, theta*)}. Then repeat: evaluate the
+  CSM on tau_eval, fit the reward GP R(tau) by evidence maximisation, EISP for
+  every candidate (eqs. 36-39), tau* = argmax (eq. 40), PoWER for ``delta``
+  updates on tau* from S(tau*), add (tau*, theta) to D, refit the CSM.
+- ``"random"``: the same loop with tau* drawn uniformly from tau_eval.
+- ``"dasilva"``: da Silva et al. 2014: reward GP with a spatio-temporal kernel
+  over (tau, time) fitted to the rewards of the tasks learned so far, EISP with
+  the mu + 1.96 sigma fantasy (eqs. 1-4), each chosen task optimised by PoWER for
+  ``dasilva_task_updates`` updates (our "until converged"), the CSM fitted on all
+  learned policies.
+
+While a task is being practised the CSM that is evaluated for the history holds
+the current policy of that task as its newest sample; when the task's block of
+updates ends the sample is committed to D. At the end of a block this is
+exactly the CSM of Algorithm 2.
+
+``Learner.init`` / ``Learner.advance`` split a run into chunks of updates, so a
+study can show progress and checkpoint between chunks (``aicsm_jax.study``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from aicsm_jax import acquisition, csm, gp, learning_rate, power
+from aicsm_jax._types import Array
+from aicsm_jax.tasks.base import Task
+
+LearnerKind = Literal["active", "random", "dasilva"]
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Static settings of a learner run (hashable; fixes every shape).
+
+    Attributes:
+      learner: ``"active"`` (Algorithm 2), ``"random"`` or ``"dasilva"``.
+      n_updates: budget of policy updates, the initial PoWER run on tau0 included.
+      n_init_updates: PoWER updates on tau0 before the loop (thesis: 6 / 5 until
+        converged; a fixed count keeps the program one compiled loop).
+      delta: PoWER updates per selected task (thesis: 2).
+      dasilva_task_updates: PoWER updates per task for ``"dasilva"``.
+      c_d: similarity constant of eq. (38), per task unit squared (thesis -0.1).
+      eisp_variant: eq. (38) ``"as_written"`` (Delta R(tau)) or ``"candidate"``.
+      n_rollouts: PoWER rollouts per update (N of Algorithm 1).
+      n_best: PoWER importance sampler: best n of all rollouts on the task.
+      sigma_scale: multiplies the task's ``exploration_std()``.
+      sigma_decay: PoWER exploration decay per update (1 = fixed).
+      csm_kernel: ``"gpdmp"`` (squared dot product) or ``"rbf"``.
+      csm_selection: ``"regions"`` (most recent of each region) or ``"all"``;
+        ``None`` picks the thesis's choice for the learner (regions, and all for
+        da Silva).
+      n_regions: regions of the task range for ``"regions"`` (thesis: 3).
+      fit_csm_hyper: fit the CSM GP's hyper-parameters by evidence each refit.
+      lr_model: ``"exponential"`` (eq. 34) or ``"logistic"`` (eq. 42).
+      gp_steps: Adam steps of each reward-GP evidence fit.
+      gp_restarts: random restarts of each reward-GP fit.
+    """
+
+    learner: LearnerKind = "active"
+    n_updates: int = 40
+    n_init_updates: int = 6
+    delta: int = 2
+    dasilva_task_updates: int = 6
+    c_d: float = -0.1
+    eisp_variant: Literal["as_written", "candidate"] = "as_written"
+    n_rollouts: int = 10
+    n_best: int = 10
+    sigma_scale: float = 1.0
+    sigma_decay: float = 1.0
+    csm_kernel: Literal["gpdmp", "rbf"] = "gpdmp"
+    csm_selection: Literal["regions", "all"] | None = None
+    n_regions: int = 3
+    fit_csm_hyper: bool = False
+    lr_model: Literal["exponential", "logistic"] = "exponential"
+    gp_steps: int = 100
+    gp_restarts: int = 2
+
+    def replace(self, **kw) -> "LearnerConfig":
+        return dataclasses.replace(self, **kw)
+
+    def validate(self) -> None:
+        """Raises ValueError for settings that cannot run."""
+        if self.learner not in ("active", "random", "dasilva"):
+            raise ValueError(
+                f"learner must be 'active', 'random' or 'dasilva', got {self.learner!r}"
+            )
+        if self.n_init_updates < 2:
+            raise ValueError(
+                f"n_init_updates must be >= 2 to fit a learning-rate model, got "
+                f"{self.n_init_updates}"
+            )
+        if self.n_updates < self.n_init_updates:
+            raise ValueError(
+                f"n_updates ({self.n_updates}) must be >= n_init_updates "
+                f"({self.n_init_updates})"
+            )
+        for name in ("delta", "dasilva_task_updates", "n_rollouts", "n_best"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    @property
+    def block_updates(self) -> int:
+        return self.dasilva_task_updates if self.learner == "dasilva" else self.delta
+
+    @property
+    def selection(self) -> str:
+        if self.csm_selection is not None:
+            return self.csm_selection
+        return "all" if self.learner == "dasilva" else "regions"
+
+
+class History(NamedTuple):
+    """Per policy update records of one run (leading axis U = n_updates)."""
+
+    sp_exp: Array  # (U,) skill performance, eq. (32), with eq. (41) rewards
+    sp_lin: Array  # (U,) skill performance with eq. (44) rewards
+    success_rate: Array  # (U,) fraction of tau_eval where the CSM succeeds
+    reward_exp: Array  # (U, K) CSM reward per task parameter, eq. (41)
+    reward_lin: Array  # (U, K) CSM reward per task parameter, eq. (44)
+    task: Array  # (U,) task parameter practised in this update
+    eisp: Array  # (U, K) last acquisition values (zeros before the first choice)
+    lr_params: Array  # (U, 3) learning-rate model (a, b, c) in force
+    rollouts: Array  # (U,) cumulative rollouts spent (PoWER + evaluation)
+
+
+class LearnerState(NamedTuple):
+    """Carry of the update loop of one run."""
+
+    key: Array  # PRNG key
+    update: Array  # () int32, index of the next policy update
+    block_end: Array  # () int32, update index at which the current task's block ends
+    task_idx: Array  # () int32, index into tau_eval of the task being practised
+    n_blocks: Array  # () int32, task blocks finished after the initial one
+    power: power.PowerState
+    db: csm.Database
+    lr: learning_rate.LRParams
+    init_rewards: Array  # (n_init + 1,) eq. (44) reward at tau0 after each update
+    r_exp: Array  # (K,) latest CSM evaluation, eq. (41)
+    r_lin: Array  # (K,) latest CSM evaluation, eq. (44)
+    eisp: Array  # (K,) latest acquisition values
+    obs_x: Array  # (C, 2) da Silva observations: (tau scaled, time)
+    obs_y: Array  # (C,) their eq. (44) rewards
+    obs_mask: Array  # (C,) bool
+    rollouts: Array  # () int32 cumulative rollouts
+
+
+class Learner:
+    """A learner bound to one task: ``init(key)``, ``advance(state, n)``, ``run(key)``.
+
+    The methods are pure functions of their arguments; jit and vmap them (the
+    study does) to run many seeds at once.
+    """
+
+    def __init__(self, task: Task, cfg: LearnerConfig):
+        cfg.validate()
+        self.task = task
+        self.cfg = cfg
+        taus = np.asarray(task.tau_values, dtype=np.float32)
+        self.tau_eval = jnp.asarray(taus)  # (K,)
+        self.n_tasks = int(taus.shape[0])
+        idx0 = np.flatnonzero(np.isclose(taus, task.tau0))
+        if idx0.size != 1:
+            raise ValueError(f"tau0 = {task.tau0} must be one of tau_values {taus}")
+        self.idx0 = int(idx0[0])
+        self.capacity = cfg.n_updates + 2
+        self.csm_cfg = csm.CSMConfig(
+            kernel=cfg.csm_kernel,
+            selection=cfg.selection,
+            n_regions=cfg.n_regions,
+            tau_low=float(task.tau_low),
+            tau_high=float(task.tau_high),
+            capacity=self.capacity,
+            fit_hyper=cfg.fit_csm_hyper,
+        )
+        self.power_cfg = power.PowerConfig(
+            n_params=task.n_params,
+            n_rollouts=cfg.n_rollouts,
+            n_best=cfg.n_best,
+            memory=max(cfg.n_best, cfg.n_rollouts * max(cfg.block_updates, cfg.n_init_updates)),
+            sigma_decay=cfg.sigma_decay,
+        )
+        self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
+        self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)
+        self.lr_cfg = learning_rate.LRConfig(model=cfg.lr_model)
+        self.reward_gp = gp.GPConfig(
+            kind="rbf", noise=True, center_y=True, n_steps=cfg.gp_steps,
+            n_restarts=cfg.gp_restarts,
+        )
+        self.dasilva_gp = gp.GPConfig(
+            kind="spatiotemporal", noise=True, center_y=True, n_steps=cfg.gp_steps,
+            n_restarts=cfg.gp_restarts,
+        )
+        self.eisp_cfg = acquisition.EISPConfig(
+            delta=cfg.delta, c_d=cfg.c_d, variant=cfg.eisp_variant
+        )
+
+    # -- helpers ---------------------------------------------------------------
+    def _scaled(self, tau: Array) -> Array:
+        """Task parameter scaled to [-1, 1] (inputs of the reward GPs)."""
+        lo, hi = self.task.tau_low, self.task.tau_high
+        return 2.0 * (tau - lo) / (hi - lo) - 1.0
+
+    def _evaluate_csm(self, key: Array, db: csm.Database):
+        model = csm.fit(key, self.csm_cfg, db)
+        thetas = jax.vmap(lambda t: csm.predict(self.csm_cfg, model, t[None]))(
+            self.tau_eval
+        )
+        return self.task.evaluate(thetas, self.tau_eval)
+
+    # -- the run ---------------------------------------------------------------
+    def init(self, key: Array) -> LearnerState:
+        """Returns the state before the first policy update (PoWER on tau0 from the demo)."""
+        K = self.n_tasks
+        cap = self.capacity
+        key, key_eval = jax.random.split(key)
+        res = self.task.evaluate(
+            jnp.broadcast_to(self.theta_demo, (K, self.task.n_params)), self.tau_eval
+        )
+        init_rewards = jnp.zeros(self.cfg.n_init_updates + 1).at[0].set(
+            res.reward_lin[self.idx0]
+        )
+        del key_eval
+        return LearnerState(
+            key=key,
+            update=jnp.int32(0),
+            block_end=jnp.int32(self.cfg.n_init_updates),
+            task_idx=jnp.int32(self.idx0),
+            n_blocks=jnp.int32(0),
+            power=power.init(self.power_cfg, self.theta_demo, self.sigma0),
+            db=csm.empty_database(self.csm_cfg, self.task.n_params),
+            lr=learning_rate.LRParams(
+                a=jnp.float32(1.0), b=jnp.float32(0.0), c=jnp.float32(0.0),
+                d=jnp.float32(0.0),
+            ),
+            init_rewards=init_rewards,
+            r_exp=res.reward_exp,
+            r_lin=res.reward_lin,
+            eisp=jnp.zeros(K),
+            obs_x=jnp.zeros((cap, 2)),
+            obs_y=jnp.zeros(cap),
+            obs_mask=jnp.zeros(cap, bool),
+            rollouts=jnp.int32(K),
+        )
+
+    def _choose(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+        """Returns (task index, EISP values (K,)) for the next block."""
+        cfg = self.cfg
+        K = self.n_tasks
+        if cfg.learner == "random":
+            return jax.random.randint(key, (), 0, K), jnp.zeros(K)
+        if cfg.learner == "active":
+            x = self._scaled(self.tau_eval)[:, None]
+            y = s.r_lin[:, None]
+            mask = jnp.ones(K, bool)
+            params = gp.fit(key, self.reward_gp, x, y, mask)
+            post = gp.posterior(self.reward_gp, params, x, y, mask)
+            mu, _ = gp.predict_batch(self.reward_gp, post, x)
+            eisp = acquisition.eisp_learning_rate(
+                self.eisp_cfg, self.lr_cfg, s.lr, self.tau_eval[:, None], mu[:, 0],
+                self.task.tau_low, self.task.tau_high,
+            )
+            return acquisition.select(eisp), eisp
+        # da Silva et al. 2014: spatio-temporal reward GP over (tau, time).
+        params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
+        x = self._scaled(self.tau_eval)[:, None]
+        eisp = acquisition.eisp_dasilva(
+            self.dasilva_gp, params, s.obs_x, s.obs_y, s.obs_mask, x, x,
+            s.n_blocks.astype(jnp.float32),
+        )
+        return acquisition.select(eisp), eisp
+
+    def _step(self, s: LearnerState, _) -> tuple[LearnerState, History]:
+        cfg = self.cfg
+        key, k_choose, k_sample, k_csm = jax.random.split(s.key, 4)
+        u = s.update
+
+        # Lines 3 and 7-13 of Algorithm 2: at the start of a block, fit J(t) (once,
+        # after the initial run) and choose the next task.
+        first_block = u == cfg.n_init_updates
+        t_init = jnp.arange(cfg.n_init_updates + 1, dtype=jnp.float32)
+        lr_new = learning_rate.fit(
+            self.lr_cfg, t_init, s.init_rewards, jnp.ones_like(t_init, bool)
+        )
+        lr = jax.tree.map(lambda a, b: jnp.where(first_block, a, b), lr_new, s.lr)
+        s = s._replace(lr=lr)
+        start = (u >= cfg.n_init_updates) & (u == s.block_end)
+        idx_new, eisp_new = self._choose(k_choose, s)
+        theta_start = csm.predict(
+            self.csm_cfg, csm.fit(k_csm, self.csm_cfg, s.db), self.tau_eval[idx_new][None]
+        )
+        pw_new = power.init(self.power_cfg, theta_start, self.sigma0)
+        pw = jax.tree.map(lambda a, b: jnp.where(start, a, b), pw_new, s.power)
+        task_idx = jnp.where(start, idx_new, s.task_idx)
+        eisp = jnp.where(start, eisp_new, s.eisp)
+        block_end = jnp.where(start, u + cfg.block_updates, s.block_end)
+        tau = self.tau_eval[task_idx]
+
+        # Line 14 (and line 2 during the initial run): one PoWER update on tau.
+        thetas = power.sample(k_sample, self.power_cfg, pw)
+        res = self.task.evaluate(thetas, jnp.full((cfg.n_rollouts,), tau))
+        pw = power.update(self.power_cfg, pw, thetas, res.reward_exp)
+
+        # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
+        # committed to D when the block ends.
+        db_prov = csm.add(s.db, tau[None], pw.theta)
+        end = u + 1 == block_end
+        db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
+        ev = self._evaluate_csm(k_csm, db_prov)
+
+        init_rewards = jnp.where(
+            u < cfg.n_init_updates,
+            s.init_rewards.at[jnp.minimum(u + 1, cfg.n_init_updates)].set(
+                ev.reward_lin[self.idx0]
+            ),
+            s.init_rewards,
+        )
+        # da Silva's observations: the reward of each learned task, at its time.
+        slot = s.n_blocks
+        obs_x = s.obs_x.at[slot].set(
+            jnp.stack([self._scaled(tau), s.n_blocks.astype(jnp.float32)])
+        )
+        obs_y = s.obs_y.at[slot].set(ev.reward_lin[task_idx])
+        obs_mask = s.obs_mask.at[slot].set(True)
+        new = LearnerState(
+            key=key,
+            update=u + 1,
+            block_end=block_end,
+            task_idx=task_idx,
+            n_blocks=jnp.where(end, s.n_blocks + 1, s.n_blocks),
+            power=pw,
+            db=db,
+            lr=lr,
+            init_rewards=init_rewards,
+            r_exp=ev.reward_exp,
+            r_lin=ev.reward_lin,
+            eisp=eisp,
+            obs_x=jnp.where(end, obs_x, s.obs_x),
+            obs_y=jnp.where(end, obs_y, s.obs_y),
+            obs_mask=jnp.where(end, obs_mask, s.obs_mask),
+            rollouts=s.rollouts + cfg.n_rollouts + self.n_tasks,
+        )
+        rec = History(
+            sp_exp=jnp.mean(ev.reward_exp),  # eq. (32), uniform P(tau) on tau_eval
+            sp_lin=jnp.mean(ev.reward_lin),
+            success_rate=jnp.mean(ev.success.astype(jnp.float32)),
+            reward_exp=ev.reward_exp,
+            reward_lin=ev.reward_lin,
+            task=tau,
+            eisp=eisp,
+            lr_params=jnp.stack([lr.a, lr.b, lr.c]),
+            rollouts=new.rollouts,
+        )
+        return new, rec
+
+    def advance(self, state: LearnerState, n: int) -> tuple[LearnerState, History]:
+        """Runs ``n`` policy updates; returns the new state and their records."""
+        return jax.lax.scan(self._step, state, None, length=n)
+
+    def run(self, key: Array) -> History:
+        """Runs the whole budget of ``cfg.n_updates`` updates from a key."""
+        _, hist = self.advance(self.init(key), self.cfg.n_updates)
+        return hist
+
+
+def make_run(task: Task, cfg: LearnerConfig):
+    """Returns ``run(key) -> History`` for ``jax.jit(jax.vmap(run))(keys)``."""
+    return Learner(task, cfg).run
+
+
+def updates_to_success(history_success: np.ndarray) -> np.ndarray:
+    """Per seed, the first policy update (1-based) at which every task succeeds.
+
+    Args:
+      history_success: (S, U) success rates.
+
+    Returns:
+      (S,) float array, ``inf`` where the CSM never succeeded everywhere.
+    """
+    sr = np.asarray(history_success)
+    full = sr >= 1.0 - 1e-6
+    first = np.where(full.any(axis=1), full.argmax(axis=1) + 1.0, np.inf)
+    return first

@@ -1,0 +1,63 @@
+"""Composes task scenes from the shared LWR4+ arm, a tool and a world, by MjSpec.
+
+Each task keeps two MJCF files in ``scenes/``: ``<task>_tool.xml`` (the body
+mounted on the flange, e.g. the cup) and ``<task>_world.xml`` (options, floor,
+free objects, tendons, the hoop...). The arm is ``scenes/lwr4.xml``, never
+copied. The world may hold a ``<frame name="arm_mount">`` where the arm's base
+goes; without one it stands at the origin. References from the world to the
+tool (a tendon site on the cup) are resolved when the composed spec compiles.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+from pathlib import Path
+
+import mujoco
+
+ARM_JOINTS = ("A1", "A2", "A3", "A4", "A5", "A6", "A7")
+
+
+def scene_path(name: str) -> Path:
+    """Returns the path of an MJCF file shipped in ``scenes/``."""
+    try:
+        base = Path(str(importlib.resources.files("aicsm_jax.scenes")))
+    except ModuleNotFoundError:  # pragma: no cover - running from a bare checkout
+        base = Path(__file__).resolve().parents[2] / "scenes"
+    path = base / name
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file {name!r} not found in {base}")
+    return path
+
+
+def compose(world_file: str, tool_file: str, tool_body: str) -> mujoco.MjSpec:
+    """Returns the spec of arm + tool (on the flange) + world.
+
+    Args:
+      world_file: file name in ``scenes/`` of the world MJCF.
+      tool_file: file name in ``scenes/`` of the tool MJCF.
+      tool_body: name of the tool's root body in ``tool_file``.
+    """
+    arm = mujoco.MjSpec.from_file(str(scene_path("lwr4.xml")))
+    tool = mujoco.MjSpec.from_file(str(scene_path(tool_file)))
+    # An empty prefix keeps the names of the MJCF files (joints "A1".."A7").
+    arm.site("flange").attach_body(tool.body(tool_body), "", "")
+    world = mujoco.MjSpec.from_file(str(scene_path(world_file)))
+    mount = world.frame("arm_mount") if _has_frame(world, "arm_mount") else None
+    target = mount if mount is not None else world.worldbody.add_frame()
+    target.attach_body(arm.body("lwr_base"), "", "")
+    return world
+
+
+def _has_frame(spec: mujoco.MjSpec, name: str) -> bool:
+    try:
+        return spec.frame(name) is not None
+    except Exception:  # noqa: BLE001 - older MjSpec raises instead of returning None
+        return False
+
+
+@functools.lru_cache(maxsize=8)
+def load_model(world_file: str, tool_file: str, tool_body: str) -> mujoco.MjModel:
+    """Returns the compiled MjModel of a composed scene (cached)."""
+    return compose(world_file, tool_file, tool_body).compile()

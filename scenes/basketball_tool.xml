@@ -1,0 +1,54 @@
+<!--
+  Basketball ball holder, mounted on the LWR4+ flange (site "flange", z out of
+  the flange). A shallow bowl: a square plate (box) with a rim of 8 capsules on
+  an octagon, so the only contacts are sphere-box and sphere-capsule (no
+  meshes, no cylinders). A short stem (visual only) sets the bowl 4 cm off the
+  flange.
+
+  Geometry (metres, holder frame = flange frame):
+    plate top at z = 0.05; plate 0.10 x 0.10 x 0.01 (box half-sizes 0.05 0.05 0.005)
+    rim: 8 capsules of radius 0.008 on an octagon of apothem 0.040, axis at z = 0.062
+  A ball of radius 0.035 resting on the plate has 3-4 mm of play to the rim; the
+  rim holds it against a lateral acceleration up to about 1.5 times the
+  acceleration pressing it onto the plate, and lets it roll out when the
+  holder decelerates at the end of the throw.
+
+  Only the plate and rim collide (contype=1, conaffinity=0; the ball has
+  conaffinity=1), so MJX evaluates 9 holder-ball pairs and nothing else.
+-->
+<mujoco model="basketball_tool">
+  <compiler angle="radian"/>
+  <default>
+    <default class="holder">
+      <geom contype="1" conaffinity="0" condim="3" friction="0.8 0.005 0.0001"
+            rgba="0.2 0.4 0.8 1" group="1"/>
+    </default>
+  </default>
+  <worldbody>
+    <body name="ball_holder">
+      <inertial pos="0 0 0.04" mass="0.3" diaginertia="0.0004 0.0004 0.0004"/>
+      <geom name="holder_stem" type="capsule" fromto="0 0 0 0 0 0.045" size="0.015"
+            contype="0" conaffinity="0" rgba="0.5 0.5 0.5 1" group="1"/>
+      <site name="holder_centre" pos="0 0 0.05" size="0.005"/>
+      <geom name="holder_plate" class="holder" type="box" pos="0 0 0.045"
+            size="0.05 0.05 0.005"/>
+      <!-- Rim: octagon edges, apothem 0.040, half edge 0.040 tan(22.5 deg) = 0.01657. -->
+      <geom name="rim0" class="holder" type="capsule" size="0.008"
+            fromto="0.0400 -0.0166 0.062 0.0400 0.0166 0.062"/>
+      <geom name="rim1" class="holder" type="capsule" size="0.008"
+            fromto="0.0400 0.0166 0.062 0.0166 0.0400 0.062"/>
+      <geom name="rim2" class="holder" type="capsule" size="0.008"
+            fromto="0.0166 0.0400 0.062 -0.0166 0.0400 0.062"/>
+      <geom name="rim3" class="holder" type="capsule" size="0.008"
+            fromto="-0.0166 0.0400 0.062 -0.0400 0.0166 0.062"/>
+      <geom name="rim4" class="holder" type="capsule" size="0.008"
+            fromto="-0.0400 0.0166 0.062 -0.0400 -0.0166 0.062"/>
+      <geom name="rim5" class="holder" type="capsule" size="0.008"
+            fromto="-0.0400 -0.0166 0.062 -0.0166 -0.0400 0.062"/>
+      <geom name="rim6" class="holder" type="capsule" size="0.008"
+            fromto="-0.0166 -0.0400 0.062 0.0166 -0.0400 0.062"/>
+      <geom name="rim7" class="holder" type="capsule" size="0.008"
+            fromto="0.0166 -0.0400 0.062 0.0400 -0.0166 0.062"/>
+    </body>
+  </worldbody>
+</mujoco>

@@ -1,0 +1,293 @@
+"""GP regression against scikit-learn's GaussianProcessRegressor (float64).
+
+x64 is switched on per test through the ``x64`` fixture (a ``jax.enable_x64``
+context), so it never leaks into other test files; ``test_x64_does_not_leak``
+checks that.
+"""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, DotProduct, WhiteKernel
+from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+from aicsm_jax import gp
+
+RTOL = 1e-6
+ALPHA = 1e-10  # scikit-learn's alpha == our jitter
+
+
+@pytest.fixture
+def x64():
+    with jax.enable_x64(True):
+        yield
+
+
+def _data(seed=0, n=12, d=1, k=2, quad=False):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-2.0, 2.0, (n, d))
+    s = X.sum(1, keepdims=True)
+    if quad:
+        f = np.concatenate([0.5 * s**2 - s, -0.3 * s**2 + 0.2], 1)
+    else:
+        f = np.concatenate([np.sin(2.0 * s), np.cos(s)], 1)
+    Y = f[:, :k] + 0.1 * rng.normal(size=(n, k))
+    return X, Y
+
+
+def _models(kind, d=1):
+    """(our config, our params, the equivalent scikit-learn kernel)."""
+    cfg = gp.GPConfig(kind=kind, jitter=ALPHA)
+    if kind == "rbf":
+        p = gp.default_params(cfg, amplitude=1.3, lengthscale=0.7, noise=0.05)
+        k = C(1.3) * RBF(0.7) + WhiteKernel(0.05)
+    elif kind == "dot":
+        p = gp.default_params(cfg, amplitude=1.3, sigma0=0.8, noise=0.05)
+        k = C(1.3) * DotProduct(0.8) ** 2 + WhiteKernel(0.05)
+    else:  # product of RBFs == one RBF with per-column lengthscales
+        p = gp.default_params(cfg, amplitude=1.3, lengthscale=0.7, noise=0.05)
+        p = p._replace(log_time_lengthscale=jnp.log(2.5))
+        k = C(1.3) * RBF([0.7] * (d - 1) + [2.5]) + WhiteKernel(0.05)
+    return cfg, p, k
+
+
+def _rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+
+
+def test_kernel_formulas(x64):
+    cfg_r, p_r, _ = _models("rbf")
+    cfg_d, p_d, _ = _models("dot")
+    cfg_s, p_s, _ = _models("spatiotemporal", d=3)
+    x1, x2 = jnp.array([0.3, -1.2, 0.5]), jnp.array([1.1, 0.4, -0.7])
+    r2 = np.sum((np.asarray(x1) - np.asarray(x2)) ** 2)
+    # eq. (25)
+    np.testing.assert_allclose(
+        gp.kernel(cfg_r, p_r, x1, x2), 1.3 * np.exp(-0.5 * r2 / 0.49), rtol=1e-12
+    )
+    # eqs. (26)-(27), D = 2
+    dot = float(np.dot(x1, x2))
+    np.testing.assert_allclose(
+        gp.kernel(cfg_d, p_d, x1, x2), 1.3 * (0.64 + dot) ** 2, rtol=1e-12
+    )
+    cfg_d3 = gp.GPConfig(kind="dot", exponent=3)
+    np.testing.assert_allclose(
+        gp.kernel(cfg_d3, p_d, x1, x2), 1.3 * (0.64 + dot) ** 3, rtol=1e-12
+    )
+    # spatiotemporal: last column is time
+    rs2 = np.sum((np.asarray(x1[:2]) - np.asarray(x2[:2])) ** 2) / 0.49
+    rt2 = float(x1[2] - x2[2]) ** 2 / 2.5**2
+    np.testing.assert_allclose(
+        gp.kernel(cfg_s, p_s, x1, x2), 1.3 * np.exp(-0.5 * (rs2 + rt2)), rtol=1e-12
+    )
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot", "spatiotemporal"])
+def test_gram_matches_sklearn(x64, kind):
+    d = 2 if kind == "spatiotemporal" else 1
+    X, _ = _data(d=d)
+    cfg, p, k = _models(kind, d)
+    K = gp.gram(cfg, p, jnp.asarray(X), jnp.asarray(X[:5]))
+    assert K.shape == (12, 5)
+    assert _rel(K, k.k1(X, X[:5])) < RTOL  # k1: the kernel without WhiteKernel
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot", "spatiotemporal"])
+def test_posterior_and_evidence_match_sklearn(x64, kind):
+    d = 2 if kind == "spatiotemporal" else 1
+    X, Y = _data(d=d)
+    Xs = np.random.default_rng(5).uniform(-3.0, 3.0, (9, d))
+    cfg, p, k = _models(kind, d)
+    ref = GaussianProcessRegressor(k, alpha=ALPHA, optimizer=None).fit(X, Y)
+    m_ref, s_ref = ref.predict(Xs, return_std=True)  # s_ref: (9, 2), columns equal
+
+    mask = jnp.ones(12, bool)
+    post = gp.posterior(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    mean, var_n = gp.predict_batch(cfg, post, jnp.asarray(Xs), include_noise=True)
+    _, var_f = gp.predict_batch(cfg, post, jnp.asarray(Xs))
+    assert mean.shape == (9, 2) and var_n.shape == (9,)
+    assert _rel(mean, m_ref) < RTOL
+    # scikit-learn's std includes the WhiteKernel term; the latent one does not.
+    assert _rel(np.sqrt(var_n), s_ref[:, 0]) < RTOL
+    assert _rel(var_f, s_ref[:, 0] ** 2 - 0.05) < RTOL
+    lml = gp.log_marginal_likelihood(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot"])
+def test_padding_rows_change_nothing(x64, kind):
+    X, Y = _data(seed=3)
+    Xs = np.linspace(-3.0, 3.0, 7)[:, None]
+    cfg, p, k = _models(kind)
+    ref = GaussianProcessRegressor(k, alpha=ALPHA, optimizer=None).fit(X, Y)
+    m_ref, s_ref = ref.predict(Xs, return_std=True)
+
+    # 12 real rows scattered among 20 slots; the padding holds garbage and NaN.
+    rng = np.random.default_rng(4)
+    idx = np.sort(rng.choice(20, 12, replace=False))
+    Xp = rng.normal(size=(20, 1)) * 100.0
+    Yp = rng.normal(size=(20, 2)) * 100.0
+    Xp[np.setdiff1d(np.arange(20), idx)[0]] = np.nan
+    Yp[np.setdiff1d(np.arange(20), idx)[1]] = np.nan
+    Xp[idx], Yp[idx] = X, Y
+    mask = np.zeros(20, bool)
+    mask[idx] = True
+
+    args = jnp.asarray(Xp), jnp.asarray(Yp), jnp.asarray(mask)
+    post = gp.posterior(cfg, p, *args)
+    mean, var = gp.predict_batch(cfg, post, jnp.asarray(Xs), include_noise=True)
+    assert _rel(mean, m_ref) < RTOL
+    assert _rel(np.sqrt(var), s_ref[:, 0]) < RTOL
+    lml = gp.log_marginal_likelihood(cfg, p, *args)
+    assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
+    g = jax.grad(gp.log_marginal_likelihood, argnums=1)(cfg, p, *args)
+    assert all(np.all(np.isfinite(x)) for x in g)
+
+
+def test_center_y_matches_sklearn_on_centred_targets(x64):
+    X, Y = _data(seed=6)
+    Y = Y + np.array([5.0, -3.0])
+    Xs = np.linspace(-4.0, 4.0, 9)[:, None]
+    cfg, p, k = _models("rbf")
+    cfg = gp.GPConfig(kind="rbf", jitter=ALPHA, center_y=True)
+    mu = Y.mean(0)
+    ref = GaussianProcessRegressor(k, alpha=ALPHA, optimizer=None).fit(X, Y - mu)
+    mask = jnp.ones(12, bool)
+    post = gp.posterior(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    mean, _ = gp.predict_batch(cfg, post, jnp.asarray(Xs))
+    assert _rel(mean, ref.predict(Xs) + mu) < RTOL
+    lml = gp.log_marginal_likelihood(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot"])
+def test_one_centred_sample_is_predicted_everywhere(kind):
+    cfg = gp.GPConfig(kind=kind, center_y=True)
+    X = jnp.zeros((4, 1)).at[2, 0].set(0.4)
+    Y = jnp.zeros((4, 3)).at[2].set(jnp.array([1.5, -2.0, 7.0]))
+    mask = jnp.array([False, False, True, False])
+    post = gp.posterior(cfg, gp.default_params(cfg), X, Y, mask)
+    mean, _ = gp.predict_batch(cfg, post, jnp.linspace(-3.0, 3.0, 11)[:, None])
+    np.testing.assert_allclose(mean, np.tile([1.5, -2.0, 7.0], (11, 1)), rtol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot"])
+def test_fit_reaches_sklearn_optimised_evidence(x64, kind):
+    X, Y = _data(seed=1, quad=True)
+    cfg = gp.GPConfig(kind=kind, jitter=ALPHA)
+    base = C(1.0) * (RBF(1.0) if kind == "rbf" else DotProduct(1.0) ** 2)
+    ref = GaussianProcessRegressor(
+        base + WhiteKernel(0.1), alpha=ALPHA, n_restarts_optimizer=3, random_state=0
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(X, Y)
+    init = gp.default_params(cfg, noise=0.1)
+    mask = jnp.ones(12, bool)
+    args = jnp.asarray(X), jnp.asarray(Y), mask
+    ours = gp.fit(jax.random.key(0), cfg, *args, init=init)
+    lml = float(gp.log_marginal_likelihood(cfg, ours, *args))
+    lml_ref = ref.log_marginal_likelihood_value_
+    assert lml >= lml_ref - 1e-6 * abs(lml_ref)
+    # and it moved: the start was worse
+    assert lml > float(gp.log_marginal_likelihood(cfg, init, *args)) + 1.0
+
+
+def test_fit_keeps_fixed_fields_and_bounds():
+    X, Y = _data(seed=2)
+    cfg = gp.GPConfig(
+        kind="rbf", fixed=("log_noise",), lengthscale_bounds=(-0.5, 0.1), n_steps=60
+    )
+    init = gp.default_params(cfg, noise=0.3)
+    p = gp.fit(jax.random.key(1), cfg, jnp.asarray(X), jnp.asarray(Y), jnp.ones(12, bool), init)
+    assert float(p.log_noise) == pytest.approx(np.log(0.3), rel=1e-6)
+    assert -0.5 - 1e-6 <= float(p.log_lengthscale) <= 0.1 + 1e-6
+    assert float(p.log_sigma0) == 0.0  # unused by rbf: untouched
+    assert float(p.log_amplitude) != 0.0
+
+
+def test_64_fits_in_one_jitted_vmapped_call_compile_once():
+    cfg = gp.GPConfig(kind="rbf", n_steps=40, n_restarts=2)
+    traces = []
+
+    def one(key, X, Y, mask):
+        traces.append(1)  # runs only while tracing
+        return gp.fit(key, cfg, X, Y, mask)
+
+    batched = jax.jit(jax.vmap(one))
+    rng = np.random.default_rng(0)
+
+    def problems(seed):
+        r = np.random.default_rng(seed)
+        X = r.uniform(-2.0, 2.0, (64, 8, 1)).astype(np.float32)
+        Y = (np.sin(3.0 * X) + 0.1 * r.normal(size=X.shape)).astype(np.float32)
+        mask = r.uniform(size=(64, 8)) < 0.8
+        keys = jax.random.split(jax.random.key(seed), 64)
+        return keys, jnp.asarray(X), jnp.asarray(Y), jnp.asarray(mask)
+
+    del rng
+    a = problems(0)
+    pa = batched(*a)
+    pb = batched(*problems(1))
+    assert len(traces) == 1
+    assert batched._cache_size() == 1
+    assert pa.log_lengthscale.shape == (64,)
+    assert not np.allclose(pa.log_lengthscale, pb.log_lengthscale)
+    # the batched answer is the per-problem answer, eagerly and under jit
+    i = 5
+    one_i = [x[i] for x in a]
+    eager = gp.fit(one_i[0], cfg, *one_i[1:])
+    jitted = jax.jit(gp.fit, static_argnums=1)(one_i[0], cfg, *one_i[1:])
+    for e, j, b in zip(eager, jitted, pa):
+        np.testing.assert_allclose(e, b[i], rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(j, b[i], rtol=1e-4, atol=1e-5)
+
+
+def test_predict_eager_jit_vmap_agree():
+    X, Y = _data(seed=7, d=2)
+    cfg = gp.GPConfig(kind="spatiotemporal", center_y=True)
+    p = gp.default_params(cfg, noise=0.05)
+    args = jnp.asarray(X, jnp.float32), jnp.asarray(Y, jnp.float32)
+    mask = jnp.arange(12) < 10
+    post = gp.posterior(cfg, p, *args, mask)
+    post_j = jax.jit(gp.posterior, static_argnums=0)(cfg, p, *args, mask)
+    xs = jnp.asarray(np.random.default_rng(0).uniform(-2, 2, (5, 2)), jnp.float32)
+    m_v, v_v = jax.vmap(gp.predict, in_axes=(None, None, 0))(cfg, post_j, xs)
+    pj = jax.jit(gp.predict, static_argnums=0)
+    for i in range(5):
+        m_e, v_e = gp.predict(cfg, post, xs[i])
+        m_j, v_j = pj(cfg, post, xs[i])
+        np.testing.assert_allclose(m_e, m_v[i], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(m_j, m_v[i], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(v_e, v_v[i], rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(v_j, v_v[i], rtol=1e-4, atol=1e-6)
+
+
+def test_bad_inputs_raise():
+    cfg = gp.GPConfig()
+    p = gp.default_params(cfg)
+    X, Y, m = jnp.zeros((4, 1)), jnp.zeros((4, 2)), jnp.ones(4, bool)
+    with pytest.raises(ValueError, match="Y must have shape"):
+        gp.posterior(cfg, p, X, Y[:3], m)
+    with pytest.raises(ValueError, match="mask must have shape"):
+        gp.log_marginal_likelihood(cfg, p, X, Y, m[:3])
+    with pytest.raises(ValueError, match="X must have shape"):
+        gp.posterior(cfg, p, X[:, 0], Y, m)
+    post = gp.posterior(cfg, p, X, Y, m)
+    with pytest.raises(ValueError, match="x must have shape"):
+        gp.predict(cfg, post, jnp.zeros(2))
+    with pytest.raises(ValueError, match="kind must be"):
+        gp.GPConfig(kind="matern")
+    with pytest.raises(ValueError, match="fixed must name"):
+        gp.GPConfig(fixed=("noise",))
+    with pytest.raises(ValueError, match="spatiotemporal inputs"):
+        gp.posterior(gp.GPConfig(kind="spatiotemporal"), p, X, Y, m)
+
+
+def test_x64_does_not_leak():
+    assert jnp.ones(1).dtype == jnp.float32
