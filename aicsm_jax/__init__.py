@@ -11,13 +11,24 @@ The public API:
 
 __version__ = "0.1.0"
 
-from aicsm_jax import acquisition, csm, dmp, gp, learning_rate, power  # noqa: E402
-from aicsm_jax.learners import History, Learner, LearnerConfig, make_run  # noqa: E402
-from aicsm_jax.study import StudySpec, load_results, run_study  # noqa: E402
-from aicsm_jax.tasks import make_task  # noqa: E402
+from aicsm_jax import acquisition, csm, dmp, gp, learning_rate, power
+from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
+from aicsm_jax.study import StudySpec, load_results, run_study
+from aicsm_jax.tasks import make_task
 
 __all__ = [
-    "acquisition", "csm", "dmp", "gp", "learning_rate", "power",
-    "History", "Learner", "LearnerConfig", "make_run",
-    "StudySpec", "load_results", "run_study", "make_task",
+    "History",
+    "Learner",
+    "LearnerConfig",
+    "StudySpec",
+    "acquisition",
+    "csm",
+    "dmp",
+    "gp",
+    "learning_rate",
+    "load_results",
+    "make_run",
+    "make_task",
+    "power",
+    "run_study",
 ]

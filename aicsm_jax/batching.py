@@ -7,7 +7,8 @@ MJX worlds of a 7-joint arm was measured about 300x slower per world-step than
 
 from __future__ import annotations
 
-from typing import Any, Callable, Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 import jax
 
@@ -24,7 +25,10 @@ def resolve(mode: BatchMode) -> Literal["vmap", "map"]:
 
 
 def batch_map(
-    fn: Callable[..., Any], xs: Any, mode: BatchMode = "auto", batch_size: int | None = None
+    fn: Callable[..., Any],
+    xs: Any,
+    mode: BatchMode = "auto",
+    batch_size: int | None = None,
 ) -> Any:
     """Applies ``fn`` to every leading-axis slice of the pytree ``xs``.
 

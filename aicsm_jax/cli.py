@@ -52,8 +52,13 @@ def cmd_run(args) -> int:
     except ValueError as e:
         raise SystemExit(f"error: {e}") from None
     spec = StudySpec(
-        task=args.task, learner=cfg, n_seeds=args.seeds, seed=args.seed,
-        chunk=args.chunk, task_kwargs=_task_kwargs(args), batch_mode=args.batch_mode,
+        task=args.task,
+        learner=cfg,
+        n_seeds=args.seeds,
+        seed=args.seed,
+        chunk=args.chunk,
+        task_kwargs=_task_kwargs(args),
+        batch_mode=args.batch_mode,
     )
     try:
         hist = run_study(spec, args.out, resume=args.resume)
@@ -68,7 +73,9 @@ def cmd_run(args) -> int:
         "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
         "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
         "seeds_all_success": int(ok.sum()),
-        "median_updates_to_all_success": float(np.median(first[ok])) if ok.any() else None,
+        "median_updates_to_all_success": float(np.median(first[ok]))
+        if ok.any()
+        else None,
     }
     print(json.dumps(msg, indent=2))
     return 0
@@ -113,7 +120,9 @@ def cmd_render(args) -> int:
         from aicsm_jax.tasks.base import check_inputs
 
         check_inputs(task, theta[None], np.array([args.tau], np.float32))
-        paths = render.render_task(task, theta, args.tau, args.out, n_frames=args.frames)
+        paths = render.render_task(
+            task, theta, args.tau, args.out, n_frames=args.frames
+        )
     except (ValueError, RuntimeError) as e:
         raise SystemExit(f"error: {e}") from None
     for p in paths:
@@ -131,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a study (many seeds of one learner)")
     r.add_argument("--task", choices=tasks, default="ball_in_cup")
-    r.add_argument("--learner", choices=["active", "random", "dasilva"], default="active")
+    r.add_argument(
+        "--learner", choices=["active", "random", "dasilva"], default="active"
+    )
     r.add_argument("--seeds", type=int, default=2)
     r.add_argument("--seed", type=int, default=0, help="base seed")
     r.add_argument("--updates", type=int, default=40, help="policy-update budget")
@@ -140,8 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rollouts", type=int, default=10, help="PoWER rollouts per update")
     r.add_argument("--kernel", choices=["gpdmp", "rbf"], default="gpdmp")
     r.add_argument("--selection", choices=["regions", "all"], default=None)
-    r.add_argument("--eisp-variant", choices=["as_written", "candidate"],
-                   default="as_written")
+    r.add_argument(
+        "--eisp-variant", choices=["as_written", "candidate"], default="candidate"
+    )
     r.add_argument("--c-d", type=float, default=-0.1)
     r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
     r.add_argument("--chunk", type=int, default=5, help="updates per checkpoint")

@@ -61,7 +61,7 @@ PHASE_AT_DURATION = 0.01
 @jax.tree_util.register_static
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class DMPConfig:
-    """Shape-fixing DMP settings (static under jit).
+    """Shape-fixing DMP settings (static under jit; fields are keyword-only).
 
     Attributes:
       n_dof: number of DoF, each with its own transformation system.
@@ -264,6 +264,11 @@ def rollout(cfg: DMPConfig, params: DMPParams) -> DMPTrajectory:
       DMPTrajectory with y, yd, ydd each (n_steps, n_dof) at t = k * cfg.dt.
     """
     _check_params(cfg, params)
+    return _rollout(cfg, params)
+
+
+@jax.jit
+def _rollout(cfg: DMPConfig, params: DMPParams) -> DMPTrajectory:
     tau = jnp.asarray(params.duration, jnp.result_type(params.weights, jnp.float32))
     t = jnp.arange(cfg.n_steps + 1, dtype=tau.dtype) * cfg.dt
     x = phase(cfg, t, tau)  # eq. (10)
@@ -332,8 +337,12 @@ def fit(cfg: DMPConfig, demo: Array, dt: float | Array) -> DMPParams:
     y = jnp.asarray(demo)
     if not jnp.issubdtype(y.dtype, jnp.floating):
         y = y.astype(jnp.float32)
-    dt = jnp.asarray(dt, y.dtype)
-    n = shape[0]
+    return _fit(cfg, y, jnp.asarray(dt, y.dtype))
+
+
+@jax.jit
+def _fit(cfg: DMPConfig, y: Array, dt: Array) -> DMPParams:
+    n = y.shape[0]
     tau = (n - 1) * dt
     y0, goal = y[0], y[-1]
     yd, ydd = _derivatives(y, dt)

@@ -35,6 +35,7 @@ variances (scikit-learn ``ConstantKernel.constant_value``,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Literal, NamedTuple
 
@@ -55,6 +56,11 @@ _FIELDS = (
     "log_time_lengthscale",
 )
 _LOG_1E5 = math.log(1e5)
+
+# The public functions below are jitted with the config static, so that eager
+# calls run one compiled program; inside an outer jit/vmap they are inlined.
+_jit = functools.partial(jax.jit, static_argnames="cfg")
+_jit_pred = functools.partial(jax.jit, static_argnames=("cfg", "include_noise"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,7 +167,9 @@ def default_params(
     def f(v: float) -> Array:
         return jnp.log(jnp.asarray(v, dtype=float))
 
-    return GPParams(f(amplitude), f(lengthscale), f(sigma0), f(noise), f(time_lengthscale))
+    return GPParams(
+        f(amplitude), f(lengthscale), f(sigma0), f(noise), f(time_lengthscale)
+    )
 
 
 def _free(cfg: GPConfig) -> tuple[bool, ...]:
@@ -248,6 +256,7 @@ def _centre(cfg: GPConfig, Y: Array, mask: Array) -> tuple[Array, Array]:
     return (Y - y_mean) * m, y_mean
 
 
+@_jit
 def posterior(
     cfg: GPConfig, params: GPParams, X: Array, Y: Array, mask: Array
 ) -> GPPosterior:
@@ -267,6 +276,7 @@ def posterior(
     return GPPosterior(params, _clean(X, mask), mask, L, alpha, y_mean)
 
 
+@_jit_pred
 def predict(
     cfg: GPConfig, post: GPPosterior, x: Array, include_noise: bool = False
 ) -> tuple[Array, Array]:
@@ -289,13 +299,17 @@ def predict(
     return mean, var
 
 
+@_jit_pred
 def predict_batch(
     cfg: GPConfig, post: GPPosterior, Xs: Array, include_noise: bool = False
 ) -> tuple[Array, Array]:
     """``predict`` vmapped over inputs Xs (n, d): mean (n, k), variance (n,)."""
-    return jax.vmap(predict, in_axes=(None, None, 0, None))(cfg, post, Xs, include_noise)
+    return jax.vmap(predict, in_axes=(None, None, 0, None))(
+        cfg, post, Xs, include_noise
+    )
 
 
+@_jit
 def log_marginal_likelihood(
     cfg: GPConfig, params: GPParams, X: Array, Y: Array, mask: Array
 ) -> Array:
@@ -317,6 +331,7 @@ def log_marginal_likelihood(
     )
 
 
+@_jit
 def fit(
     key: Array,
     cfg: GPConfig,
@@ -373,10 +388,7 @@ def fit(
             best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
             best_v = jnp.where(better, v, best_v)
             g = GPParams(
-                *(
-                    jnp.where(jnp.isfinite(gj) & fr, gj, 0.0)
-                    for gj, fr in zip(g, free)
-                )
+                *(jnp.where(jnp.isfinite(gj) & fr, gj, 0.0) for gj, fr in zip(g, free))
             )
             u, s = opt.update(g, s, p)
             p = clip_params(cfg, optax.apply_updates(p, u))

@@ -31,7 +31,7 @@ study can show progress and checkpoint between chunks (``aicsm_jax.study``).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import jax
@@ -79,7 +79,7 @@ class LearnerConfig:
     delta: int = 2
     dasilva_task_updates: int = 6
     c_d: float = -0.1
-    eisp_variant: Literal["as_written", "candidate"] = "as_written"
+    eisp_variant: Literal["as_written", "candidate"] = "candidate"
     n_rollouts: int = 10
     n_best: int = 10
     sigma_scale: float = 1.0
@@ -92,7 +92,7 @@ class LearnerConfig:
     gp_steps: int = 100
     gp_restarts: int = 2
 
-    def replace(self, **kw) -> "LearnerConfig":
+    def replace(self, **kw) -> LearnerConfig:
         return dataclasses.replace(self, **kw)
 
     def validate(self) -> None:
@@ -193,18 +193,26 @@ class Learner:
             n_params=task.n_params,
             n_rollouts=cfg.n_rollouts,
             n_best=cfg.n_best,
-            memory=max(cfg.n_best, cfg.n_rollouts * max(cfg.block_updates, cfg.n_init_updates)),
+            memory=max(
+                cfg.n_best, cfg.n_rollouts * max(cfg.block_updates, cfg.n_init_updates)
+            ),
             sigma_decay=cfg.sigma_decay,
         )
         self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
         self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)
         self.lr_cfg = learning_rate.LRConfig(model=cfg.lr_model)
         self.reward_gp = gp.GPConfig(
-            kind="rbf", noise=True, center_y=True, n_steps=cfg.gp_steps,
+            kind="rbf",
+            noise=True,
+            center_y=True,
+            n_steps=cfg.gp_steps,
             n_restarts=cfg.gp_restarts,
         )
         self.dasilva_gp = gp.GPConfig(
-            kind="spatiotemporal", noise=True, center_y=True, n_steps=cfg.gp_steps,
+            kind="spatiotemporal",
+            noise=True,
+            center_y=True,
+            n_steps=cfg.gp_steps,
             n_restarts=cfg.gp_restarts,
         )
         self.eisp_cfg = acquisition.EISPConfig(
@@ -233,8 +241,8 @@ class Learner:
         res = self.task.evaluate(
             jnp.broadcast_to(self.theta_demo, (K, self.task.n_params)), self.tau_eval
         )
-        init_rewards = jnp.zeros(self.cfg.n_init_updates + 1).at[0].set(
-            res.reward_lin[self.idx0]
+        init_rewards = (
+            jnp.zeros(self.cfg.n_init_updates + 1).at[0].set(res.reward_lin[self.idx0])
         )
         del key_eval
         return LearnerState(
@@ -246,7 +254,9 @@ class Learner:
             power=power.init(self.power_cfg, self.theta_demo, self.sigma0),
             db=csm.empty_database(self.csm_cfg, self.task.n_params),
             lr=learning_rate.LRParams(
-                a=jnp.float32(1.0), b=jnp.float32(0.0), c=jnp.float32(0.0),
+                a=jnp.float32(1.0),
+                b=jnp.float32(0.0),
+                c=jnp.float32(0.0),
                 d=jnp.float32(0.0),
             ),
             init_rewards=init_rewards,
@@ -273,16 +283,27 @@ class Learner:
             post = gp.posterior(self.reward_gp, params, x, y, mask)
             mu, _ = gp.predict_batch(self.reward_gp, post, x)
             eisp = acquisition.eisp_learning_rate(
-                self.eisp_cfg, self.lr_cfg, s.lr, self.tau_eval[:, None], mu[:, 0],
-                self.task.tau_low, self.task.tau_high,
+                self.eisp_cfg,
+                self.lr_cfg,
+                s.lr,
+                self.tau_eval[:, None],
+                mu[:, 0],
+                self.task.tau_low,
+                self.task.tau_high,
             )
             return acquisition.select(eisp), eisp
         # da Silva et al. 2014: spatio-temporal reward GP over (tau, time).
         params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
         x = self._scaled(self.tau_eval)[:, None]
         eisp = acquisition.eisp_dasilva(
-            self.dasilva_gp, params, s.obs_x, s.obs_y, s.obs_mask, x, x,
-            s.n_blocks.astype(jnp.float32),
+            self.dasilva_gp,
+            params,
+            s.obs_x,
+            s.obs_y,
+            s.obs_mask,
+            x,
+            x,
+            (s.n_blocks - 1).astype(jnp.float32),
         )
         return acquisition.select(eisp), eisp
 
@@ -303,7 +324,9 @@ class Learner:
         start = (u >= cfg.n_init_updates) & (u == s.block_end)
         idx_new, eisp_new = self._choose(k_choose, s)
         theta_start = csm.predict(
-            self.csm_cfg, csm.fit(k_csm, self.csm_cfg, s.db), self.tau_eval[idx_new][None]
+            self.csm_cfg,
+            csm.fit(k_csm, self.csm_cfg, s.db),
+            self.tau_eval[idx_new][None],
         )
         pw_new = power.init(self.power_cfg, theta_start, self.sigma0)
         pw = jax.tree.map(lambda a, b: jnp.where(start, a, b), pw_new, s.power)

@@ -18,6 +18,7 @@ monotone; a free logistic c is fitted as log c, so c > 0 and J has no pole.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Literal, NamedTuple
 
 import jax
@@ -58,15 +59,20 @@ class LRConfig:
             raise ValueError(
                 f"fixed_d only applies to the logistic model, got {self.fixed_d!r}"
             )
-        if self.model == "logistic" and self.fixed_c is not None:
-            if not self.fixed_c > 0:
-                raise ValueError(f"logistic fixed_c must be > 0, got {self.fixed_c}")
+        if (
+            self.model == "logistic"
+            and self.fixed_c is not None
+            and not self.fixed_c > 0
+        ):
+            raise ValueError(f"logistic fixed_c must be > 0, got {self.fixed_c}")
         if isinstance(self.fixed_d, str) and self.fixed_d != "best":
             raise ValueError(f"fixed_d must be a float or 'best', got {self.fixed_d!r}")
         if self.n_iter < 1:
             raise ValueError(f"n_iter must be >= 1, got {self.n_iter}")
         if not 0.0 < self.inverse_eps < 0.5:
-            raise ValueError(f"inverse_eps must lie in (0, 0.5), got {self.inverse_eps}")
+            raise ValueError(
+                f"inverse_eps must lie in (0, 0.5), got {self.inverse_eps}"
+            )
 
     @property
     def n_free(self) -> int:
@@ -203,7 +209,9 @@ def _initial_guess(cfg: LRConfig, t: Array, J: Array, mask: Array, d_fixed) -> A
     j_min = jnp.min(jnp.where(mask, J, jnp.inf))
     span = j_max - j_min
     scale = jnp.maximum(span, 1e-3 * jnp.maximum(jnp.abs(j_max), 1.0))
-    t_span = jnp.max(jnp.where(mask, t, -jnp.inf)) - jnp.min(jnp.where(mask, t, jnp.inf))
+    t_span = jnp.max(jnp.where(mask, t, -jnp.inf)) - jnp.min(
+        jnp.where(mask, t, jnp.inf)
+    )
     a_default = 1.0 / jnp.maximum(t_span, 1.0)
     if cfg.model == "exponential":
         # ln(c - J) = a b - a t
@@ -238,13 +246,14 @@ def _check(t, J, mask) -> None:
         )
 
 
+@functools.partial(jax.jit, static_argnums=0)
 def fit(cfg: LRConfig, t: Array, J: Array, mask: Array) -> LRParams:
     """Fits beta_J to rewards J recorded after t policy updates (line 3, Alg. 2).
 
     Least squares sum_i mask_i (J(t_i; beta_J) - J_i)^2 by Levenberg-Marquardt
     (Marquardt's diagonal scaling, fixed ``cfg.n_iter`` iterations), started
-    from a straight-line fit of the linearised model. Pure: jit and vmap over
-    seeds freely. Needs at least ``cfg.n_free`` valid points.
+    from a straight-line fit of the linearised model. Jitted (cfg static);
+    vmap over seeds freely. Needs at least ``cfg.n_free`` valid points.
 
     Args:
       cfg: model kind and fixed parameters (static).

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 _COLORS = ["tab:blue", "0.45", "tab:orange", "tab:green", "tab:red", "tab:purple"]
 
@@ -44,9 +44,13 @@ def plot_studies(
 
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for i, r in enumerate(results):
-        mean_band(ax, np.asarray(r[metric]), _label(r["meta"]), _COLORS[i % len(_COLORS)])
+        mean_band(
+            ax, np.asarray(r[metric]), _label(r["meta"]), _COLORS[i % len(_COLORS)]
+        )
     ax.set_xlabel("policy updates")
-    ax.set_ylabel("skill performance" + (" (eq. 41)" if metric == "sp_exp" else " (eq. 44)"))
+    ax.set_ylabel(
+        "skill performance" + (" (eq. 41)" if metric == "sp_exp" else " (eq. 44)")
+    )
     ax.set_title("Skill performance (mean +- 1 std over seeds)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -58,7 +62,9 @@ def plot_studies(
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for i, r in enumerate(results):
         mean_band(
-            ax, 100 * np.asarray(r["success_rate"]), _label(r["meta"]),
+            ax,
+            100 * np.asarray(r["success_rate"]),
+            _label(r["meta"]),
             _COLORS[i % len(_COLORS)],
         )
     ax.set_xlabel("policy updates")
@@ -79,9 +85,16 @@ def plot_studies(
         task = np.asarray(r["task"])  # (S, U)
         counts = np.stack([(task == t).sum(axis=0) for t in taus])  # (K, U)
         ax.imshow(
-            counts, aspect="auto", origin="lower", cmap="Blues",
-            extent=(0.5, task.shape[1] + 0.5, taus[0] - 0.5 * _step(taus),
-                    taus[-1] + 0.5 * _step(taus)),
+            counts,
+            aspect="auto",
+            origin="lower",
+            cmap="Blues",
+            extent=(
+                0.5,
+                task.shape[1] + 0.5,
+                taus[0] - 0.5 * _step(taus),
+                taus[-1] + 0.5 * _step(taus),
+            ),
         )
         ax.set_xlabel("policy updates")
         ax.set_ylabel(f"task parameter practised ({r['meta']['spec']['task']})")

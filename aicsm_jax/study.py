@@ -24,14 +24,16 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from aicsm_jax import batching
 from aicsm_jax.learners import History, Learner, LearnerConfig
@@ -71,7 +73,7 @@ class StudySpec:
         return d
 
     @staticmethod
-    def from_json(d: dict) -> "StudySpec":
+    def from_json(d: dict) -> StudySpec:
         d = dict(d)
         d["learner"] = LearnerConfig(**d["learner"])
         return StudySpec(**d)
@@ -98,7 +100,7 @@ def versions() -> dict:
 
         out["mujoco_mjx"] = md.version("mujoco-mjx")
     except Exception:  # noqa: BLE001
-        pass
+        out["mujoco_mjx"] = "unknown"
     return out
 
 
@@ -165,14 +167,19 @@ class _Runner:
         if self.n_dev == 1:
             return fn
         return jax.shard_map(
-            fn, mesh=self.mesh, in_specs=P("seeds"), out_specs=P("seeds"),
+            fn,
+            mesh=self.mesh,
+            in_specs=P("seeds"),
+            out_specs=P("seeds"),
             check_vma=False,
         )
 
     def pad(self, keys: jax.Array) -> jax.Array:
         if self.n_padded == self.n_seeds:
             return keys
-        extra = jnp.broadcast_to(keys[-1:], (self.n_padded - self.n_seeds, *keys.shape[1:]))
+        extra = jnp.broadcast_to(
+            keys[-1:], (self.n_padded - self.n_seeds, *keys.shape[1:])
+        )
         return jnp.concatenate([keys, extra])
 
     def put(self, tree):
@@ -188,7 +195,9 @@ class _Runner:
         if n not in self._advance:
 
             def local(st):
-                return batching.batch_map(lambda s: self.learner.advance(s, n), st, self.mode)
+                return batching.batch_map(
+                    lambda s: self.learner.advance(s, n), st, self.mode
+                )
 
             self._advance[n] = jax.jit(self._sharded(local))
         return self._advance[n](self.put(state))
@@ -250,8 +259,11 @@ def run_study(
     meta = {
         "format_version": FORMAT_VERSION,
         "spec": spec.to_json(),
-        "seeds": {"base_seed": spec.seed, "n_seeds": spec.n_seeds,
-                  "keys": np.asarray(keys).tolist()},
+        "seeds": {
+            "base_seed": spec.seed,
+            "n_seeds": spec.n_seeds,
+            "keys": np.asarray(keys).tolist(),
+        },
         "versions": versions(),
         "device": device_info(),
         "tau_values": np.asarray(task.tau_values).tolist(),
@@ -272,22 +284,30 @@ def run_study(
                 "settings or choose another folder"
             )
         meta["wall_time_s"] = float(old.get("wall_time_s", 0.0))
-        done = int(old.get("updates_done", 0))
-        if done > 0:
+        if (out / "checkpoint.npz").exists():
             template = jax.eval_shape(runner.init, keys)
             try:
                 with np.load(out / "checkpoint.npz") as ck:
-                    state = _arrays_to_tree(template, dict(ck))
-            except (OSError, zipfile.BadZipFile, KeyError, ValueError) as e:
+                    arrays = dict(ck)
+                done = int(arrays.pop("updates_done"))
+                state = _arrays_to_tree(template, arrays)
+            except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
                 raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
             res = load_results(out, allow_incomplete=True)
-            chunks.append({k: res[k] for k in History._fields})
+            if res["sp_exp"].shape[1] < done:
+                raise ResultsError(
+                    f"{out}/results.npz holds {res['sp_exp'].shape[1]} updates but the "
+                    f"checkpoint {done}: the folder was modified by hand"
+                )
+            chunks.append({k: res[k][:, :done] for k in History._fields})
             say(f"resuming {out}: {done}/{n_total} policy updates already done")
 
     t_start = time.perf_counter()
     wall0 = meta["wall_time_s"]
     if state is None:
         state = runner.init(keys)
+        if out is not None:
+            _write_json(out / "config.json", meta)
     while done < n_total:
         n = min(spec.chunk, n_total - done)
         t0 = time.perf_counter()
@@ -296,6 +316,18 @@ def run_study(
         jax.block_until_ready(state)
         done += n
         chunks.append(hist._asdict())
+        if out is not None:
+            meta["updates_done"] = done
+            meta["complete"] = done >= n_total
+            meta["wall_time_s"] = wall0 + time.perf_counter() - t_start
+            # Results first, then the checkpoint: an interruption between the two
+            # leaves results ahead of the checkpoint, and resume cuts them back.
+            _write_npz(out / "results.npz", _results_arrays(chunks, meta))
+            _write_npz(
+                out / "checkpoint.npz",
+                {**_tree_to_arrays(state), "updates_done": np.int64(done)},
+            )
+            _write_json(out / "config.json", meta)
         sp = hist.sp_exp[:, -1]
         sr = hist.success_rate[:, -1]
         say(
@@ -303,21 +335,18 @@ def run_study(
             f"SP {sp.mean():.3f} +- {sp.std():.3f}, success {sr.mean() * 100:.0f}% "
             f"({time.perf_counter() - t0:.1f} s)"
         )
-        if out is not None:
-            meta["updates_done"] = done
-            meta["complete"] = done >= n_total
-            meta["wall_time_s"] = wall0 + time.perf_counter() - t_start
-            _write_npz(out / "checkpoint.npz", _tree_to_arrays(state))
-            _write_npz(out / "results.npz", _results_arrays(chunks, meta))
-            _write_json(out / "config.json", meta)
     return {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
 
 
 def _results_arrays(chunks: list[dict], meta: dict) -> dict:
-    arrays = {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
+    arrays = {
+        k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields
+    }
     arrays["format_version"] = np.int32(FORMAT_VERSION)
     arrays["tau_values"] = np.asarray(meta["tau_values"], np.float32)
-    arrays["meta_json"] = np.frombuffer(json.dumps(meta, default=str).encode(), np.uint8)
+    arrays["meta_json"] = np.frombuffer(
+        json.dumps(meta, default=str).encode(), np.uint8
+    )
     return arrays
 
 

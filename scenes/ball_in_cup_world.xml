@@ -52,4 +52,11 @@
       <site site="ball_centre"/>
     </spatial>
   </tendon>
+  <!-- Read by the MuJoCo C rollouts (mujoco.rollout returns sensordata); MJX
+       reads the same quantities from site_xpos/site_xmat. -->
+  <sensor>
+    <framepos name="ball_pos" objtype="site" objname="ball_centre"/>
+    <framepos name="rim_pos" objtype="site" objname="cup_rim"/>
+    <framezaxis name="cup_axis" objtype="site" objname="cup_rim"/>
+  </sensor>
 </mujoco>

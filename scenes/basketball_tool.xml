@@ -32,23 +32,23 @@
       <site name="holder_centre" pos="0 0 0.05" size="0.005"/>
       <geom name="holder_plate" class="holder" type="box" pos="0 0 0.045"
             size="0.05 0.05 0.005"/>
-      <!-- Rim: octagon edges, apothem 0.040, half edge 0.040 tan(22.5 deg) = 0.01657. -->
+      <!-- Rim: octagon of apothem 0.044, half edge 0.044 tan(22.5 deg) = 0.0182. -->
       <geom name="rim0" class="holder" type="capsule" size="0.008"
-            fromto="0.0400 -0.0166 0.062 0.0400 0.0166 0.062"/>
+            fromto="0.0440 -0.0182 0.068 0.0440 0.0182 0.068"/>
       <geom name="rim1" class="holder" type="capsule" size="0.008"
-            fromto="0.0400 0.0166 0.062 0.0166 0.0400 0.062"/>
+            fromto="0.0440 0.0182 0.068 0.0182 0.0440 0.068"/>
       <geom name="rim2" class="holder" type="capsule" size="0.008"
-            fromto="0.0166 0.0400 0.062 -0.0166 0.0400 0.062"/>
+            fromto="0.0182 0.0440 0.068 -0.0182 0.0440 0.068"/>
       <geom name="rim3" class="holder" type="capsule" size="0.008"
-            fromto="-0.0166 0.0400 0.062 -0.0400 0.0166 0.062"/>
+            fromto="-0.0182 0.0440 0.068 -0.0440 0.0182 0.068"/>
       <geom name="rim4" class="holder" type="capsule" size="0.008"
-            fromto="-0.0400 0.0166 0.062 -0.0400 -0.0166 0.062"/>
+            fromto="-0.0440 0.0182 0.068 -0.0440 -0.0182 0.068"/>
       <geom name="rim5" class="holder" type="capsule" size="0.008"
-            fromto="-0.0400 -0.0166 0.062 -0.0166 -0.0400 0.062"/>
+            fromto="-0.0440 -0.0182 0.068 -0.0182 -0.0440 0.068"/>
       <geom name="rim6" class="holder" type="capsule" size="0.008"
-            fromto="-0.0166 -0.0400 0.062 0.0166 -0.0400 0.062"/>
+            fromto="-0.0182 -0.0440 0.068 0.0182 -0.0440 0.068"/>
       <geom name="rim7" class="holder" type="capsule" size="0.008"
-            fromto="0.0166 -0.0400 0.062 0.0400 -0.0166 0.062"/>
+            fromto="0.0182 -0.0440 0.068 0.0440 -0.0182 0.068"/>
     </body>
   </worldbody>
 </mujoco>

@@ -204,7 +204,9 @@ def test_fit_keeps_fixed_fields_and_bounds():
         kind="rbf", fixed=("log_noise",), lengthscale_bounds=(-0.5, 0.1), n_steps=60
     )
     init = gp.default_params(cfg, noise=0.3)
-    p = gp.fit(jax.random.key(1), cfg, jnp.asarray(X), jnp.asarray(Y), jnp.ones(12, bool), init)
+    p = gp.fit(
+        jax.random.key(1), cfg, jnp.asarray(X), jnp.asarray(Y), jnp.ones(12, bool), init
+    )
     assert float(p.log_noise) == pytest.approx(np.log(0.3), rel=1e-6)
     assert -0.5 - 1e-6 <= float(p.log_lengthscale) <= 0.1 + 1e-6
     assert float(p.log_sigma0) == 0.0  # unused by rbf: untouched
@@ -220,7 +222,6 @@ def test_64_fits_in_one_jitted_vmapped_call_compile_once():
         return gp.fit(key, cfg, X, Y, mask)
 
     batched = jax.jit(jax.vmap(one))
-    rng = np.random.default_rng(0)
 
     def problems(seed):
         r = np.random.default_rng(seed)
@@ -230,7 +231,6 @@ def test_64_fits_in_one_jitted_vmapped_call_compile_once():
         keys = jax.random.split(jax.random.key(seed), 64)
         return keys, jnp.asarray(X), jnp.asarray(Y), jnp.asarray(mask)
 
-    del rng
     a = problems(0)
     pa = batched(*a)
     pb = batched(*problems(1))
@@ -238,14 +238,12 @@ def test_64_fits_in_one_jitted_vmapped_call_compile_once():
     assert batched._cache_size() == 1
     assert pa.log_lengthscale.shape == (64,)
     assert not np.allclose(pa.log_lengthscale, pb.log_lengthscale)
-    # the batched answer is the per-problem answer, eagerly and under jit
+    # The batched answer is the per-problem one (gp.fit is itself a jit wrapper,
+    # so an eager call is the jitted call).
     i = 5
-    one_i = [x[i] for x in a]
-    eager = gp.fit(one_i[0], cfg, *one_i[1:])
-    jitted = jax.jit(gp.fit, static_argnums=1)(one_i[0], cfg, *one_i[1:])
-    for e, j, b in zip(eager, jitted, pa):
-        np.testing.assert_allclose(e, b[i], rtol=1e-4, atol=1e-5)
-        np.testing.assert_allclose(j, b[i], rtol=1e-4, atol=1e-5)
+    single = gp.fit(a[0][i], cfg, a[1][i], a[2][i], a[3][i])
+    for s, b in zip(single, pa):
+        np.testing.assert_allclose(s, b[i], rtol=1e-4, atol=1e-5)
 
 
 def test_predict_eager_jit_vmap_agree():

@@ -1,5 +1,7 @@
 """Tests of aicsm_jax.learning_rate: parity with scipy's curve_fit, inverse, jit/vmap."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -47,8 +49,16 @@ CASES = {
         lambda t, a, b: _exp(t, a, b, -0.3),
         ("a", "b"),
     ),
-    "eq42_c1": (lr.eq42(), lambda t, a, b, d: _logistic(t, a, b, 1.0, d), ("a", "b", "d")),
-    "eq43_066": (lr.eq43(0.66), lambda t, a, b: _logistic(t, a, b, 1.0, 0.66), ("a", "b")),
+    "eq42_c1": (
+        lr.eq42(),
+        lambda t, a, b, d: _logistic(t, a, b, 1.0, d),
+        ("a", "b", "d"),
+    ),
+    "eq43_066": (
+        lr.eq43(0.66),
+        lambda t, a, b: _logistic(t, a, b, 1.0, 0.66),
+        ("a", "b"),
+    ),
     "eq42_c2": (
         lr.LRConfig("logistic", fixed_c=2.0),
         lambda t, a, b, d: _logistic(t, a, b, 2.0, d),
@@ -121,18 +131,20 @@ def test_masked_points_are_ignored(x64, name):
 @pytest.mark.parametrize("name", ["eq34", "eq43_066"])
 def test_fit_eager_jit_vmap_agree(name):
     cfg, _, names = CASES[name]
+    cfg = dataclasses.replace(cfg, n_iter=5)  # op-by-op eager runs are slow
     data = [_data(cfg.model, s) for s in range(4)]
     t = np.stack([d[0] for d in data]).astype(np.float32)
     J = np.stack([d[1] for d in data]).astype(np.float32)
     m = np.ones_like(t, bool)
     m[1, -3:] = False
-    eager = [lr.fit(cfg, t[i], J[i], m[i]) for i in range(4)]
+    with jax.disable_jit():
+        eager = [lr.fit(cfg, t[i], J[i], m[i]) for i in range(2)]
     jitted = jax.jit(lr.fit, static_argnums=0)
     batched = jax.jit(jax.vmap(lr.fit, in_axes=(None, 0, 0, 0)), static_argnums=0)
     pb = batched(cfg, t, J, m)
-    for i in range(4):
+    for i in range(2):
         pj = jitted(cfg, t[i], J[i], m[i])
-        pv = jax.tree.map(lambda x: x[i], pb)
+        pv = jax.tree.map(lambda x, i=i: x[i], pb)
         for k in names:
             np.testing.assert_allclose(getattr(pj, k), getattr(eager[i], k), rtol=1e-4)
             np.testing.assert_allclose(getattr(pv, k), getattr(eager[i], k), rtol=1e-4)
@@ -202,7 +214,8 @@ def test_inverse_clamps_logistic(p):
     J = jnp.array([-1e30, -1.0, 0.0, d / c, d / c + 1.0, 1e30])
     t = lr.inverse(cfg, p, J)
     assert np.all(np.isfinite(t))
-    np.testing.assert_allclose(t, [lo, lo, lo, hi, hi, hi], rtol=1e-4)
+    # float32 rounds 1 - eps, hence the tolerance
+    np.testing.assert_allclose(t, [lo, lo, lo, hi, hi, hi], rtol=2e-3)
 
 
 @pytest.mark.parametrize("cfg,p", [(lr.eq34(), P_EXP), (lr.eq43(0.66), P_LOG)])
@@ -224,7 +237,9 @@ def test_inverse_eager_jit_vmap_agree():
     cfg = lr.eq34()
     J = jnp.linspace(-2.0, 0.5, 7)
     eager = lr.inverse(cfg, P_EXP, J)
-    np.testing.assert_allclose(jax.jit(lr.inverse, static_argnums=0)(cfg, P_EXP, J), eager)
+    np.testing.assert_allclose(
+        jax.jit(lr.inverse, static_argnums=0)(cfg, P_EXP, J), eager
+    )
     ps = jax.tree.map(lambda x: jnp.stack([x, x]), P_EXP)
     vm = jax.vmap(lr.inverse, in_axes=(None, 0, None))(cfg, ps, J)
     np.testing.assert_allclose(vm, jnp.stack([eager, eager]), rtol=1e-6)

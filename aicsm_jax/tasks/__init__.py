@@ -28,4 +28,4 @@ def make_task(name: str, **kwargs) -> Task:
     raise ValueError(f"task must be one of {TASK_NAMES}, got {name!r}")
 
 
-__all__ = ["RolloutResult", "Task", "check_inputs", "make_task", "TASK_NAMES"]
+__all__ = ["TASK_NAMES", "RolloutResult", "Task", "check_inputs", "make_task"]

@@ -107,7 +107,11 @@ def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
         )
     if not np.all(np.isfinite(thetas)):
         raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
-    bad = (taus < task.tau_low - 1e-6) | (taus > task.tau_high + 1e-6) | ~np.isfinite(taus)
+    bad = (
+        (taus < task.tau_low - 1e-6)
+        | (taus > task.tau_high + 1e-6)
+        | ~np.isfinite(taus)
+    )
     if np.any(bad):
         raise ValueError(
             f"{task.name}: tau must lie in [{task.tau_low:g}, {task.tau_high:g}] "

@@ -71,7 +71,9 @@ class ToyTask:
         dist = self.scale * jnp.sqrt(jnp.mean(err**2))
         sum_v = 10.0 * jnp.mean(jnp.abs(theta))
         r_exp, r_lin = rewards_from(dist, sum_v)
-        return RolloutResult(r_exp, r_lin, dist, dist < self.success_distance, dist != dist)
+        return RolloutResult(
+            r_exp, r_lin, dist, dist < self.success_distance, dist != dist
+        )
 
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
         """Pure: (B, P) policies, (B,) task parameters -> RolloutResult of (B,)."""

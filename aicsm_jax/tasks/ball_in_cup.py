@@ -1,0 +1,565 @@
+"""Ball-in-a-cup on the KUKA LWR4+ in MuJoCo MJX (thesis 4.2.1, rewards 5.2).
+
+A cup on the flange, a ball on a string of length tau (the task parameter,
+29..43 cm) tied to the cup's inner floor. The policy is two DMPs (thesis 3.1)
+of 20 kernels each for the position of the cup's rim centre in the arm's
+vertical plane (x and z here; the thesis calls them y and z), 40 parameters.
+Each control step (100 Hz) the DMP point becomes joint targets for A2, A4, A6
+by exact planar inverse kinematics that keeps the cup upright
+(``planar_ik``); the other joints are held at home (0) by their servos.
+
+Rewards (both forms from one rollout, ``base.rewards_from``):
+
+* d: the distance between the ball's centre and the rim centre where the ball
+  first passes down through the rim plane (linear interpolation between the
+  two control steps that bracket the crossing); if it never does, its closest
+  approach to the rim centre over the episode. A target outside the arm's
+  workspace or joint limits is clamped (``planar_ik``) and its largest clamp
+  distance e (m) is added: the reward's distance is ``d + e``
+  (``RolloutResult.distance``).
+* sum v: sum over the control steps (100 Hz) of the absolute joint velocities
+  of all seven joints (rad/s).
+* success: the ball's centre is inside the cup (below the rim plane, above the
+  floor, within the inner radius) at the end of the episode.
+
+A world whose state turns NaN or explodes (joint speed > 100 rad/s, the ball
+more than 0.5 m past the string's length) is flagged ``diverged`` and gets
+``base.WORST_REWARD_*`` with distance 2 m and no success.
+
+The batch of worlds runs as one compiled call: the string length is the
+per-world model field ``tendon_range``, so ``aicsm_jax.batching.batch_map``
+vmaps the model over it on a GPU and ``lax.map``s on the CPU. The same control
+sequence can be run by MuJoCo C (``simulate_c``): much faster on a CPU, and the
+reference of the MJX parity test.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from mujoco import rollout as mj_rollout
+
+from aicsm_jax import batching, dmp
+from aicsm_jax._types import Array
+from aicsm_jax.tasks import planar_ik, scene
+from aicsm_jax.tasks.base import (
+    WORST_REWARD_EXP,
+    WORST_REWARD_LIN,
+    RolloutResult,
+    check_inputs,
+    rewards_from,
+)
+
+WORLD_FILE = "ball_in_cup_world.xml"
+TOOL_FILE = "ball_in_cup_tool.xml"
+TOOL_BODY = "cup"
+
+CUP_INNER_RADIUS = 0.045  # m, apothem of the octagonal wall
+CUP_DEPTH = 0.09  # m, rim to inner floor
+HOME_RIM = (0.55, 0.85)  # m, (x, z) of the rim centre at home
+CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
+DEMO_DURATION = 2.5  # s, DMP duration: the demo's motion and its final rest
+WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
+MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
+MAX_STRING_STRETCH = 0.5  # m past tau, beyond it a world counts as diverged
+
+PLANAR_JOINTS = ("A2", "A4", "A6")
+
+# The scripted demonstration: via points (t s, dx m, dz m) of the rim centre
+# relative to HOME_RIM, joined by a cubic spline that starts and ends at rest.
+# A human-like throw: dip and swing the cup back (-x) to start the ball
+# swinging, swing it forward (+x) to pump the swing, hold while the ball rises
+# behind the cup, then pull the cup up and back under the ball and catch it.
+DEMO_VIA = (
+    (0.0, 0.0, 0.0),
+    (0.3, -0.18, -0.15),
+    (0.6, 0.24, 0.0),
+    (0.9, 0.23, -0.05),
+    (1.2, -0.015, 0.19),
+    (1.5, 0.025, 0.10),
+    (1.8, -0.07, 0.235),
+    (DEMO_DURATION, -0.07, 0.235),
+)
+
+
+class BallInCupInfo(NamedTuple):
+    """Everything one batch of rollouts measured; every field has shape (B,)."""
+
+    result: RolloutResult  # the fields the learners use
+    ball_distance: Array  # (B,) d before the workspace penalty, m
+    ik_error: Array  # (B,) e: the largest workspace/limit clamp of the plan, m
+    sum_abs_vel: Array  # (B,) sum v of eqs. (41)/(44), rad/s
+    crossed: Array  # (B,) bool: the ball passed down through the rim plane
+
+
+class _Monitor(NamedTuple):
+    """Running reward terms carried through the rollout (one world)."""
+
+    prev_rel: Array  # (3,) ball minus rim centre at the previous control step, m
+    prev_h: Array  # () its height above the rim plane, m
+    crossed: Array  # () bool
+    d_cross: Array  # () distance at the first downward crossing, m
+    d_min: Array  # () closest approach so far, m
+    sum_v: Array  # () sum of |joint velocities| so far, rad/s
+    bad: Array  # () bool: non-finite or exploding state seen
+
+
+def _clamped_cubic_spline(t_knots, y_knots, t):
+    """Returns the cubic spline through (t_knots, y_knots) with zero end slopes.
+
+    Args:
+      t_knots: (K,) increasing knot times.
+      y_knots: (K,) values.
+      t: (T,) query times inside [t_knots[0], t_knots[-1]].
+    """
+    tk = np.asarray(t_knots, float)
+    yk = np.asarray(y_knots, float)
+    k = len(tk)
+    h = np.diff(tk)
+    # Tridiagonal system for the second derivatives m with y'(t0) = y'(tK) = 0.
+    a = np.zeros((k, k))
+    b = np.zeros(k)
+    a[0, :2] = [2 * h[0], h[0]]
+    b[0] = 6 * ((yk[1] - yk[0]) / h[0])
+    a[-1, -2:] = [h[-1], 2 * h[-1]]
+    b[-1] = -6 * ((yk[-1] - yk[-2]) / h[-1])
+    for i in range(1, k - 1):
+        a[i, i - 1 : i + 2] = [h[i - 1], 2 * (h[i - 1] + h[i]), h[i]]
+        b[i] = 6 * ((yk[i + 1] - yk[i]) / h[i] - (yk[i] - yk[i - 1]) / h[i - 1])
+    m = np.linalg.solve(a, b)
+    i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, k - 2)
+    dt = t - tk[i]
+    hi = h[i]
+    c1 = (yk[i + 1] - yk[i]) / hi - hi * (2 * m[i] + m[i + 1]) / 6
+    return yk[i] + c1 * dt + m[i] / 2 * dt**2 + (m[i + 1] - m[i]) / (6 * hi) * dt**3
+
+
+def demo_trajectory(via=DEMO_VIA, dt: float = CONTROL_DT) -> np.ndarray:
+    """Returns the scripted demonstration, (T, 2) rim centre (x, z) in metres.
+
+    Sampled every ``dt`` seconds from 0 to the last via point's time.
+    """
+    via = np.asarray(via, float)
+    n = int(round(via[-1, 0] / dt)) + 1
+    t = np.arange(n) * dt
+    x = _clamped_cubic_spline(via[:, 0], via[:, 1], t)
+    z = _clamped_cubic_spline(via[:, 0], via[:, 2], t)
+    return np.stack([HOME_RIM[0] + x, HOME_RIM[1] + z], axis=-1)
+
+
+def _ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
+    return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
+
+
+def _monitor_init(rel0: Array, h0: Array) -> _Monitor:
+    return _Monitor(
+        prev_rel=rel0,
+        prev_h=h0,
+        crossed=jnp.zeros((), bool),
+        d_cross=jnp.zeros((), rel0.dtype),
+        d_min=jnp.sqrt(jnp.sum(rel0**2)),
+        sum_v=jnp.zeros((), rel0.dtype),
+        bad=jnp.zeros((), bool),
+    )
+
+
+def _monitor_step(mon: _Monitor, sens: Array, qvel_arm: Array, tau_m: Array):
+    """Folds one control step's observation into the running reward terms.
+
+    Args:
+      mon: running terms.
+      sens: (9,) sensordata: ball position, rim position, cup axis (world).
+      qvel_arm: (7,) joint velocities of A1..A7, rad/s.
+      tau_m: () string length, m.
+    """
+    rel = sens[0:3] - sens[3:6]
+    axis = sens[6:9]
+    h = jnp.dot(rel, axis)
+    dist = jnp.sqrt(jnp.sum(rel**2))
+    down = (mon.prev_h > 0) & (h <= 0) & ~mon.crossed
+    s = mon.prev_h / jnp.where(down, mon.prev_h - h, 1.0)
+    d_here = jnp.sqrt(jnp.sum((mon.prev_rel + s * (rel - mon.prev_rel)) ** 2))
+    speed = jnp.max(jnp.abs(qvel_arm))
+    finite = jnp.all(jnp.isfinite(sens)) & jnp.all(jnp.isfinite(qvel_arm))
+    bad = ~finite | (speed > MAX_JOINT_SPEED) | (dist > tau_m + CUP_DEPTH + MAX_STRING_STRETCH)
+    return _Monitor(
+        prev_rel=rel,
+        prev_h=h,
+        crossed=mon.crossed | down,
+        d_cross=jnp.where(down, d_here, mon.d_cross),
+        d_min=jnp.minimum(mon.d_min, dist),
+        sum_v=mon.sum_v + jnp.sum(jnp.abs(qvel_arm)),
+        bad=mon.bad | bad,
+    )
+
+
+def _inside_cup(sens: Array) -> Array:
+    """() bool: the ball's centre is inside the cup (from one sensordata row)."""
+    rel = sens[0:3] - sens[3:6]
+    axis = sens[6:9]
+    h = jnp.dot(rel, axis)
+    lateral = jnp.sqrt(jnp.sum((rel - h * axis) ** 2))
+    return (h < 0) & (h > -CUP_DEPTH) & (lateral < CUP_INNER_RADIUS)
+
+
+def _finish(mon: _Monitor, last_sens: Array, ik_error: Array, plan_ok: Array):
+    """Returns the per-world (RolloutResult fields, info fields)."""
+    ball_d = jnp.where(mon.crossed, mon.d_cross, mon.d_min)
+    distance = ball_d + ik_error
+    diverged = mon.bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(mon.sum_v)
+    r_exp, r_lin = rewards_from(distance, mon.sum_v)
+    r_exp = jnp.where(diverged, WORST_REWARD_EXP, r_exp)
+    r_lin = jnp.where(diverged, WORST_REWARD_LIN, r_lin)
+    distance = jnp.where(diverged, WORST_DISTANCE, distance)
+    success = _inside_cup(last_sens) & ~diverged
+    result = RolloutResult(r_exp, r_lin, distance, success, diverged)
+    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)  # noqa: E731
+    return BallInCupInfo(
+        result=result,
+        ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
+        ik_error=safe(ik_error),
+        sum_abs_vel=safe(mon.sum_v),
+        crossed=mon.crossed & ~diverged,
+    )
+
+
+class BallInCup:
+    """The ball-in-a-cup task (thesis 4.2.1) as a batched MJX rollout.
+
+    Args:
+      horizon: simulated seconds per rollout (default: the demo's 2.5 s). The
+        DMP keeps its duration; a shorter horizon truncates the episode (for
+        fast tests), a longer one holds the cup at the DMP's goal.
+      batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
+        ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
+      map_batch_size: with ``lax.map``, worlds vmapped together per step.
+    """
+
+    name = "ball_in_cup"
+    units = "cm"
+    n_params = 40
+    tau_low = 29.0
+    tau_high = 43.0
+    tau0 = 35.0
+
+    def __init__(
+        self,
+        horizon: float = DEMO_DURATION,
+        batch_mode: batching.BatchMode = "auto",
+        map_batch_size: int | None = None,
+    ):
+        if not (np.isfinite(horizon) and horizon >= 2 * CONTROL_DT):
+            raise ValueError(f"horizon must be >= {2 * CONTROL_DT} s, got {horizon}")
+        batching.resolve(batch_mode)  # raises on a bad mode
+        self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
+        self.horizon = float(horizon)
+        self.batch_mode = batch_mode
+        self.map_batch_size = map_batch_size
+        self.n_control = int(round(horizon / CONTROL_DT))
+
+        m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
+        self.mj_model = m
+        self.n_substeps = int(round(CONTROL_DT / m.opt.timestep))
+        if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
+            raise ValueError(
+                f"the control period {CONTROL_DT} s must be a multiple of the "
+                f"timestep {m.opt.timestep} s"
+            )
+        jnt = mujoco.mjtObj.mjOBJ_JOINT
+        arm_j = _ids(m, jnt, scene.ARM_JOINTS)
+        plan_j = _ids(m, jnt, PLANAR_JOINTS)
+        ball_j = _ids(m, jnt, ("ball_x", "ball_z"))
+        self._arm_qadr = m.jnt_qposadr[arm_j]
+        self._arm_vadr = m.jnt_dofadr[arm_j]
+        self._plan_qadr = m.jnt_qposadr[plan_j]
+        self._ball_qadr = m.jnt_qposadr[ball_j]
+        act = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, PLANAR_JOINTS)
+        self._plan_act = act
+        # Position servo: force = kp (ctrl - q) - kv qd. Commanding
+        # q* + (kv / kp) qd* turns it into kp (q* - q) + kv (qd* - qd): velocity
+        # feed-forward, so the cup follows the plan without a velocity lag.
+        kp = m.actuator_gainprm[act, 0]
+        kv = -m.actuator_biasprm[act, 2]
+        self._kv_over_kp = kv / kp
+
+        self.arm = self._planar_arm(m)
+        self._dmp_cfg = dmp.DMPConfig(
+            n_dof=2, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
+        )
+        demo = demo_trajectory()
+        self._demo = demo
+        self._dmp_params = dmp.fit(self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT)
+        self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
+
+        # Home pose: the plan's start (the DMP starts at rest at y0).
+        home = planar_ik.inverse(self.arm, self._dmp_params.y0, 0.0)
+        if not bool(home.reachable):
+            raise ValueError(f"the demo's start {self._dmp_params.y0} is unreachable")
+        q_home = np.zeros(m.nq)
+        q_home[self._plan_qadr] = np.asarray(home.q, float)
+        self._q_home = q_home
+        self._ctrl_home = np.zeros(m.nu)
+        self._ctrl_home[act] = np.asarray(home.q, float)
+        # The ball hangs at rest, string taut: its qpos is affine in tau.
+        d = mujoco.MjData(m)
+        d.qpos[:] = q_home
+        mujoco.mj_kinematics(m, d)
+        anchor = d.site("string_anchor").xpos.copy()
+        ball_body = m.body("ball").pos.copy()
+        # Ball qpos with the ball at the anchor (tau = 0); it hangs tau below.
+        self._ball_q_at_anchor = np.array(
+            [anchor[0] - ball_body[0], anchor[2] - ball_body[2]]
+        )
+        self._mjx_model = mjx.put_model(m)
+        self._mjx_data0 = mjx.make_data(self._mjx_model)
+        self._c_models: dict[float, mujoco.MjModel] = {}
+        self._evaluate_jit = jax.jit(self.evaluate)
+        self._info_jit = jax.jit(self.evaluate_info)
+        self._plan_batch = jax.jit(jax.vmap(self._plan))
+        self._score_batch = jax.jit(jax.vmap(self._score_recorded))
+
+    # ------------------------------------------------------------------ setup
+
+    @staticmethod
+    def _planar_arm(m: mujoco.MjModel) -> planar_ik.PlanarArm:
+        """The planar A2-A4-A6 chain measured from the compiled model."""
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        jnt = mujoco.mjtObj.mjOBJ_JOINT
+        ids = _ids(m, jnt, PLANAR_JOINTS)
+        pts = d.xanchor[ids]
+        rim = d.site("cup_rim").xpos
+        lengths = (
+            float(np.linalg.norm(pts[1] - pts[0])),
+            float(np.linalg.norm(pts[2] - pts[1])),
+            float(np.linalg.norm(rim - pts[2])),
+        )
+        lo = tuple(float(v) for v in m.jnt_range[ids, 0])
+        hi = tuple(float(v) for v in m.jnt_range[ids, 1])
+        return planar_ik.PlanarArm(
+            base=(float(pts[0, 0]), float(pts[0, 2])),
+            lengths=lengths,
+            q_low=lo,
+            q_high=hi,
+            elbow=1,
+        )
+
+    # ------------------------------------------------------------- the policy
+
+    def demo_theta(self) -> np.ndarray:
+        """(40,) DMP weights fitted to the scripted demonstration (x first)."""
+        return self._theta_demo.copy()
+
+    def demo_trajectory(self) -> np.ndarray:
+        """(T, 2) the scripted demonstration the DMPs were fitted to, metres."""
+        return self._demo.copy()
+
+    def exploration_std(self) -> np.ndarray:
+        """(40,) PoWER exploration std per DMP weight.
+
+        The forcing term is (mix of weights) * phase * (g - y0) (eq. 11): the
+        same change of the cup's path needs a weight change proportional to
+        1 / (x(c_i) |g - y0|). The std is set so every kernel perturbs the
+        normalised acceleration by the same amount.
+        """
+        c, _ = dmp.basis_centres_widths(self._dmp_cfg)
+        s = np.abs(
+            np.asarray(
+                dmp.forcing_scale(self._dmp_cfg, self._dmp_params.y0, self._dmp_params.goal)
+            )
+        )
+        std = EXPLORATION_ACCEL / (c[None, :] * s[:, None])
+        return std.reshape(-1).astype(np.float32)
+
+    def cup_plan(self, theta: Array) -> Array:
+        """(n_control, 2) the DMP's rim-centre path (x, z) for one theta, metres."""
+        params = dmp.with_theta(self._dmp_params, theta)
+        return dmp.rollout(self._dmp_cfg, params).y
+
+    def _plan(self, theta: Array):
+        """Joint targets for one theta: (ctrl (T, nu), ik error (), finite ())."""
+        y = self.cup_plan(theta)
+        finite = jnp.all(jnp.isfinite(y))
+        y = jnp.where(finite, y, jnp.asarray(self._dmp_params.y0, y.dtype))
+        ik = jax.vmap(planar_ik.inverse, in_axes=(None, 0, None))(self.arm, y, 0.0)
+        q = ik.q  # (T, 3)
+        qd = jnp.gradient(q, CONTROL_DT, axis=0)
+        u = q + jnp.asarray(self._kv_over_kp, q.dtype) * qd
+        ctrl = jnp.broadcast_to(
+            jnp.asarray(self._ctrl_home, q.dtype), (q.shape[0], self.mj_model.nu)
+        )
+        ctrl = ctrl.at[:, self._plan_act].set(u)
+        lo = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0], q.dtype)
+        hi = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1], q.dtype)
+        ctrl = jnp.clip(ctrl, lo, hi)
+        ik_error = jnp.max(ik.pos_error)
+        return ctrl, ik_error, finite & jnp.isfinite(ik_error)
+
+    def initial_qpos(self, tau_cm: Array) -> Array:
+        """(nq,) the arm at home, the ball hanging at rest on a taut string."""
+        q = jnp.asarray(self._q_home, jnp.result_type(tau_cm, jnp.float32))
+        q = q.at[self._ball_qadr[0]].set(self._ball_q_at_anchor[0])
+        return q.at[self._ball_qadr[1]].set(self._ball_q_at_anchor[1] - tau_cm / 100.0)
+
+    # -------------------------------------------------------------- MJX path
+
+    def _one_world(self, theta: Array, tau_cm: Array, record: bool = False):
+        ctrl, ik_error, plan_ok = self._plan(theta)
+        tau_m = tau_cm / 100.0
+        mx = self._mjx_model
+        mx = mx.replace(tendon_range=mx.tendon_range.at[0, 1].set(tau_m))
+        d0 = self._mjx_data0.replace(qpos=self.initial_qpos(tau_cm), ctrl=ctrl[0])
+        arm_v = jnp.asarray(self._arm_vadr)
+
+        def substep(d, _):
+            return mjx.step(mx, d), None
+
+        def control_step(carry, u):
+            d, mon = carry
+            d = d.replace(ctrl=u)
+            d, _ = jax.lax.scan(substep, d, None, length=self.n_substeps)
+            sens = d.sensordata
+            mon = _monitor_step(mon, sens, d.qvel[arm_v], tau_m)
+            out = (sens, d.qpos) if record else None
+            return (d, mon), out
+
+        # Sensors at t = 0 need one forward pass; the hanging ball is below the
+        # rim, so start the monitor from the analytic rest state instead.
+        rel0 = jnp.array([0.0, 0.0, -(CUP_DEPTH + tau_m)])
+        mon0 = _monitor_init(rel0, rel0[2])
+        (d, mon), out = jax.lax.scan(control_step, (d0, mon0), ctrl)
+        info = _finish(mon, d.sensordata, ik_error, plan_ok)
+        return (info, out) if record else info
+
+    def evaluate_info(self, thetas: Array, taus: Array) -> BallInCupInfo:
+        """Pure, jittable: (B, 40) policies and (B,) string lengths (cm) -> info."""
+        return batching.batch_map(
+            lambda xs: self._one_world(*xs),
+            (thetas, taus),
+            self.batch_mode,
+            self.map_batch_size,
+        )
+
+    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
+        """Pure, jittable: (B, 40) policies, (B,) string lengths in cm -> result.
+
+        One compiled call for the whole batch; inputs are not checked (use
+        ``rollout``).
+        """
+        return self.evaluate_info(thetas, taus).result
+
+    def rollout(self, thetas, taus) -> RolloutResult:
+        """Eager: checks shapes and ranges (ValueError), then runs ``evaluate``."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        return self._evaluate_jit(jnp.asarray(thetas), jnp.asarray(taus))
+
+    def rollout_info(self, thetas, taus) -> BallInCupInfo:
+        """Eager ``evaluate_info`` with the checks of ``rollout``."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
+
+    def trajectory_mjx(self, theta, tau_cm: float) -> tuple[np.ndarray, np.ndarray]:
+        """MJX run of one policy: sensordata (T, 9) and qpos (T, nq) per control step."""
+        thetas, taus = check_inputs(self, theta, tau_cm)
+        fn = jax.jit(lambda th, ta: self._one_world(th, ta, record=True)[1])
+        sens, qpos = fn(jnp.asarray(thetas[0]), jnp.asarray(taus[0]))
+        return np.asarray(sens), np.asarray(qpos)
+
+    # --------------------------------------------------------- MuJoCo C path
+
+    def c_model(self, tau_cm: float) -> mujoco.MjModel:
+        """A MuJoCo C model with the string length tau (cm); cached."""
+        key = round(float(tau_cm), 4)
+        if key not in self._c_models:
+            m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
+            m.tendon_range[0, 1] = key / 100.0
+            self._c_models[key] = m
+        return self._c_models[key]
+
+    def initial_state_c(self, tau_cm: float) -> np.ndarray:
+        """The full-physics MuJoCo state at t = 0 for string length tau (cm)."""
+        m = self.c_model(tau_cm)
+        d = mujoco.MjData(m)
+        d.qpos[:] = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        return state
+
+    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Control sequences of a batch: ctrl (B, T, nu), ik error (B,), finite (B,)."""
+        thetas, _ = check_inputs(self, thetas, self.tau0)
+        ctrl, ik_error, ok = self._plan_batch(jnp.asarray(thetas))
+        return np.asarray(ctrl, float), np.asarray(ik_error), np.asarray(ok)
+
+    def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
+        """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
+
+        Returns a dict of numpy arrays per control step: ``sensordata``
+        (B, T, 9), ``qpos`` (B, T, nq), ``qvel`` (B, T, nv), and ``ik_error``,
+        ``plan_ok`` (B,).
+        """
+        thetas, taus = check_inputs(self, thetas, taus)
+        ctrl, ik_error, ok = self.controls(thetas)
+        models = [self.c_model(t) for t in taus]
+        state0 = np.stack([self.initial_state_c(t) for t in taus])
+        n_threads = n_threads or max(1, min(len(taus), os.cpu_count() or 1))
+        datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
+        sub = self.n_substeps
+        state, sens = mj_rollout.rollout(
+            models, datas, state0, np.repeat(ctrl, sub, axis=1)
+        )
+        k = np.arange(sub - 1, self.n_control * sub, sub)
+        m = self.mj_model
+        state = state[:, k]
+        return dict(
+            sensordata=sens[:, k],
+            qpos=state[..., 1 : 1 + m.nq],
+            qvel=state[..., 1 + m.nq : 1 + m.nq + m.nv],
+            ik_error=ik_error,
+            plan_ok=ok,
+        )
+
+    def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
+        tau_m = tau_cm / 100.0
+        rel0 = jnp.array([0.0, 0.0, -(CUP_DEPTH + tau_m)], sens.dtype)
+        mon0 = _monitor_init(rel0, rel0[2])
+
+        def step(mon, obs):
+            return _monitor_step(mon, obs[0], obs[1], tau_m), None
+
+        mon, _ = jax.lax.scan(step, mon0, (sens, qvel_arm))
+        return _finish(mon, sens[-1], ik_error, plan_ok)
+
+    def rollout_info_c(self, thetas, taus) -> BallInCupInfo:
+        """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        out = self.simulate_c(thetas, taus)
+        return self._score_batch(
+            jnp.asarray(out["sensordata"], jnp.float32),
+            jnp.asarray(out["qvel"][..., self._arm_vadr], jnp.float32),
+            jnp.asarray(taus),
+            jnp.asarray(out["ik_error"]),
+            jnp.asarray(out["plan_ok"]),
+        )
+
+    def rollout_c(self, thetas, taus) -> RolloutResult:
+        """Like ``rollout`` but simulated by MuJoCo C."""
+        return self.rollout_info_c(thetas, taus).result
+
+    def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
+        """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering."""
+        out = self.simulate_c(theta, tau_cm)
+        q0 = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
+        return np.concatenate([q0[None], out["qpos"][0]])
+
+
+# Normalised-acceleration std (m, in the DMP's normalised time) each kernel's
+# weight perturbs the forcing term by; see BallInCup.exploration_std.
+EXPLORATION_ACCEL = 0.5
