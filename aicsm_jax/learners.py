@@ -200,7 +200,13 @@ class Learner:
         )
         self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
         self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)
-        self.lr_cfg = learning_rate.LRConfig(model=cfg.lr_model)
+        # Section 5.2: the logistic model (eq. 43, d = best reward on tau0) goes
+        # with eq. (41) rewards, the exponential model (eq. 34) with eq. (44).
+        if cfg.lr_model == "logistic":
+            self.lr_cfg = learning_rate.eq43("best")
+        else:
+            self.lr_cfg = learning_rate.LRConfig(model="exponential")
+        self._model_reward = "reward_exp" if cfg.lr_model == "logistic" else "reward_lin"
         self.reward_gp = gp.GPConfig(
             kind="rbf",
             noise=True,
@@ -277,7 +283,7 @@ class Learner:
             return jax.random.randint(key, (), 0, K), jnp.zeros(K)
         if cfg.learner == "active":
             x = self._scaled(self.tau_eval)[:, None]
-            y = s.r_lin[:, None]
+            y = (s.r_exp if self._model_reward == "reward_exp" else s.r_lin)[:, None]
             mask = jnp.ones(K, bool)
             params = gp.fit(key, self.reward_gp, x, y, mask)
             post = gp.posterior(self.reward_gp, params, x, y, mask)
@@ -350,7 +356,7 @@ class Learner:
         init_rewards = jnp.where(
             u < cfg.n_init_updates,
             s.init_rewards.at[jnp.minimum(u + 1, cfg.n_init_updates)].set(
-                ev.reward_lin[self.idx0]
+                getattr(ev, self._model_reward)[self.idx0]
             ),
             s.init_rewards,
         )

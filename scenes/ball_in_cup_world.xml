@@ -7,7 +7,7 @@
   in its x-z plane (A1, A3, A5, A7 held at 0), so the ball's motion stays in
   that plane and is modelled there, as in dm_control's ball_in_cup. Its body
   frame is where the ball hangs at rest for tau = 35 cm under the home pose of
-  the cup (rim at x = 0.55 m, z = 0.85 m); other string lengths set qpos.
+  the cup (rim at x = 0.42 m, z = 0.92 m); other string lengths set qpos.
 
   String: a massless spatial tendon from the cup's inner floor to the ball's
   centre, limited to [0, tau]: one-sided (slack below tau, a stiff limit at
@@ -35,7 +35,7 @@
           conaffinity="0"/>
     <camera name="side" pos="0.45 -2.3 0.75" xyaxes="1 0 0 0 0 1" fovy="45"/>
     <frame name="arm_mount"/>
-    <body name="ball" pos="0.55 0 0.41">
+    <body name="ball" pos="0.42 0 0.48">
       <joint name="ball_x" type="slide" axis="1 0 0"/>
       <joint name="ball_z" type="slide" axis="0 0 1"/>
       <!-- A 2-DoF point mass: fix the rotational inertia so it stays valid. -->

@@ -361,3 +361,16 @@ def test_batch_of_64_gp_fits_and_sweeps_is_one_call():
     keys, X, y, mask, t = batch(0)
     _, e3 = jax.jit(problem)(keys[3], X[3], y[3], mask[3], t[3])
     np.testing.assert_allclose(e3, eisp[3], rtol=1e-3, atol=1e-5)
+
+
+def test_exponential_eisp_does_not_depend_on_b():
+    # eqs. (36)-(37) with eq. (34): Delta R = (c - R)(1 - exp(-a Delta)), any b.
+    cfg = acq.EISPConfig(variant="as_written")
+    e = [
+        acq.eisp_learning_rate(
+            cfg, lr.eq34(), P45._replace(b=jnp.float32(b)), TAUS, R, 29, 43
+        )
+        for b in (-3.0, 1.0, 4.0)
+    ]
+    np.testing.assert_allclose(e[0], e[1], rtol=1e-4)
+    np.testing.assert_allclose(e[2], e[1], rtol=1e-4)

@@ -62,7 +62,7 @@ TOOL_BODY = "cup"
 
 CUP_INNER_RADIUS = 0.045  # m, apothem of the octagonal wall
 CUP_DEPTH = 0.09  # m, rim to inner floor
-HOME_RIM = (0.55, 0.85)  # m, (x, z) of the rim centre at home
+HOME_RIM = (0.42, 0.92)  # m, (x, z) of the rim centre at home
 CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
 DEMO_DURATION = 2.5  # s, DMP duration: the demo's motion and its final rest
 WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
@@ -239,6 +239,8 @@ class BallInCup:
       batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
         ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
       map_batch_size: with ``lax.map``, worlds vmapped together per step.
+      demo_via: via points (t s, dx m, dz m) of the demonstration (default
+        ``DEMO_VIA``); the last one's time is the DMP's duration.
     """
 
     name = "ball_in_cup"
@@ -253,6 +255,7 @@ class BallInCup:
         horizon: float = DEMO_DURATION,
         batch_mode: batching.BatchMode = "auto",
         map_batch_size: int | None = None,
+        demo_via=DEMO_VIA,
     ):
         if not (np.isfinite(horizon) and horizon >= 2 * CONTROL_DT):
             raise ValueError(f"horizon must be >= {2 * CONTROL_DT} s, got {horizon}")
@@ -292,7 +295,7 @@ class BallInCup:
         self._dmp_cfg = dmp.DMPConfig(
             n_dof=2, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
         )
-        demo = demo_trajectory()
+        demo = demo_trajectory(demo_via)
         self._demo = demo
         self._dmp_params = dmp.fit(self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT)
         self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
@@ -384,7 +387,10 @@ class BallInCup:
 
     def _plan(self, theta: Array):
         """Joint targets for one theta: (ctrl (T, nu), ik error (), finite ())."""
-        y = self.cup_plan(theta)
+        return self._plan_from_path(self.cup_plan(theta))
+
+    def _plan_from_path(self, y: Array):
+        """Joint targets for a rim path y (T, 2): (ctrl (T, nu), ik error, finite)."""
         finite = jnp.all(jnp.isfinite(y))
         y = jnp.where(finite, y, jnp.asarray(self._dmp_params.y0, y.dtype))
         ik = jax.vmap(planar_ik.inverse, in_axes=(None, 0, None))(self.arm, y, 0.0)
@@ -507,6 +513,18 @@ class BallInCup:
         """
         thetas, taus = check_inputs(self, thetas, taus)
         ctrl, ik_error, ok = self.controls(thetas)
+        out = self.simulate_ctrl_c(ctrl, taus, n_threads)
+        return dict(out, ik_error=ik_error, plan_ok=ok)
+
+    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
+        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
+
+        Each control is held for one control period from the task's initial
+        state for each tau (cm). Returns ``sensordata``, ``qpos``, ``qvel`` per
+        control step as in ``simulate_c``.
+        """
+        ctrl = np.asarray(ctrl, float)
+        taus = np.asarray(taus, float)
         models = [self.c_model(t) for t in taus]
         state0 = np.stack([self.initial_state_c(t) for t in taus])
         n_threads = n_threads or max(1, min(len(taus), os.cpu_count() or 1))
@@ -515,15 +533,13 @@ class BallInCup:
         state, sens = mj_rollout.rollout(
             models, datas, state0, np.repeat(ctrl, sub, axis=1)
         )
-        k = np.arange(sub - 1, self.n_control * sub, sub)
+        k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
         m = self.mj_model
         state = state[:, k]
         return dict(
             sensordata=sens[:, k],
             qpos=state[..., 1 : 1 + m.nq],
             qvel=state[..., 1 + m.nq : 1 + m.nq + m.nv],
-            ik_error=ik_error,
-            plan_ok=ok,
         )
 
     def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):

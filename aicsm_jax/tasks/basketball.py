@@ -1,0 +1,579 @@
+"""Basketball on the KUKA LWR4+ in MuJoCo MJX (thesis 4.2.2, rewards 5.2).
+
+A shallow bowl (the ball holder) on the flange, a ball resting in it, and a
+hoop at height ``HOOP_HEIGHT`` whose centre lies tau (the task parameter,
+120..240 cm) in front of the robot base along +x. The policy is three
+joint-space DMPs (thesis 3.1) of 20 kernels each for A2, A4, A6, the joints that
+turn about the world y axis and so move the holder in one vertical plane (60
+parameters; thesis 4.1.1 names A2, A3, A5 and 4.2.2 names joints 2, 3, 6: in the
+usual A1..A7 numbering only A2, A4, A6 are parallel, so we take those). The
+other joints are held at home (0) by their servos. The ball leaves the holder by
+the arm's motion alone and flies freely.
+
+Control (100 Hz, like ``ball_in_cup``): each control step the DMP point, clipped
+to the joint range, becomes the servo targets ``q* + (kv / kp) qd*`` of A2, A4,
+A6, so the position servo ``kp (ctrl - q) - kv qd`` acts as
+``kp (q* - q) + kv (qd* - qd)`` (velocity feed-forward; tracking does not depend
+on the gains). The feed-forward velocity is zeroed where the target is clipped.
+
+Rewards (both forms from one rollout, ``base.rewards_from``):
+
+* d: the distance between the ball's centre and the hoop centre where the ball
+  first passes down through the hoop plane (z = HOOP_HEIGHT; linear
+  interpolation between the two control steps that bracket the crossing); if it
+  never does, its closest approach to the hoop centre before it first touches
+  the floor (rolling on the floor does not count). The hoop is above the
+  highest point the arm can carry the ball to (1.26 m), so the crossing is
+  always in free flight. A DMP path outside the joint range is clipped and
+  penalised: the reward's distance is ``d + LIMIT_PENALTY * e`` with e the
+  largest excess over the range (rad) (``RolloutResult.distance``).
+* sum v: sum over the control steps (100 Hz) of the absolute joint velocities
+  of all seven joints (rad/s), as measured.
+* success: the first downward crossing is less than ``SUCCESS_RADIUS`` from the
+  hoop centre (inside the hoop).
+
+A world whose state turns NaN or explodes (joint speed > 100 rad/s, ball speed
+> 50 m/s, ball more than 10 m from the base) or whose plan is not finite is
+flagged ``diverged`` and gets ``base.WORST_REWARD_*`` with distance 2 m and no
+success.
+
+The batch of worlds runs as one compiled call: tau is the per-world model field
+``body_pos`` of the body "hoop", so ``aicsm_jax.batching.batch_map`` vmaps the
+model over it on a GPU and ``lax.map``s on the CPU. The same control sequences
+run in MuJoCo C (``simulate_c``): much faster on a CPU, the reference of the
+MJX parity test, and the source of ``qpos_trajectory`` for rendering.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+from mujoco import rollout as mj_rollout
+
+from aicsm_jax import batching, dmp
+from aicsm_jax._types import Array
+from aicsm_jax.tasks import scene
+from aicsm_jax.tasks.base import (
+    WORST_REWARD_EXP,
+    WORST_REWARD_LIN,
+    RolloutResult,
+    check_inputs,
+    rewards_from,
+)
+
+WORLD_FILE = "basketball_world.xml"
+TOOL_FILE = "basketball_tool.xml"
+TOOL_BODY = "ball_holder"
+
+HOOP_HEIGHT = 1.35  # m, hoop plane above the floor (the robot base's plane)
+SUCCESS_RADIUS = 0.11  # m, inside the hoop's inner radius 0.1127 m
+BALL_RADIUS = 0.035  # m
+LANDED_HEIGHT = BALL_RADIUS + 0.01  # m, ball centre below this: on the floor
+CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
+HORIZON = 2.0  # s, default episode: the 1.25 s throw and the ball's flight
+SETTLE_TIME = 0.5  # s, the ball settles in the holder before t = 0 (MuJoCo C)
+LIMIT_PENALTY = 0.5  # m per rad of joint-range excess added to d
+WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
+MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
+MAX_BALL_SPEED = 50.0  # m/s, beyond it a world counts as diverged
+MAX_BALL_RANGE = 10.0  # m from the base, beyond it a world counts as diverged
+
+PLANAR_JOINTS = ("A2", "A4", "A6")
+
+# The scripted demonstration: joint poses (A2, A4, A6 in rad) joined by
+# minimum-jerk segments, at rest at every pose. A human-like overhead throw:
+# hold the ball at shoulder height behind the body, draw it back and down (wind
+# up), swing forward and up over the shoulder, stop in the follow-through. The
+# holder decelerates at the end of the swing and the ball rolls out over its
+# front rim. The throw falls about 23 cm short of the hoop at tau0 = 180 cm.
+DEMO_START = (-0.3, -1.4, 1.7)
+DEMO_WINDUP = (-0.45, -1.55, 1.9)
+DEMO_END = (0.2, 0.0, 0.3)
+DEMO_HOLD = 0.1  # s at the start pose
+DEMO_WINDUP_TIME = 0.5  # s, start -> wind-up
+DEMO_THROW_TIME = 0.5  # s, wind-up -> end
+DEMO_REST = 0.15  # s at the end pose
+DEMO_DURATION = DEMO_HOLD + DEMO_WINDUP_TIME + DEMO_THROW_TIME + DEMO_REST
+
+# Largest change of the joint path (rad) one kernel's weight moves by, at one
+# exploration std; see Basketball.exploration_std.
+EXPLORATION_RAD = 0.005
+
+
+class BasketballInfo(NamedTuple):
+    """Everything one batch of rollouts measured; every field has shape (B,...)."""
+
+    result: RolloutResult  # the fields the learners use
+    ball_distance: Array  # (B,) d before the joint-limit penalty, m
+    limit_excess: Array  # (B,) e: largest excess of the DMP over the range, rad
+    sum_abs_vel: Array  # (B,) sum v of eqs. (41)/(44), rad/s
+    crossed: Array  # (B,) bool: the ball passed down through the hoop plane
+    crossing: Array  # (B, 3) where it first did (zeros if never), m
+
+
+class _Monitor(NamedTuple):
+    """Running reward terms carried through the rollout (one world)."""
+
+    prev_ball: Array  # (3,) ball centre at the previous control step, m
+    crossed: Array  # () bool
+    crossing: Array  # (3,) ball centre at the first downward crossing, m
+    d_min: Array  # () closest approach to the hoop centre before landing, m
+    landed: Array  # () bool: the ball has touched the floor
+    sum_v: Array  # () sum of |joint velocities| so far, rad/s
+    bad: Array  # () bool: non-finite or exploding state seen
+
+
+def _minimum_jerk(s: np.ndarray) -> np.ndarray:
+    """Returns 10 s^3 - 15 s^4 + 6 s^5 for s clipped to [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def demo_trajectory(dt: float = CONTROL_DT) -> np.ndarray:
+    """Returns the scripted demonstration, (T, 3) joint angles A2, A4, A6 in rad.
+
+    Sampled every ``dt`` seconds from 0 to ``DEMO_DURATION``; at rest at both
+    ends.
+    """
+    n = int(round(DEMO_DURATION / dt)) + 1
+    t = np.arange(n) * dt
+    q0, qw, q1 = (np.asarray(p, float) for p in (DEMO_START, DEMO_WINDUP, DEMO_END))
+    s_wind = _minimum_jerk((t - DEMO_HOLD) / DEMO_WINDUP_TIME)[:, None]
+    s_throw = _minimum_jerk((t - DEMO_HOLD - DEMO_WINDUP_TIME) / DEMO_THROW_TIME)
+    return q0 + (qw - q0) * s_wind + (q1 - qw) * s_throw[:, None]
+
+
+def _ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
+    return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
+
+
+def _monitor_init(ball0: Array, hoop: Array) -> _Monitor:
+    dtype = ball0.dtype
+    return _Monitor(
+        prev_ball=ball0,
+        crossed=jnp.zeros((), bool),
+        crossing=jnp.zeros((3,), dtype),
+        d_min=jnp.sqrt(jnp.sum((ball0 - hoop) ** 2)),
+        landed=jnp.zeros((), bool),
+        sum_v=jnp.zeros((), dtype),
+        bad=jnp.zeros((), bool),
+    )
+
+
+def _monitor_step(
+    mon: _Monitor, ball: Array, ball_vel: Array, qvel_arm: Array, hoop: Array
+) -> _Monitor:
+    """Folds one control step's observation into the running reward terms.
+
+    Args:
+      mon: running terms.
+      ball: (3,) ball centre, m (world).
+      ball_vel: (3,) its linear velocity, m/s.
+      qvel_arm: (7,) joint velocities of A1..A7, rad/s.
+      hoop: (3,) hoop centre, m.
+    """
+    h_prev = mon.prev_ball[2] - hoop[2]
+    h = ball[2] - hoop[2]
+    # First downward crossing of the hoop plane, before the ball has landed.
+    down = (h_prev > 0) & (h <= 0) & ~mon.crossed & ~mon.landed
+    s = h_prev / jnp.where(down, h_prev - h, 1.0)
+    at_plane = mon.prev_ball + s * (ball - mon.prev_ball)
+    dist = jnp.sqrt(jnp.sum((ball - hoop) ** 2))
+    landed = mon.landed | (ball[2] < LANDED_HEIGHT)
+    finite = (
+        jnp.all(jnp.isfinite(ball))
+        & jnp.all(jnp.isfinite(ball_vel))
+        & jnp.all(jnp.isfinite(qvel_arm))
+    )
+    bad = (
+        ~finite
+        | (jnp.max(jnp.abs(qvel_arm)) > MAX_JOINT_SPEED)
+        | (jnp.sqrt(jnp.sum(ball_vel**2)) > MAX_BALL_SPEED)
+        | (jnp.sqrt(jnp.sum(ball**2)) > MAX_BALL_RANGE)
+    )
+    return _Monitor(
+        prev_ball=ball,
+        crossed=mon.crossed | down,
+        crossing=jnp.where(down, at_plane, mon.crossing),
+        d_min=jnp.where(landed, mon.d_min, jnp.minimum(mon.d_min, dist)),
+        landed=landed,
+        sum_v=mon.sum_v + jnp.sum(jnp.abs(qvel_arm)),
+        bad=mon.bad | bad,
+    )
+
+
+def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
+    """Returns the per-world BasketballInfo."""
+    d_cross = jnp.sqrt(jnp.sum((mon.crossing - hoop) ** 2))
+    ball_d = jnp.where(mon.crossed, d_cross, mon.d_min)
+    distance = ball_d + LIMIT_PENALTY * excess
+    diverged = mon.bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(mon.sum_v)
+    r_exp, r_lin = rewards_from(distance, mon.sum_v)
+    r_exp = jnp.where(diverged, WORST_REWARD_EXP, r_exp)
+    r_lin = jnp.where(diverged, WORST_REWARD_LIN, r_lin)
+    success = mon.crossed & (d_cross < SUCCESS_RADIUS) & ~diverged
+    result = RolloutResult(
+        r_exp, r_lin, jnp.where(diverged, WORST_DISTANCE, distance), success, diverged
+    )
+    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)  # noqa: E731
+    return BasketballInfo(
+        result=result,
+        ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
+        limit_excess=safe(excess),
+        sum_abs_vel=safe(mon.sum_v),
+        crossed=mon.crossed & ~diverged,
+        crossing=safe(mon.crossing),
+    )
+
+
+class Basketball:
+    """The basketball task (thesis 4.2.2) as a batched MJX rollout.
+
+    Args:
+      horizon: simulated seconds per rollout (default 2 s: the throw and the
+        ball's flight to the farthest hoop). The DMP keeps its duration; a
+        shorter horizon truncates the episode (for fast tests).
+      batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
+        ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
+      map_batch_size: with ``lax.map``, worlds vmapped together per step.
+    """
+
+    name = "basketball"
+    units = "cm"
+    n_params = 60
+    tau_low = 120.0
+    tau_high = 240.0
+    tau0 = 180.0
+
+    def __init__(
+        self,
+        horizon: float = HORIZON,
+        batch_mode: batching.BatchMode = "auto",
+        map_batch_size: int | None = None,
+    ):
+        if not (np.isfinite(horizon) and horizon >= 2 * CONTROL_DT):
+            raise ValueError(f"horizon must be >= {2 * CONTROL_DT} s, got {horizon}")
+        batching.resolve(batch_mode)  # raises on a bad mode
+        self.tau_values = np.arange(120.0, 241.0, 10.0, dtype=np.float32)
+        self.horizon = float(horizon)
+        self.batch_mode = batch_mode
+        self.map_batch_size = map_batch_size
+        self.n_control = int(round(horizon / CONTROL_DT))
+
+        m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
+        self.mj_model = m
+        self.n_substeps = int(round(CONTROL_DT / m.opt.timestep))
+        if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
+            raise ValueError(
+                f"the control period {CONTROL_DT} s must be a multiple of the "
+                f"timestep {m.opt.timestep} s"
+            )
+        jnt = mujoco.mjtObj.mjOBJ_JOINT
+        arm_j = _ids(m, jnt, scene.ARM_JOINTS)
+        plan_j = _ids(m, jnt, PLANAR_JOINTS)
+        self._arm_vadr = m.jnt_dofadr[arm_j]
+        self._plan_qadr = m.jnt_qposadr[plan_j]
+        ball_j = m.joint("ball")
+        self._ball_qadr = int(ball_j.qposadr[0])
+        self._ball_vadr = int(ball_j.dofadr[0])
+        self._hoop_body = m.body("hoop").id
+        self._q_low = m.jnt_range[plan_j, 0].copy()
+        self._q_high = m.jnt_range[plan_j, 1].copy()
+        act = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, PLANAR_JOINTS)
+        self._plan_act = act
+        kp = m.actuator_gainprm[act, 0]
+        kv = -m.actuator_biasprm[act, 2]
+        self._kv_over_kp = kv / kp
+
+        self._dmp_cfg = dmp.DMPConfig(
+            n_dof=3, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
+        )
+        demo = demo_trajectory()
+        self._demo = demo
+        self._dmp_params = dmp.fit(
+            self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT
+        )
+        self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
+        self._sigma = self._exploration_std()
+        self._ctrl_home = np.zeros(m.nu)
+        self._ctrl_home[act] = np.asarray(self._dmp_params.y0, float)
+        self._qpos0, self._qvel0 = self._settled_state(m)
+
+        self._mjx_model = mjx.put_model(m)
+        self._mjx_data0 = mjx.make_data(self._mjx_model)
+        self._c_models: dict[float, mujoco.MjModel] = {}
+        self._evaluate_jit = jax.jit(self.evaluate)
+        self._info_jit = jax.jit(self.evaluate_info)
+        self._plan_batch = jax.jit(jax.vmap(self._plan))
+        self._score_batch = jax.jit(jax.vmap(self._score_recorded))
+
+    # ------------------------------------------------------------------ setup
+
+    def _settled_state(self, m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) at t = 0: the arm at the demo's start, the ball at rest in it.
+
+        The ball is dropped 1 mm above the holder's plate and settles for
+        SETTLE_TIME under the servos (MuJoCo C), so every rollout starts from the
+        same resting contact.
+        """
+        d = mujoco.MjData(m)
+        d.qpos[self._plan_qadr] = np.asarray(self._dmp_params.y0, float)
+        mujoco.mj_kinematics(m, d)
+        site = d.site("holder_centre")
+        axis = site.xmat.reshape(3, 3)[:, 2]
+        b = self._ball_qadr
+        d.qpos[b : b + 3] = site.xpos + axis * (BALL_RADIUS + 0.001)
+        d.qpos[b + 3 : b + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.ctrl[:] = self._ctrl_home
+        for _ in range(int(round(SETTLE_TIME / m.opt.timestep))):
+            mujoco.mj_step(m, d)
+        return d.qpos.copy(), d.qvel.copy()
+
+    def hoop_centre(self, tau_cm: Array) -> Array:
+        """(3,) the hoop centre for a distance tau (cm), m."""
+        tau_m = jnp.asarray(tau_cm, jnp.result_type(tau_cm, jnp.float32)) / 100.0
+        zero = jnp.zeros_like(tau_m)
+        return jnp.stack([tau_m, zero, zero + HOOP_HEIGHT])
+
+    # ------------------------------------------------------------- the policy
+
+    def demo_theta(self) -> np.ndarray:
+        """(60,) DMP weights fitted to the scripted demonstration (A2, A4, A6)."""
+        return self._theta_demo.copy()
+
+    def demo_trajectory(self) -> np.ndarray:
+        """(T, 3) the scripted demonstration the DMPs were fitted to, rad."""
+        return self._demo.copy()
+
+    def exploration_std(self) -> np.ndarray:
+        """(60,) PoWER exploration std per DMP weight.
+
+        The DMP path is linear in its weights; the std of each weight is set so
+        that one std moves its joint's path by at most EXPLORATION_RAD (rad) at
+        any time, whatever the kernel's phase and the DoF's scale (g - y0).
+        """
+        return self._sigma.copy()
+
+    def _exploration_std(self) -> np.ndarray:
+        jac = jax.jacfwd(lambda th: self.joint_plan(th))(jnp.asarray(self._theta_demo))
+        jac = np.abs(np.asarray(jac)).max(axis=0)  # (3, 60): per DoF, per weight
+        dof = np.repeat(np.arange(3), self._dmp_cfg.n_basis)
+        influence = jac[dof, np.arange(self.n_params)]
+        return (EXPLORATION_RAD / influence).astype(np.float32)
+
+    def joint_plan(self, theta: Array) -> Array:
+        """(n_control, 3) the DMP's joint path A2, A4, A6 for one theta, unclipped."""
+        params = dmp.with_theta(self._dmp_params, theta)
+        return dmp.rollout(self._dmp_cfg, params).y
+
+    def limit_excess(self, theta: Array) -> Array:
+        """() the largest excess (rad) of one theta's DMP path over the joint range."""
+        y = self.joint_plan(theta)
+        lo = jnp.asarray(self._q_low, y.dtype)
+        hi = jnp.asarray(self._q_high, y.dtype)
+        return jnp.max(jnp.maximum(jnp.maximum(y - hi, lo - y), 0.0))
+
+    def _plan(self, theta: Array):
+        """Servo targets for one theta: (ctrl (T, nu), excess (), finite ())."""
+        params = dmp.with_theta(self._dmp_params, theta)
+        tr = dmp.rollout(self._dmp_cfg, params)
+        finite = jnp.all(jnp.isfinite(tr.y)) & jnp.all(jnp.isfinite(tr.yd))
+        y0 = jnp.asarray(self._dmp_params.y0, tr.y.dtype)
+        y = jnp.where(finite, tr.y, y0)
+        yd = jnp.where(finite, tr.yd, 0.0)
+        lo = jnp.asarray(self._q_low, y.dtype)
+        hi = jnp.asarray(self._q_high, y.dtype)
+        excess = jnp.max(jnp.maximum(jnp.maximum(y - hi, lo - y), 0.0))
+        inside = (y > lo) & (y < hi)
+        q = jnp.clip(y, lo, hi)
+        u = q + jnp.asarray(self._kv_over_kp, q.dtype) * jnp.where(inside, yd, 0.0)
+        ctrl = jnp.broadcast_to(
+            jnp.asarray(self._ctrl_home, q.dtype), (q.shape[0], self.mj_model.nu)
+        )
+        ctrl = ctrl.at[:, self._plan_act].set(u)
+        clo = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0], q.dtype)
+        chi = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1], q.dtype)
+        return jnp.clip(ctrl, clo, chi), excess, finite
+
+    def initial_qpos(self) -> np.ndarray:
+        """(nq,) qpos at t = 0: the demo's start pose, the ball resting in the holder."""
+        return self._qpos0.copy()
+
+    # -------------------------------------------------------------- MJX path
+
+    def _one_world(self, theta: Array, tau_cm: Array, record: bool = False):
+        ctrl, excess, plan_ok = self._plan(theta)
+        hoop = self.hoop_centre(tau_cm)
+        mx = self._mjx_model
+        mx = mx.replace(body_pos=mx.body_pos.at[self._hoop_body].set(hoop))
+        dtype = ctrl.dtype
+        d0 = self._mjx_data0.replace(
+            qpos=jnp.asarray(self._qpos0, dtype),
+            qvel=jnp.asarray(self._qvel0, dtype),
+            ctrl=ctrl[0],
+        )
+        arm_v = jnp.asarray(self._arm_vadr)
+        b, bv = self._ball_qadr, self._ball_vadr
+
+        def substep(d, _):
+            return mjx.step(mx, d), None
+
+        def control_step(carry, u):
+            d, mon = carry
+            d = d.replace(ctrl=u)
+            d, _ = jax.lax.scan(substep, d, None, length=self.n_substeps)
+            mon = _monitor_step(
+                mon, d.qpos[b : b + 3], d.qvel[bv : bv + 3], d.qvel[arm_v], hoop
+            )
+            return (d, mon), (d.qpos if record else None)
+
+        mon0 = _monitor_init(jnp.asarray(self._qpos0[b : b + 3], dtype), hoop)
+        (_, mon), qpos = jax.lax.scan(control_step, (d0, mon0), ctrl)
+        info = _finish(mon, hoop, excess, plan_ok)
+        return (info, qpos) if record else info
+
+    def evaluate_info(self, thetas: Array, taus: Array) -> BasketballInfo:
+        """Pure, jittable: (B, 60) policies and (B,) distances (cm) -> info."""
+        return batching.batch_map(
+            lambda xs: self._one_world(*xs),
+            (thetas, taus),
+            self.batch_mode,
+            self.map_batch_size,
+        )
+
+    def evaluate_record(self, thetas: Array, taus: Array):
+        """Pure, jittable: like ``evaluate_info`` plus qpos (B, n_control, nq).
+
+        qpos is the MJX state after every control step (for parity checks).
+        """
+        return batching.batch_map(
+            lambda xs: self._one_world(*xs, record=True),
+            (thetas, taus),
+            self.batch_mode,
+            self.map_batch_size,
+        )
+
+    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
+        """Pure, jittable: (B, 60) policies, (B,) hoop distances in cm -> result.
+
+        One compiled call for the whole batch; inputs are not checked (use
+        ``rollout``).
+        """
+        return self.evaluate_info(thetas, taus).result
+
+    def rollout(self, thetas, taus) -> RolloutResult:
+        """Eager: checks shapes and ranges (ValueError), then runs ``evaluate``."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        return self._evaluate_jit(jnp.asarray(thetas), jnp.asarray(taus))
+
+    def rollout_info(self, thetas, taus) -> BasketballInfo:
+        """Eager ``evaluate_info`` with the checks of ``rollout``."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
+
+    # --------------------------------------------------------- MuJoCo C path
+
+    def c_model(self, tau_cm: float) -> mujoco.MjModel:
+        """A MuJoCo C model with the hoop tau (cm) from the base; cached."""
+        key = round(float(tau_cm), 4)
+        if key not in self._c_models:
+            m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
+            m.body_pos[self._hoop_body] = (key / 100.0, 0.0, HOOP_HEIGHT)
+            self._c_models[key] = m
+        return self._c_models[key]
+
+    def initial_state_c(self, tau_cm: float) -> np.ndarray:
+        """The full-physics MuJoCo state at t = 0 (the same for every tau)."""
+        m = self.c_model(tau_cm)
+        d = mujoco.MjData(m)
+        d.qpos[:] = self._qpos0
+        d.qvel[:] = self._qvel0
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        return state
+
+    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Control sequences of a batch: ctrl (B, T, nu), excess (B,), finite (B,)."""
+        thetas, _ = check_inputs(self, thetas, self.tau0)
+        ctrl, excess, ok = self._plan_batch(jnp.asarray(thetas))
+        return np.asarray(ctrl, float), np.asarray(excess), np.asarray(ok)
+
+    def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
+        """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
+
+        Returns a dict of numpy arrays per control step: ``qpos`` (B, T, nq),
+        ``qvel`` (B, T, nv), and ``limit_excess``, ``plan_ok`` (B,).
+        """
+        thetas, taus = check_inputs(self, thetas, taus)
+        ctrl, excess, ok = self.controls(thetas)
+        out = self.simulate_ctrl_c(ctrl, taus, n_threads)
+        return dict(out, limit_excess=excess, plan_ok=ok)
+
+    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
+        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
+
+        Each control is held for one control period from the task's initial
+        state. Returns ``qpos``, ``qvel`` per control step as in ``simulate_c``.
+        """
+        ctrl = np.asarray(ctrl, float)
+        taus = np.asarray(taus, float)
+        models = [self.c_model(t) for t in taus]
+        state0 = np.stack([self.initial_state_c(t) for t in taus])
+        n_threads = n_threads or max(1, min(len(taus), os.cpu_count() or 1))
+        datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
+        sub = self.n_substeps
+        state, _ = mj_rollout.rollout(
+            models, datas, state0, np.repeat(ctrl, sub, axis=1)
+        )
+        k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
+        m = self.mj_model
+        state = state[:, k]
+        return dict(
+            qpos=state[..., 1 : 1 + m.nq],
+            qvel=state[..., 1 + m.nq : 1 + m.nq + m.nv],
+        )
+
+    def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
+        b, bv = self._ball_qadr, self._ball_vadr
+        hoop = self.hoop_centre(tau_cm)
+        mon0 = _monitor_init(jnp.asarray(self._qpos0[b : b + 3], qpos.dtype), hoop)
+        arm_v = jnp.asarray(self._arm_vadr)
+
+        def step(mon, obs):
+            q, v = obs
+            return _monitor_step(mon, q[b : b + 3], v[bv : bv + 3], v[arm_v], hoop), None
+
+        mon, _ = jax.lax.scan(step, mon0, (qpos, qvel))
+        return _finish(mon, hoop, excess, plan_ok)
+
+    def rollout_info_c(self, thetas, taus) -> BasketballInfo:
+        """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
+        thetas, taus = check_inputs(self, thetas, taus)
+        out = self.simulate_c(thetas, taus)
+        return self._score_batch(
+            jnp.asarray(out["qpos"], jnp.float32),
+            jnp.asarray(out["qvel"], jnp.float32),
+            jnp.asarray(taus),
+            jnp.asarray(out["limit_excess"]),
+            jnp.asarray(out["plan_ok"]),
+        )
+
+    def rollout_c(self, thetas, taus) -> RolloutResult:
+        """Like ``rollout`` but simulated by MuJoCo C."""
+        return self.rollout_info_c(thetas, taus).result
+
+    def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
+        """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering.
+
+        Render it with ``c_model(tau_cm)``, whose hoop sits at tau.
+        """
+        out = self.simulate_c(theta, tau_cm)
+        return np.concatenate([self._qpos0[None], out["qpos"][0]])
+

@@ -1,0 +1,301 @@
+"""Benchmarks: simulation throughput, full studies, the model side, a profile.
+
+    python scripts/bench.py --quick            # CPU, tiny sizes, < 2 minutes
+    python scripts/bench.py --out bench.json   # the full run (GPU)
+
+Every figure is a ratio against a baseline measured in the same run: MJX
+against MuJoCo C (``mujoco.rollout``, one thread per core) on the same scene,
+horizon and physics settings; our jitted GP + EISP against scikit-learn plus a
+numpy loop. Results go to a JSON file (``--out``) and a table on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from aicsm_jax import acquisition, gp, learning_rate
+from aicsm_jax.learners import Learner, LearnerConfig
+from aicsm_jax.study import StudySpec, device_info, run_study, versions
+from aicsm_jax.tasks import make_task
+
+
+def _timed(fn, *args, repeat: int = 3):
+    """Returns (first call incl. compile s, median of later calls s, output)."""
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(fn(*args))
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return first, float(np.median(times)), out
+
+
+def peak_memory_bytes() -> int | None:
+    try:
+        stats = jax.local_devices()[0].memory_stats() or {}
+    except Exception:  # noqa: BLE001 - not every backend reports
+        return None
+    return stats.get("peak_bytes_in_use")
+
+
+# -- 1. simulation throughput ---------------------------------------------------
+def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> dict:
+    kw = {} if horizon is None else {"horizon": horizon}
+    task = make_task(task_name, **kw)
+    n_steps = task.n_physics_steps
+    rng = np.random.default_rng(0)
+    out = {"task": task_name, "physics_steps_per_rollout": n_steps, "rows": []}
+    threads = os.cpu_count() or 1
+    for B in batches:
+        taus = rng.choice(task.tau_values, size=B).astype(np.float32)
+        thetas = task.demo_theta()[None] + rng.normal(size=(B, task.n_params)).astype(
+            np.float32
+        ) * task.exploration_std()[None]
+        ev = jax.jit(task.evaluate)
+        first, med, res = _timed(ev, jnp.asarray(thetas), jnp.asarray(taus), repeat=repeat)
+        mjx_sps = B * n_steps / med
+        # MuJoCo C on the same scene, controls and horizon, all cores.
+        t0 = time.perf_counter()
+        task.simulate_c(thetas, taus, n_threads=threads)
+        c_time = time.perf_counter() - t0
+        c_sps = B * n_steps / c_time
+        row = {
+            "batch": B,
+            "mjx_compile_s": first - med,
+            "mjx_s": med,
+            "mjx_steps_per_s": mjx_sps,
+            "c_threads": threads,
+            "c_s": c_time,
+            "c_steps_per_s": c_sps,
+            "ratio_mjx_over_c": mjx_sps / c_sps,
+            "finite": bool(np.all(np.isfinite(np.asarray(res.reward_lin)))),
+        }
+        out["rows"].append(row)
+        print(
+            f"  sim {task_name} B={B:6d}: MJX {mjx_sps / 1e6:7.3f} M steps/s, "
+            f"C({threads} thr) {c_sps / 1e6:6.3f} M steps/s, ratio {mjx_sps / c_sps:6.2f}",
+            flush=True,
+        )
+    return out
+
+
+# -- 2. full study ----------------------------------------------------------------
+def bench_study(task_name, seeds_list, updates, horizon, learners=("active", "random")):
+    rows = []
+    for n in seeds_list:
+        for lrn in learners:
+            cfg = LearnerConfig(learner=lrn, n_updates=updates)
+            kw = {} if horizon is None else {"horizon": horizon}
+            spec = StudySpec(
+                task=task_name, learner=cfg, n_seeds=n, chunk=updates, task_kwargs=kw
+            )
+            t0 = time.perf_counter()
+            hist = run_study(spec, None, progress=None)
+            wall = time.perf_counter() - t0
+            rows.append(
+                {
+                    "task": task_name,
+                    "learner": lrn,
+                    "seeds": n,
+                    "updates": updates,
+                    "wall_s_incl_compile": wall,
+                    "s_per_seed": wall / n,
+                    "final_sp_exp": float(hist["sp_exp"][:, -1].mean()),
+                    "final_success": float(hist["success_rate"][:, -1].mean()),
+                    "peak_bytes": peak_memory_bytes(),
+                }
+            )
+            print(
+                f"  study {task_name}/{lrn} seeds={n:5d}: {wall:8.1f} s "
+                f"({wall / n * 1e3:8.1f} ms/seed), final SP {rows[-1]['final_sp_exp']:.3f}",
+                flush=True,
+            )
+    return rows
+
+
+# -- 3. model side ----------------------------------------------------------------
+def _synthetic_rewards(key, n_seeds, taus):
+    k1, k2 = jax.random.split(key)
+    centre = jax.random.uniform(k1, (n_seeds, 1), minval=30.0, maxval=42.0)
+    noise = 0.05 * jax.random.normal(k2, (n_seeds, taus.size))
+    return -1.5 + 1.2 * jnp.exp(-0.02 * (taus[None] - centre) ** 2) + noise
+
+
+def bench_model(n_seeds: int, gp_steps: int, restarts: int) -> dict:
+    taus = jnp.arange(29.0, 44.0)
+    u = (2 * (taus - 29.0) / 14.0 - 1.0)[:, None]
+    r = _synthetic_rewards(jax.random.PRNGKey(0), n_seeds, taus)
+    gcfg = gp.GPConfig(kind="rbf", noise=True, center_y=True, n_steps=gp_steps,
+                       n_restarts=restarts)
+    lcfg = learning_rate.LRConfig(model="exponential")
+    lr_params = learning_rate.LRParams(
+        a=jnp.float32(0.5), b=jnp.float32(-2.0), c=jnp.float32(0.0), d=jnp.float32(0.0)
+    )
+    ecfg = acquisition.EISPConfig()
+    mask = jnp.ones(taus.size, bool)
+
+    def one(key, y):
+        params = gp.fit(key, gcfg, u, y[:, None], mask)
+        post = gp.posterior(gcfg, params, u, y[:, None], mask)
+        mu, _ = gp.predict_batch(gcfg, post, u)
+        e = acquisition.eisp_learning_rate(
+            ecfg, lcfg, lr_params, taus[:, None], mu[:, 0], 29.0, 43.0
+        )
+        return acquisition.select(e), e
+
+    keys = jax.random.split(jax.random.PRNGKey(1), n_seeds)
+    fn = jax.jit(jax.vmap(one))
+    first, med, (idx, _) = _timed(fn, keys, r)
+
+    # Reference: scikit-learn GPR (same kernel family, its L-BFGS with the same
+    # number of restarts) plus the same EISP in numpy, one seed after another.
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    rn = np.asarray(r, np.float64)
+    tn = np.asarray(taus, np.float64)
+    un = np.asarray(u, np.float64)
+    a, b, c = 0.5, -2.0, 0.0
+    t0 = time.perf_counter()
+    idx_ref = []
+    for s in range(n_seeds):
+        k = ConstantKernel() * RBF() + WhiteKernel()
+        g = GaussianProcessRegressor(k, normalize_y=False, n_restarts_optimizer=restarts - 1,
+                                     random_state=s)
+        y = rn[s]
+        g.fit(un, y - y.mean())
+        mu = g.predict(un) + y.mean()
+        # eqs. (36)-(39), candidate variant, clipped improvement
+        rr = np.minimum(mu, c - 1e-6)
+        tc = b - np.log(c - rr) / a
+        dr = np.maximum(-np.exp(-a * (tc + 2.0 - b)) + c - mu, 0.0)
+        w = np.exp(-0.1 * (tn[:, None] - tn[None, :]) ** 2)  # (tau, tau_c)
+        eisp = (dr[None, :] * w).sum(axis=0) / (tn[-1] - tn[0])
+        idx_ref.append(int(np.argmax(eisp)))
+    sk_time = time.perf_counter() - t0
+    agree = float(np.mean(np.asarray(idx) == np.asarray(idx_ref)))
+    print(
+        f"  model: {n_seeds} seeds GP fit + EISP: jax {med * 1e3:.1f} ms "
+        f"(compile {first - med:.1f} s), sklearn+numpy {sk_time:.2f} s, "
+        f"speed-up {sk_time / med:.0f}x, same argmax {agree * 100:.0f}%",
+        flush=True,
+    )
+    return {
+        "seeds": n_seeds,
+        "jax_s": med,
+        "jax_compile_s": first - med,
+        "sklearn_numpy_s": sk_time,
+        "speedup": sk_time / med,
+        "argmax_agreement": agree,
+    }
+
+
+# -- 4. where the time goes ------------------------------------------------------
+def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
+    """Times the pieces of one active-learner update for n_seeds seeds at once."""
+    kw = {} if horizon is None else {"horizon": horizon}
+    task = make_task(task_name, **kw)
+    cfg = LearnerConfig(learner="active", n_updates=8)
+    lrn = Learner(task, cfg)
+    K, N, P = lrn.n_tasks, cfg.n_rollouts, task.n_params
+    keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
+    state = jax.jit(jax.vmap(lrn.init))(keys)
+    state, _ = jax.jit(jax.vmap(lambda s: lrn.advance(s, 7)))(state)  # past init
+    jax.block_until_ready(state)
+    rows = {}
+
+    step = jax.jit(jax.vmap(lambda s: lrn.advance(s, 1)))
+    _, rows["whole_update_s"], _ = _timed(step, state)
+
+    thetas = jnp.broadcast_to(lrn.theta_demo, (n_seeds * (N + K), P))
+    taus = jnp.full((n_seeds * (N + K),), task.tau0)
+    _, rows["rollouts_s"], _ = _timed(jax.jit(task.evaluate), thetas, taus)
+
+    def choose(s):
+        return lrn._choose(jax.random.PRNGKey(0), s)
+
+    _, rows["reward_gp_and_eisp_s"], _ = _timed(jax.jit(jax.vmap(choose)), state)
+
+    from aicsm_jax import csm
+
+    def csm_fit_predict(s):
+        model = csm.fit(jax.random.PRNGKey(0), lrn.csm_cfg, s.db)
+        return jax.vmap(lambda t: csm.predict(lrn.csm_cfg, model, t[None]))(lrn.tau_eval)
+
+    _, rows["csm_fit_predict_s"], _ = _timed(jax.jit(jax.vmap(csm_fit_predict)), state)
+    accounted = rows["rollouts_s"] + rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
+    rows["other_s"] = rows["whole_update_s"] - accounted
+    rows["model_share"] = (
+        rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
+    ) / rows["whole_update_s"]
+    rows["seeds"] = n_seeds
+    print(
+        "  profile one update ({} seeds): whole {:.3f} s, rollouts {:.3f} s, "
+        "GP+EISP {:.3f} s, CSM {:.3f} s, model share {:.1f}%".format(
+            n_seeds, rows["whole_update_s"], rows["rollouts_s"],
+            rows["reward_gp_and_eisp_s"], rows["csm_fit_predict_s"],
+            100 * rows["model_share"],
+        ),
+        flush=True,
+    )
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="tiny CPU run (< 2 min)")
+    p.add_argument("--out", default=None, help="JSON file for the raw results")
+    p.add_argument("--parts", default="sim,study,model,profile")
+    p.add_argument("--tasks", default="ball_in_cup,basketball")
+    p.add_argument("--batches", default="1024,4096,16384,32768")
+    p.add_argument("--study-seeds", default="32,256,1024")
+    p.add_argument("--updates", type=int, default=40)
+    p.add_argument("--horizon", type=float, default=None)
+    args = p.parse_args(argv)
+    parts = set(args.parts.split(","))
+    tasks = args.tasks.split(",")
+    if args.quick:
+        batches, seeds, updates, horizon = [4], [2], 4, 0.3
+        model_seeds, gp_steps, restarts, prof_seeds, repeat = 16, 30, 1, 2, 1
+        tasks = tasks[:1]
+    else:
+        batches = [int(b) for b in args.batches.split(",")]
+        seeds = [int(s) for s in args.study_seeds.split(",")]
+        updates, horizon = args.updates, args.horizon
+        model_seeds, gp_steps, restarts, prof_seeds, repeat = 256, 100, 2, 256, 3
+    report = {
+        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
+        "versions": versions(),
+        "device": device_info(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+    }
+    t_all = time.perf_counter()
+    print(f"device: {report['device']}", flush=True)
+    if "sim" in parts:
+        report["sim"] = [bench_sim(t, batches, horizon, repeat) for t in tasks]
+    if "model" in parts:
+        report["model"] = bench_model(model_seeds, gp_steps, restarts)
+    if "profile" in parts:
+        report["profile"] = bench_profile(tasks[0], prof_seeds, horizon)
+    if "study" in parts:
+        report["study"] = bench_study(tasks[0], seeds, updates, horizon)
+    report["total_s"] = time.perf_counter() - t_all
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(report, f, indent=2, default=str)
+    print(f"total {report['total_s']:.1f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
