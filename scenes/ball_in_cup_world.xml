@@ -7,7 +7,7 @@
   in its x-z plane (A1, A3, A5, A7 held at 0), so the ball's motion stays in
   that plane and is modelled there, as in dm_control's ball_in_cup. Its body
   frame is where the ball hangs at rest for tau = 35 cm under the home pose of
-  the cup (rim at x = 0.42 m, z = 0.92 m); other string lengths set qpos.
+  the cup (rim at x = 0.35 m, z = 1.03 m); other string lengths set qpos.
 
   String: a massless spatial tendon from the cup's inner floor to the ball's
   centre, limited to [0, tau]: one-sided (slack below tau, a stiff limit at
@@ -25,6 +25,8 @@
     <quality shadowsize="2048"/>
   </visual>
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.85 0.95"
+             rgb2="1 1 1" width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.9 0.9 0.9"
              rgb2="0.75 0.75 0.75" width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.05"/>
@@ -33,9 +35,9 @@
     <light name="key" pos="0.5 -1.5 2.5" dir="0 0.5 -1" directional="true"/>
     <geom name="floor" type="plane" size="2 2 0.05" material="grid" contype="0"
           conaffinity="0"/>
-    <camera name="side" pos="0.45 -2.3 0.75" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <camera name="side" pos="0.35 -1.45 0.9" xyaxes="1 0 0 0 0 1" fovy="50"/>
     <frame name="arm_mount"/>
-    <body name="ball" pos="0.42 0 0.48">
+    <body name="ball" pos="0.35 0 0.59">
       <joint name="ball_x" type="slide" axis="1 0 0"/>
       <joint name="ball_z" type="slide" axis="0 0 1"/>
       <!-- A 2-DoF point mass: fix the rotational inertia so it stays valid. -->

@@ -6,12 +6,16 @@
   flange.
 
   Geometry (metres, holder frame = flange frame):
-    plate top at z = 0.05; plate 0.10 x 0.10 x 0.01 (box half-sizes 0.05 0.05 0.005)
-    rim: 8 capsules of radius 0.008 on an octagon of apothem 0.040, axis at z = 0.062
-  A ball of radius 0.035 resting on the plate has 3-4 mm of play to the rim; the
-  rim holds it against a lateral acceleration up to about 1.5 times the
-  acceleration pressing it onto the plate, and lets it roll out when the
-  holder decelerates at the end of the throw.
+    plate: box, half-sizes 0.05 0.05 0.005, top face at z = 0.05 (site
+      "holder_centre" marks its centre)
+    rim: 8 capsules of radius 0.008 on an octagon of apothem 0.044, axis at
+      z = 0.068 (18 mm above the plate)
+  A ball of radius 0.035 on the plate has 4.5 mm of play to the rim. Against the
+  rim its contact normal points 23 deg below the horizontal, so the rim holds it
+  until the lateral acceleration exceeds about 2.3 times the acceleration
+  pressing it onto the plate: it holds the ball through the wind-up and lets it
+  roll out over the front rim when the holder decelerates at the end of the
+  throw. (A rim 12 mm high and 40 mm out let the ball hop out in the wind-up.)
 
   Only the plate and rim collide (contype=1, conaffinity=0; the ball has
   conaffinity=1), so MJX evaluates 9 holder-ball pairs and nothing else.

@@ -8,10 +8,13 @@
   world by the task, so every distance runs in one compiled call.
 
   Hoop: a 12-gon of capsules (radius 0.008 m) with vertices 0.125 m from the
-  centre, horizontal, centre at height HOOP_HEIGHT = 1.0 m. Its inner radius
-  (apothem minus capsule radius) is 0.1127 m; the task calls a throw a success
-  when the ball centre passes down through the hoop plane less than 0.11 m
-  from the centre. A pole and a board (visual only) are for rendering.
+  centre, horizontal, centre at height 1.35 m (HOOP_HEIGHT in
+  aicsm_jax/tasks/basketball.py), above the highest point the arm can carry
+  the ball to (1.26 m), so the ball can only pass down through the hoop plane
+  in free flight. Its inner radius (apothem minus capsule radius) is 0.1127 m;
+  the task calls a throw a success when the ball centre passes down through
+  the hoop plane less than 0.11 m from the centre. A pole and a board (visual
+  only, contype=conaffinity=0) are for rendering.
 
   Ball: sphere of radius 0.035 m, 0.06 kg, on a free joint.
 
@@ -20,8 +23,9 @@
   sphere-box, sphere-capsule or sphere-plane. Nothing else collides.
 
   Simulation options (see docs/scenes.md): timestep 2 ms, implicitfast (the
-  servo damping is integrated implicitly), Newton solver with a few iterations
-  (contacts are few and mostly one at a time), pyramidal friction cone.
+  servo damping is integrated implicitly), Newton solver with 4 iterations and
+  8 line-search iterations (at most 4 contacts are active at once; 50
+  iterations give the same throw), pyramidal friction cone.
 -->
 <mujoco model="basketball">
   <compiler angle="radian" autolimits="true"/>
@@ -41,6 +45,8 @@
   </default>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <!-- Side view of the throwing plane (x-z) for aicsm_jax.render. -->
+    <camera name="side" pos="1.0 -3.4 0.95" xyaxes="1 0 0 0 0 1" fovy="45"/>
     <geom name="floor" type="plane" size="4 4 0.05" contype="1" conaffinity="0"
           condim="3" friction="0.8 0.005 0.0001" rgba="0.8 0.8 0.8 1"/>
     <body name="hoop" pos="1.8 0 1.35">

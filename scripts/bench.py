@@ -52,17 +52,21 @@ def peak_memory_bytes() -> int | None:
 def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> dict:
     kw = {} if horizon is None else {"horizon": horizon}
     task = make_task(task_name, **kw)
-    n_steps = task.n_physics_steps
+    n_steps = int(task.n_control * task.n_substeps)  # physics steps per rollout
     rng = np.random.default_rng(0)
     out = {"task": task_name, "physics_steps_per_rollout": n_steps, "rows": []}
     threads = os.cpu_count() or 1
     for B in batches:
         taus = rng.choice(task.tau_values, size=B).astype(np.float32)
-        thetas = task.demo_theta()[None] + rng.normal(size=(B, task.n_params)).astype(
-            np.float32
-        ) * task.exploration_std()[None]
+        thetas = (
+            task.demo_theta()[None]
+            + rng.normal(size=(B, task.n_params)).astype(np.float32)
+            * task.exploration_std()[None]
+        )
         ev = jax.jit(task.evaluate)
-        first, med, res = _timed(ev, jnp.asarray(thetas), jnp.asarray(taus), repeat=repeat)
+        first, med, res = _timed(
+            ev, jnp.asarray(thetas), jnp.asarray(taus), repeat=repeat
+        )
         mjx_sps = B * n_steps / med
         # MuJoCo C on the same scene, controls and horizon, all cores.
         t0 = time.perf_counter()
@@ -135,8 +139,9 @@ def bench_model(n_seeds: int, gp_steps: int, restarts: int) -> dict:
     taus = jnp.arange(29.0, 44.0)
     u = (2 * (taus - 29.0) / 14.0 - 1.0)[:, None]
     r = _synthetic_rewards(jax.random.PRNGKey(0), n_seeds, taus)
-    gcfg = gp.GPConfig(kind="rbf", noise=True, center_y=True, n_steps=gp_steps,
-                       n_restarts=restarts)
+    gcfg = gp.GPConfig(
+        kind="rbf", noise=True, center_y=True, n_steps=gp_steps, n_restarts=restarts
+    )
     lcfg = learning_rate.LRConfig(model="exponential")
     lr_params = learning_rate.LRParams(
         a=jnp.float32(0.5), b=jnp.float32(-2.0), c=jnp.float32(0.0), d=jnp.float32(0.0)
@@ -170,8 +175,9 @@ def bench_model(n_seeds: int, gp_steps: int, restarts: int) -> dict:
     idx_ref = []
     for s in range(n_seeds):
         k = ConstantKernel() * RBF() + WhiteKernel()
-        g = GaussianProcessRegressor(k, normalize_y=False, n_restarts_optimizer=restarts - 1,
-                                     random_state=s)
+        g = GaussianProcessRegressor(
+            k, normalize_y=False, n_restarts_optimizer=restarts - 1, random_state=s
+        )
         y = rn[s]
         g.fit(un, y - y.mean())
         mu = g.predict(un) + y.mean()
@@ -230,10 +236,14 @@ def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
 
     def csm_fit_predict(s):
         model = csm.fit(jax.random.PRNGKey(0), lrn.csm_cfg, s.db)
-        return jax.vmap(lambda t: csm.predict(lrn.csm_cfg, model, t[None]))(lrn.tau_eval)
+        return jax.vmap(lambda t: csm.predict(lrn.csm_cfg, model, t[None]))(
+            lrn.tau_eval
+        )
 
     _, rows["csm_fit_predict_s"], _ = _timed(jax.jit(jax.vmap(csm_fit_predict)), state)
-    accounted = rows["rollouts_s"] + rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
+    accounted = (
+        rows["rollouts_s"] + rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
+    )
     rows["other_s"] = rows["whole_update_s"] - accounted
     rows["model_share"] = (
         rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
@@ -242,8 +252,11 @@ def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
     print(
         "  profile one update ({} seeds): whole {:.3f} s, rollouts {:.3f} s, "
         "GP+EISP {:.3f} s, CSM {:.3f} s, model share {:.1f}%".format(
-            n_seeds, rows["whole_update_s"], rows["rollouts_s"],
-            rows["reward_gp_and_eisp_s"], rows["csm_fit_predict_s"],
+            n_seeds,
+            rows["whole_update_s"],
+            rows["rollouts_s"],
+            rows["reward_gp_and_eisp_s"],
+            rows["csm_fit_predict_s"],
             100 * rows["model_share"],
         ),
         flush=True,

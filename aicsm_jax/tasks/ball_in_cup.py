@@ -35,6 +35,7 @@ reference of the MJX parity test.
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import NamedTuple
 
@@ -62,29 +63,37 @@ TOOL_BODY = "cup"
 
 CUP_INNER_RADIUS = 0.045  # m, apothem of the octagonal wall
 CUP_DEPTH = 0.09  # m, rim to inner floor
-HOME_RIM = (0.42, 0.92)  # m, (x, z) of the rim centre at home
+HOME_RIM = (0.35, 1.03)  # m, (x, z) of the rim centre at home
 CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
 DEMO_DURATION = 2.5  # s, DMP duration: the demo's motion and its final rest
 WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
 MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
 MAX_STRING_STRETCH = 0.5  # m past tau, beyond it a world counts as diverged
+# Std of the normalised forcing (eq. 11, m) each kernel's weight adds under
+# PoWER's exploration; see BallInCup.exploration_std (tuned in docs/scenes.md).
+EXPLORATION_ACCEL = 1.5
 
 PLANAR_JOINTS = ("A2", "A4", "A6")
 
 # The scripted demonstration: via points (t s, dx m, dz m) of the rim centre
-# relative to HOME_RIM, joined by a cubic spline that starts and ends at rest.
-# A human-like throw: dip and swing the cup back (-x) to start the ball
-# swinging, swing it forward (+x) to pump the swing, hold while the ball rises
-# behind the cup, then pull the cup up and back under the ball and catch it.
+# relative to HOME_RIM, joined by a cubic spline that starts and ends at rest
+# (a human-like throw): swing the cup back and a little down (0.3 s) so the
+# ball swings forward, swing it forward and up (0.6 s), then forward and down
+# (0.9 s) while the ball rises behind the cup, pull up and back under the ball
+# (1.2 s), give way to catch it (1.5 s) and come to rest (1.8 s). The shape was
+# found offline with MuJoCo C (a cross-entropy search for success around
+# tau = 35 cm); the demo is that motion with every offset scaled by 1.02, which
+# lands the ball for a 37 cm string and misses by about 14 cm at tau0 = 35 cm
+# (docs/scenes.md has the numbers).
 DEMO_VIA = (
     (0.0, 0.0, 0.0),
-    (0.3, -0.18, -0.15),
-    (0.6, 0.24, 0.0),
-    (0.9, 0.23, -0.05),
-    (1.2, -0.015, 0.19),
-    (1.5, 0.025, 0.10),
-    (1.8, -0.07, 0.235),
-    (DEMO_DURATION, -0.07, 0.235),
+    (0.3, -0.226, -0.073),
+    (0.6, 0.069, 0.094),
+    (0.9, 0.237, -0.166),
+    (1.2, -0.055, 0.153),
+    (1.5, -0.019, 0.071),
+    (1.8, -0.161, 0.127),
+    (DEMO_DURATION, -0.161, 0.127),
 )
 
 
@@ -146,7 +155,7 @@ def demo_trajectory(via=DEMO_VIA, dt: float = CONTROL_DT) -> np.ndarray:
     Sampled every ``dt`` seconds from 0 to the last via point's time.
     """
     via = np.asarray(via, float)
-    n = int(round(via[-1, 0] / dt)) + 1
+    n = round(via[-1, 0] / dt) + 1
     t = np.arange(n) * dt
     x = _clamped_cubic_spline(via[:, 0], via[:, 1], t)
     z = _clamped_cubic_spline(via[:, 0], via[:, 2], t)
@@ -187,7 +196,11 @@ def _monitor_step(mon: _Monitor, sens: Array, qvel_arm: Array, tau_m: Array):
     d_here = jnp.sqrt(jnp.sum((mon.prev_rel + s * (rel - mon.prev_rel)) ** 2))
     speed = jnp.max(jnp.abs(qvel_arm))
     finite = jnp.all(jnp.isfinite(sens)) & jnp.all(jnp.isfinite(qvel_arm))
-    bad = ~finite | (speed > MAX_JOINT_SPEED) | (dist > tau_m + CUP_DEPTH + MAX_STRING_STRETCH)
+    bad = (
+        ~finite
+        | (speed > MAX_JOINT_SPEED)
+        | (dist > tau_m + CUP_DEPTH + MAX_STRING_STRETCH)
+    )
     return _Monitor(
         prev_rel=rel,
         prev_h=h,
@@ -219,7 +232,7 @@ def _finish(mon: _Monitor, last_sens: Array, ik_error: Array, plan_ok: Array):
     distance = jnp.where(diverged, WORST_DISTANCE, distance)
     success = _inside_cup(last_sens) & ~diverged
     result = RolloutResult(r_exp, r_lin, distance, success, diverged)
-    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)  # noqa: E731
+    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
     return BallInCupInfo(
         result=result,
         ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
@@ -235,7 +248,7 @@ class BallInCup:
     Args:
       horizon: simulated seconds per rollout (default: the demo's 2.5 s). The
         DMP keeps its duration; a shorter horizon truncates the episode (for
-        fast tests), a longer one holds the cup at the DMP's goal.
+        fast tests), a longer one lets the DMP settle at its goal.
       batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
         ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
       map_batch_size: with ``lax.map``, worlds vmapped together per step.
@@ -249,6 +262,8 @@ class BallInCup:
     tau_low = 29.0
     tau_high = 43.0
     tau0 = 35.0
+    render_camera = "side"  # camera of the world file (aicsm_jax.render)
+    qpos_dt = CONTROL_DT  # s between the poses of qpos_trajectory
 
     def __init__(
         self,
@@ -264,11 +279,12 @@ class BallInCup:
         self.horizon = float(horizon)
         self.batch_mode = batch_mode
         self.map_batch_size = map_batch_size
-        self.n_control = int(round(horizon / CONTROL_DT))
+        self.n_control = round(horizon / CONTROL_DT)
 
-        m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
+        # A private copy: load_model is cached and shared by every task instance.
+        m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
         self.mj_model = m
-        self.n_substeps = int(round(CONTROL_DT / m.opt.timestep))
+        self.n_substeps = round(CONTROL_DT / m.opt.timestep)
         if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
             raise ValueError(
                 f"the control period {CONTROL_DT} s must be a multiple of the "
@@ -297,7 +313,9 @@ class BallInCup:
         )
         demo = demo_trajectory(demo_via)
         self._demo = demo
-        self._dmp_params = dmp.fit(self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT)
+        self._dmp_params = dmp.fit(
+            self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT
+        )
         self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
 
         # Home pose: the plan's start (the DMP starts at rest at y0).
@@ -326,6 +344,7 @@ class BallInCup:
         self._info_jit = jax.jit(self.evaluate_info)
         self._plan_batch = jax.jit(jax.vmap(self._plan))
         self._score_batch = jax.jit(jax.vmap(self._score_recorded))
+        self._trajectory_jit = None
 
     # ------------------------------------------------------------------ setup
 
@@ -374,7 +393,9 @@ class BallInCup:
         c, _ = dmp.basis_centres_widths(self._dmp_cfg)
         s = np.abs(
             np.asarray(
-                dmp.forcing_scale(self._dmp_cfg, self._dmp_params.y0, self._dmp_params.goal)
+                dmp.forcing_scale(
+                    self._dmp_cfg, self._dmp_params.y0, self._dmp_params.goal
+                )
             )
         )
         std = EXPLORATION_ACCEL / (c[None, :] * s[:, None])
@@ -432,7 +453,7 @@ class BallInCup:
             d, _ = jax.lax.scan(substep, d, None, length=self.n_substeps)
             sens = d.sensordata
             mon = _monitor_step(mon, sens, d.qvel[arm_v], tau_m)
-            out = (sens, d.qpos) if record else None
+            out = (sens, d.qpos, d.qvel) if record else None
             return (d, mon), out
 
         # Sensors at t = 0 need one forward pass; the hanging ball is below the
@@ -470,12 +491,25 @@ class BallInCup:
         thetas, taus = check_inputs(self, thetas, taus)
         return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
 
-    def trajectory_mjx(self, theta, tau_cm: float) -> tuple[np.ndarray, np.ndarray]:
-        """MJX run of one policy: sensordata (T, 9) and qpos (T, nq) per control step."""
+    def trajectory_mjx(self, theta, tau_cm: float) -> dict:
+        """MJX run of one policy, recorded after every control period.
+
+        Returns a dict of numpy arrays: ``sensordata`` (T, 9), ``qpos`` (T, nq),
+        ``qvel`` (T, nv), as ``simulate_c`` gives for MuJoCo C.
+        """
         thetas, taus = check_inputs(self, theta, tau_cm)
-        fn = jax.jit(lambda th, ta: self._one_world(th, ta, record=True)[1])
-        sens, qpos = fn(jnp.asarray(thetas[0]), jnp.asarray(taus[0]))
-        return np.asarray(sens), np.asarray(qpos)
+        if self._trajectory_jit is None:
+            self._trajectory_jit = jax.jit(
+                lambda th, ta: self._one_world(th, ta, record=True)[1]
+            )
+        sens, qpos, qvel = self._trajectory_jit(
+            jnp.asarray(thetas[0]), jnp.asarray(taus[0])
+        )
+        return {
+            "sensordata": np.asarray(sens),
+            "qpos": np.asarray(qpos),
+            "qvel": np.asarray(qvel),
+        }
 
     # --------------------------------------------------------- MuJoCo C path
 
@@ -483,7 +517,7 @@ class BallInCup:
         """A MuJoCo C model with the string length tau (cm); cached."""
         key = round(float(tau_cm), 4)
         if key not in self._c_models:
-            m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
+            m = copy.deepcopy(self.mj_model)
             m.tendon_range[0, 1] = key / 100.0
             self._c_models[key] = m
         return self._c_models[key]
@@ -536,11 +570,11 @@ class BallInCup:
         k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
         m = self.mj_model
         state = state[:, k]
-        return dict(
-            sensordata=sens[:, k],
-            qpos=state[..., 1 : 1 + m.nq],
-            qvel=state[..., 1 + m.nq : 1 + m.nq + m.nv],
-        )
+        return {
+            "sensordata": sens[:, k],
+            "qpos": state[..., 1 : 1 + m.nq],
+            "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
+        }
 
     def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
         tau_m = tau_cm / 100.0
@@ -574,8 +608,3 @@ class BallInCup:
         out = self.simulate_c(theta, tau_cm)
         q0 = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
         return np.concatenate([q0[None], out["qpos"][0]])
-
-
-# Normalised-acceleration std (m, in the DMP's normalised time) each kernel's
-# weight perturbs the forcing term by; see BallInCup.exploration_std.
-EXPLORATION_ACCEL = 0.5

@@ -26,16 +26,19 @@ Rewards (both forms from one rollout, ``base.rewards_from``):
   highest point the arm can carry the ball to (1.26 m), so the crossing is
   always in free flight. A DMP path outside the joint range is clipped and
   penalised: the reward's distance is ``d + LIMIT_PENALTY * e`` with e the
-  largest excess over the range (rad) (``RolloutResult.distance``).
+  largest excess over the range (rad), capped at WORST_DISTANCE (2 m, the
+  value a diverged world gets), so no rollout scores below a diverged one
+  (``RolloutResult.distance``; the uncapped d is ``BasketballInfo.ball_distance``).
 * sum v: sum over the control steps (100 Hz) of the absolute joint velocities
   of all seven joints (rad/s), as measured.
 * success: the first downward crossing is less than ``SUCCESS_RADIUS`` from the
   hoop centre (inside the hoop).
 
 A world whose state turns NaN or explodes (joint speed > 100 rad/s, ball speed
-> 50 m/s, ball more than 10 m from the base) or whose plan is not finite is
+> 100 m/s, ball more than 100 m from the base) or whose plan is not finite is
 flagged ``diverged`` and gets ``base.WORST_REWARD_*`` with distance 2 m and no
-success.
+success. (A violent but finite throw, e.g. a policy far outside the joint range,
+is clipped and scored, not flagged.)
 
 The batch of worlds runs as one compiled call: tau is the per-world model field
 ``body_pos`` of the body "hoop", so ``aicsm_jax.batching.batch_map`` vmaps the
@@ -77,12 +80,12 @@ BALL_RADIUS = 0.035  # m
 LANDED_HEIGHT = BALL_RADIUS + 0.01  # m, ball centre below this: on the floor
 CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
 HORIZON = 2.0  # s, default episode: the 1.25 s throw and the ball's flight
-SETTLE_TIME = 0.5  # s, the ball settles in the holder before t = 0 (MuJoCo C)
+SETTLE_TIME = 2.0  # s, the ball settles in the holder before t = 0 (MuJoCo C)
 LIMIT_PENALTY = 0.5  # m per rad of joint-range excess added to d
 WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
 MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
-MAX_BALL_SPEED = 50.0  # m/s, beyond it a world counts as diverged
-MAX_BALL_RANGE = 10.0  # m from the base, beyond it a world counts as diverged
+MAX_BALL_SPEED = 100.0  # m/s, beyond it a world counts as diverged
+MAX_BALL_RANGE = 100.0  # m from the base, beyond it a world counts as diverged
 
 PLANAR_JOINTS = ("A2", "A4", "A6")
 
@@ -141,7 +144,7 @@ def demo_trajectory(dt: float = CONTROL_DT) -> np.ndarray:
     Sampled every ``dt`` seconds from 0 to ``DEMO_DURATION``; at rest at both
     ends.
     """
-    n = int(round(DEMO_DURATION / dt)) + 1
+    n = round(DEMO_DURATION / dt) + 1
     t = np.arange(n) * dt
     q0, qw, q1 = (np.asarray(p, float) for p in (DEMO_START, DEMO_WINDUP, DEMO_END))
     s_wind = _minimum_jerk((t - DEMO_HOLD) / DEMO_WINDUP_TIME)[:, None]
@@ -212,7 +215,7 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     """Returns the per-world BasketballInfo."""
     d_cross = jnp.sqrt(jnp.sum((mon.crossing - hoop) ** 2))
     ball_d = jnp.where(mon.crossed, d_cross, mon.d_min)
-    distance = ball_d + LIMIT_PENALTY * excess
+    distance = jnp.minimum(ball_d + LIMIT_PENALTY * excess, WORST_DISTANCE)
     diverged = mon.bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(mon.sum_v)
     r_exp, r_lin = rewards_from(distance, mon.sum_v)
     r_exp = jnp.where(diverged, WORST_REWARD_EXP, r_exp)
@@ -221,7 +224,7 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     result = RolloutResult(
         r_exp, r_lin, jnp.where(diverged, WORST_DISTANCE, distance), success, diverged
     )
-    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)  # noqa: E731
+    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
     return BasketballInfo(
         result=result,
         ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
@@ -264,11 +267,11 @@ class Basketball:
         self.horizon = float(horizon)
         self.batch_mode = batch_mode
         self.map_batch_size = map_batch_size
-        self.n_control = int(round(horizon / CONTROL_DT))
+        self.n_control = round(horizon / CONTROL_DT)
 
         m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
         self.mj_model = m
-        self.n_substeps = int(round(CONTROL_DT / m.opt.timestep))
+        self.n_substeps = round(CONTROL_DT / m.opt.timestep)
         if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
             raise ValueError(
                 f"the control period {CONTROL_DT} s must be a multiple of the "
@@ -308,7 +311,6 @@ class Basketball:
         self._mjx_model = mjx.put_model(m)
         self._mjx_data0 = mjx.make_data(self._mjx_model)
         self._c_models: dict[float, mujoco.MjModel] = {}
-        self._evaluate_jit = jax.jit(self.evaluate)
         self._info_jit = jax.jit(self.evaluate_info)
         self._plan_batch = jax.jit(jax.vmap(self._plan))
         self._score_batch = jax.jit(jax.vmap(self._score_recorded))
@@ -319,8 +321,10 @@ class Basketball:
         """(qpos, qvel) at t = 0: the arm at the demo's start, the ball at rest in it.
 
         The ball is dropped 1 mm above the holder's plate and settles for
-        SETTLE_TIME under the servos (MuJoCo C), so every rollout starts from the
-        same resting contact.
+        SETTLE_TIME under the servos (MuJoCo C): the servos sag by 1.6 mrad under
+        the holder's weight, so the ball rolls 4 mm to the back rim and rests
+        there after about 1.1 s. The velocities left (< 1e-4) are zeroed, so MJX
+        and C start from the same state.
         """
         d = mujoco.MjData(m)
         d.qpos[self._plan_qadr] = np.asarray(self._dmp_params.y0, float)
@@ -331,9 +335,9 @@ class Basketball:
         d.qpos[b : b + 3] = site.xpos + axis * (BALL_RADIUS + 0.001)
         d.qpos[b + 3 : b + 7] = (1.0, 0.0, 0.0, 0.0)
         d.ctrl[:] = self._ctrl_home
-        for _ in range(int(round(SETTLE_TIME / m.opt.timestep))):
+        for _ in range(round(SETTLE_TIME / m.opt.timestep)):
             mujoco.mj_step(m, d)
-        return d.qpos.copy(), d.qvel.copy()
+        return d.qpos.copy(), np.zeros(m.nv)
 
     def hoop_centre(self, tau_cm: Array) -> Array:
         """(3,) the hoop centre for a distance tau (cm), m."""
@@ -469,8 +473,7 @@ class Basketball:
 
     def rollout(self, thetas, taus) -> RolloutResult:
         """Eager: checks shapes and ranges (ValueError), then runs ``evaluate``."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        return self._evaluate_jit(jnp.asarray(thetas), jnp.asarray(taus))
+        return self.rollout_info(thetas, taus).result
 
     def rollout_info(self, thetas, taus) -> BasketballInfo:
         """Eager ``evaluate_info`` with the checks of ``rollout``."""
@@ -535,10 +538,10 @@ class Basketball:
         k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
         m = self.mj_model
         state = state[:, k]
-        return dict(
-            qpos=state[..., 1 : 1 + m.nq],
-            qvel=state[..., 1 + m.nq : 1 + m.nq + m.nv],
-        )
+        return {
+            "qpos": state[..., 1 : 1 + m.nq],
+            "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
+        }
 
     def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
         b, bv = self._ball_qadr, self._ball_vadr
@@ -548,7 +551,9 @@ class Basketball:
 
         def step(mon, obs):
             q, v = obs
-            return _monitor_step(mon, q[b : b + 3], v[bv : bv + 3], v[arm_v], hoop), None
+            return _monitor_step(
+                mon, q[b : b + 3], v[bv : bv + 3], v[arm_v], hoop
+            ), None
 
         mon, _ = jax.lax.scan(step, mon0, (qpos, qvel))
         return _finish(mon, hoop, excess, plan_ok)
@@ -576,4 +581,3 @@ class Basketball:
         """
         out = self.simulate_c(theta, tau_cm)
         return np.concatenate([self._qpos0[None], out["qpos"][0]])
-

@@ -68,7 +68,9 @@ class PlanarArm:
             raise ValueError(f"elbow must be +1 or -1, got {self.elbow}")
         l1, l2, _ = self.lengths
         if not 0 <= self.margin < min(l1, l2):
-            raise ValueError(f"margin must lie in [0, {min(l1, l2)}), got {self.margin}")
+            raise ValueError(
+                f"margin must lie in [0, {min(l1, l2)}), got {self.margin}"
+            )
 
     @property
     def r_min(self) -> float:
@@ -148,4 +150,6 @@ def inverse(arm: PlanarArm, p: Array, phi: Array) -> IKResult:
     d_phi = phi_reached - phi
     ang_error = jnp.abs(jnp.arctan2(jnp.sin(d_phi), jnp.cos(d_phi)))
     reachable = (r >= arm.r_min) & (r <= arm.r_max) & jnp.all(q == q_c)
-    return IKResult(q=q_c, pos_error=pos_error, ang_error=ang_error, reachable=reachable)
+    return IKResult(
+        q=q_c, pos_error=pos_error, ang_error=ang_error, reachable=reachable
+    )

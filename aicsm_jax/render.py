@@ -1,0 +1,284 @@
+"""Offscreen rendering of a MuJoCo qpos trajectory: an animated GIF and a filmstrip.
+
+Generic: any MjModel and a (T, nq) sequence of qpos (e.g. from MuJoCo C for one
+policy and task parameter), rendered with ``mujoco.Renderer`` from a named
+camera or a free camera. GIFs are written with Pillow, filmstrips with
+matplotlib (both installed with matplotlib).
+
+Offscreen OpenGL: headless machines need ``MUJOCO_GL=egl`` (GPU drivers or
+Mesa's EGL; it worked on the project's CPU machine without installing anything)
+or ``MUJOCO_GL=osmesa`` (``apt-get install libosmesa6``). MuJoCo picks its GL
+backend when it is first imported; this module sets ``MUJOCO_GL=egl`` if it is
+unset, and if mujoco was imported before with the default (GLFW) on a machine
+without a display, it points MuJoCo's renderer at EGL (else OSMesa) before the
+first context is made; if that fails too, a ``RuntimeError`` says what to set.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+_BACKENDS = ("egl", "osmesa")
+
+
+def _select_headless_backend() -> str:
+    """Points MuJoCo's renderer at EGL (else OSMesa) if it would use GLFW headless.
+
+    MuJoCo fixes its GL backend when first imported; without ``MUJOCO_GL`` that
+    is GLFW, which needs a display. A failed GLFW attempt can leave the process
+    unable to start another backend, so the switch happens before any attempt.
+    Returns the backend in use.
+    """
+    from mujoco.rendering.classic import gl_context
+
+    current = getattr(gl_context, "GLContext", None)
+    module = getattr(current, "__module__", "") or ""
+    headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if current is not None and not module.endswith("glfw"):
+        return module.rsplit(".", 1)[-1]
+    if not headless and current is not None:
+        return "glfw"
+    for name in _BACKENDS:
+        try:
+            backend = __import__(f"mujoco.{name}", fromlist=["GLContext"])
+        except Exception:  # noqa: BLE001, S112 - try the next backend
+            continue
+        gl_context.GLContext = backend.GLContext
+        return name
+    return "none"
+
+
+def _renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
+    """Returns a Renderer on an offscreen GL context (see the module docstring)."""
+    backend = _select_headless_backend()
+    try:
+        return mujoco.Renderer(model, height=height, width=width)
+    except Exception as err:
+        raise RuntimeError(
+            f"no offscreen OpenGL context (backend {backend!r}: {err}). Set "
+            "MUJOCO_GL=egl (GPU or Mesa EGL) or MUJOCO_GL=osmesa (apt-get install "
+            "libosmesa6) before mujoco is imported."
+        ) from err
+
+
+def render_frames(
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    *,
+    camera: str | int | None = None,
+    width: int = 480,
+    height: int = 360,
+) -> np.ndarray:
+    """Returns (T, height, width, 3) uint8 images of the poses qpos (T, nq).
+
+    Args:
+      model: the compiled model the poses belong to.
+      qpos: (T, nq) joint positions; each pose goes through mj_forward.
+      camera: a camera name or id of the model; None: the default free camera.
+      width, height: pixels; at most the model's offscreen buffer
+        (``<visual><global offwidth offheight>``).
+    """
+    qpos = np.asarray(qpos, float)
+    if qpos.ndim != 2 or qpos.shape[1] != model.nq:
+        raise ValueError(f"qpos must have shape (T, {model.nq}), got {qpos.shape}")
+    if not np.all(np.isfinite(qpos)):
+        raise ValueError("qpos contains NaN or inf")
+    if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+        raise ValueError(
+            f"{width}x{height} exceeds the model's offscreen buffer "
+            f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}"
+        )
+    if (
+        isinstance(camera, str)
+        and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0
+    ):
+        raise ValueError(f"the model has no camera named {camera!r}")
+    data = mujoco.MjData(model)
+    renderer = _renderer(model, width, height)
+    frames = np.empty((len(qpos), height, width, 3), np.uint8)
+    try:
+        for i, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            if camera is None:
+                renderer.update_scene(data)
+            else:
+                renderer.update_scene(data, camera=camera)
+            frames[i] = renderer.render()
+    finally:
+        renderer.close()
+    return frames
+
+
+def write_gif(frames: np.ndarray, path: str | Path, fps: float) -> Path:
+    """Writes frames (T, H, W, 3) uint8 as a looping animated GIF; returns the path."""
+    from PIL import Image
+
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(f) for f in np.asarray(frames, np.uint8)]
+    images[0].save(
+        path,
+        save_all=True,
+        append_images=images[1:],
+        duration=round(1000.0 / fps),
+        loop=0,
+    )
+    return path
+
+
+def write_filmstrip(
+    frames: np.ndarray,
+    times: np.ndarray,
+    path: str | Path,
+    title: str | None = None,
+    n_cols: int | None = None,
+) -> Path:
+    """Writes frames (N, H, W, 3) as a grid of panels labelled with times (N,) s."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    frames = np.asarray(frames)
+    n = len(frames)
+    if len(times) != n:
+        raise ValueError(f"need one time per frame, got {len(times)} for {n}")
+    if n_cols is None:
+        n_cols = n if n <= 6 else (-(-n // 2) if n <= 12 else 6)
+    n_rows = -(-n // n_cols)
+    h, w = frames.shape[1:3]
+    fig, axes = plt.subplots(
+        n_rows,
+        n_cols,
+        figsize=(2.6 * n_cols, n_rows * (2.6 * h / w + 0.35)),
+        squeeze=False,
+    )
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, f, t in zip(axes.ravel(), frames, times):
+        ax.imshow(f)
+        ax.set_title(f"t = {t:.2f} s", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def render_trajectory(
+    model: mujoco.MjModel,
+    qpos: np.ndarray,
+    dt: float,
+    *,
+    gif_path: str | Path | None = None,
+    png_path: str | Path | None = None,
+    n_strip: int = 12,
+    strip_times: np.ndarray | None = None,
+    fps: float = 25.0,
+    camera: str | int | None = None,
+    width: int = 480,
+    height: int = 360,
+    title: str | None = None,
+) -> dict[str, Path]:
+    """Renders a qpos trajectory sampled every dt seconds to a GIF and/or a filmstrip.
+
+    Args:
+      model: the compiled model.
+      qpos: (T, nq) poses at t = k * dt.
+      dt: their sampling period, s.
+      gif_path: where to write the animation (real time at ``fps``), or None.
+      png_path: where to write ``n_strip`` evenly spaced frames, or None.
+      n_strip: frames in the filmstrip, evenly spaced over the trajectory.
+      strip_times: instead, the times (s) of the filmstrip's frames.
+      fps: GIF frame rate; poses are subsampled to it.
+      camera, width, height: see :func:`render_frames`.
+      title: filmstrip title.
+
+    Returns:
+      {"gif": path, "png": path} for what was written.
+    """
+    qpos = np.asarray(qpos, float)
+    out: dict[str, Path] = {}
+    if gif_path is not None:
+        step = max(1, round(1.0 / (fps * dt)))
+        idx = np.arange(0, len(qpos), step)
+        frames = render_frames(
+            model, qpos[idx], camera=camera, width=width, height=height
+        )
+        out["gif"] = write_gif(frames, gif_path, 1.0 / (step * dt))
+    if png_path is not None:
+        if strip_times is None:
+            idx = np.linspace(0, len(qpos) - 1, n_strip)
+        else:
+            idx = np.asarray(strip_times, float) / dt
+        idx = np.unique(np.clip(np.round(idx), 0, len(qpos) - 1).astype(int))
+        frames = render_frames(
+            model, qpos[idx], camera=camera, width=width, height=height
+        )
+        out["png"] = write_filmstrip(frames, idx * dt, png_path, title=title)
+    return out
+
+
+def render_task(
+    task,
+    theta: np.ndarray,
+    tau: float,
+    out: str | Path,
+    n_frames: int = 8,
+    fps: float = 25.0,
+    width: int = 480,
+    height: int = 360,
+) -> list[Path]:
+    """Renders one rollout of a MuJoCo task to ``out`` (.gif) and a .png beside it.
+
+    The task provides ``qpos_trajectory(theta, tau) -> (T, nq)`` (MuJoCo C) and
+    ``c_model(tau)`` or ``mj_model``; optional attributes ``qpos_dt`` (s between
+    poses, default 0.01), ``render_camera`` (a camera name, default the free
+    camera) and ``rollout_c`` (for the filmstrip's title).
+
+    Returns:
+      [gif path, png path].
+    """
+    gif = Path(out)
+    if gif.suffix.lower() != ".gif":
+        gif = gif.with_suffix(".gif")
+    model = task.c_model(tau) if hasattr(task, "c_model") else task.mj_model
+    qpos = task.qpos_trajectory(theta, tau)
+    dt = float(getattr(task, "qpos_dt", 0.01))
+    camera = getattr(task, "render_camera", None)
+    width = min(width, model.vis.global_.offwidth)
+    height = min(height, model.vis.global_.offheight)
+    title = f"{task.name}, tau = {tau:g} {getattr(task, 'units', '')}"
+    if hasattr(task, "rollout_c"):
+        r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))
+        title += (
+            f": d = {100 * float(r.distance[0]):.1f} cm, "
+            f"R = {float(r.reward_exp[0]):.2f}, success = {bool(r.success[0])}"
+        )
+    paths = render_trajectory(
+        model,
+        qpos,
+        dt,
+        gif_path=gif,
+        png_path=gif.with_suffix(".png"),
+        n_strip=n_frames,
+        fps=fps,
+        camera=camera,
+        width=width,
+        height=height,
+        title=title,
+    )
+    return [paths["gif"], paths["png"]]

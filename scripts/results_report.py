@@ -1,0 +1,286 @@
+"""Writes docs/results.md from the folders of scripts/thesis_experiments.py.
+
+    python scripts/results_report.py --results results --docs docs
+
+For every ``RESULTS/<experiment>/<task>/result.json``: the thesis's numbers
+next to ours (with 95 % bootstrap intervals), one generated sentence per number
+saying whether they agree, the thesis's qualitative claims with our evidence,
+the device and the command that produced it, and its figures (copied to
+``DOCS/figures/`` and linked relative to ``DOCS``). Experiments without a
+result are listed as not run. The sentences are templates filled from the
+numbers: edit the prose after the GPU run, not the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+EXPERIMENTS = (
+    ("csm-optima", "5.1.1", "CSM learned from PoWER optima: GPDMP vs RBF"),
+    ("random-optima", "5.1.2", "CSM learned with a random task order"),
+    ("dasilva", "5.1.3", "CSM learned with da Silva et al.'s spatio-temporal kernel"),
+    ("learning-rate", "5.2", "Learning-rate model"),
+    ("reward-model", "5.3", "Reward model"),
+    ("active-vs-random", "5.4", "Active incremental learning vs random task order"),
+    ("ablation", "5.4 / 6", "Ablation of the hand-made choices"),
+)
+CLOSE = 0.10  # relative gap below which a number counts as close to the thesis's
+
+
+def _fmt(v, unit: str = "") -> str:
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int) or (isinstance(v, float) and v.is_integer() and abs(v) >= 2):
+        s = f"{v:g}"
+    else:
+        s = f"{v:.3g}"
+    return f"{s} %" if unit == "%" else (f"{s} {unit}" if unit else s)
+
+
+def _ci(ci, unit: str = "") -> str:
+    if not ci:
+        return ""
+    lo, hi = ci
+    if lo is None and hi is None:
+        return "beyond the budget"
+    return f"[{_fmt(lo)}, {_fmt(hi) if hi is not None else 'beyond the budget'}]" + (
+        f" {unit}" if unit and unit != "%" else (" %" if unit == "%" else "")
+    )
+
+
+def verdict(row: dict) -> str:
+    """``consistent`` | ``close`` | ``differs`` | ``not reached`` | ``no thesis number``."""
+    th, ours, ci = row.get("thesis"), row.get("ours"), row.get("ci")
+    if th is None:
+        return "no thesis number"
+    if ours is None:
+        return "not reached"
+    if ci and ci[0] is not None and ci[1] is not None and ci[0] <= th <= ci[1]:
+        return "consistent"
+    if th == 0:
+        return "close" if abs(ours) <= 1e-9 else "differs"
+    return "close" if abs(ours - th) / abs(th) <= CLOSE else "differs"
+
+
+def sentence(row: dict, n_updates: int | None = None) -> str:
+    """One honest sentence comparing our number with the thesis's."""
+    q, th, ours, unit = row["quantity"], row.get("thesis"), row.get("ours"), row["unit"]
+    ci = _ci(row.get("ci"), unit)
+    ci_txt = f" (95 % CI {ci})" if ci else ""
+    v = verdict(row)
+    if v == "no thesis number":
+        return f"{q}: ours {_fmt(ours, unit)}{ci_txt}; the thesis gives no number here."
+    if v == "not reached":
+        budget = f" within the budget of {n_updates} updates" if n_updates else ""
+        return (
+            f"{q}: not reached in our runs{budget}; the thesis reports "
+            f"{_fmt(th, unit)}."
+        )
+    if v == "consistent":
+        return (
+            f"{q}: ours {_fmt(ours, unit)}{ci_txt} is consistent with the thesis's "
+            f"{_fmt(th, unit)}."
+        )
+    gap = ours - th
+    rel = abs(gap) / abs(th) if th else math.inf
+    direction = "higher" if gap > 0 else "lower"
+    better = row.get("better", "neutral")
+    judge = ""
+    if better != "neutral":
+        good = (gap > 0) == (better == "higher")
+        judge = " (better than the thesis)" if good else " (worse than the thesis)"
+    if v == "close":
+        return (
+            f"{q}: ours {_fmt(ours, unit)}{ci_txt} is within {100 * CLOSE:.0f} % of "
+            f"the thesis's {_fmt(th, unit)}, although the interval excludes it."
+        )
+    return (
+        f"{q}: ours {_fmt(ours, unit)}{ci_txt} is {100 * rel:.0f} % {direction} than "
+        f"the thesis's {_fmt(th, unit)}{judge}; the thesis reports one run or a few, "
+        "on its own simulator and demonstration, so the gap is ours to explain."
+    )
+
+
+def _device(res: dict) -> str:
+    d = res.get("device", {})
+    kinds = d.get("devices") or []
+    kind = kinds[0] if kinds else "unknown"
+    n = d.get("n_devices", len(kinds))
+    return f"{d.get('backend', '?')}: {kind} x{n}"
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_results(results_dir: Path) -> dict[str, list[dict]]:
+    """Every finished result, by experiment (tasks in name order)."""
+    out: dict[str, list[dict]] = {}
+    for path in sorted(results_dir.glob("*/*/result.json")):
+        try:
+            res = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise SystemExit(f"error: {path} is unreadable: {e}") from None
+        res["_dir"] = str(path.parent)
+        out.setdefault(res["experiment"], []).append(res)
+    return out
+
+
+def build_report(results: dict[str, list[dict]], docs: Path, results_dir: Path) -> str:
+    """Returns the Markdown text; copies the figures into ``docs/figures``."""
+    fig_dir = docs / "figures"
+    lines = [
+        "# Results: the thesis's chapter 5, regenerated",
+        "",
+        (
+            f"Generated by `python scripts/results_report.py --results {results_dir}` "
+            "from the folders `scripts/thesis_experiments.py` wrote. Each section "
+            "gives the command and device that produced it, the thesis's numbers next "
+            "to ours (95 % bootstrap intervals over seeds), a generated sentence per "
+            "number, the thesis's qualitative claims with our evidence, and the "
+            "figures. The thesis reports one run per setting (5 for Section 5.4); we "
+            "report many seeds, so an interval that excludes the thesis's number means "
+            "our setup differs from it, not that either run is wrong."
+        ),
+        "",
+        "## Summary",
+        "",
+        "| Section | Experiment | Task | Quantity | Thesis | Ours | Verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for exp, sec, _title in EXPERIMENTS:
+        for res in results.get(exp, []):
+            for row in res.get("comparisons", []):
+                if row.get("thesis") is None:
+                    continue
+                lines.append(
+                    f"| {sec} | {exp} | {res['task']} | {row['quantity']} | "
+                    f"{_fmt(row['thesis'], row['unit'])} | {_fmt(row['ours'], row['unit'])} "
+                    f"| {verdict(row)} |"
+                )
+            for c in res.get("claims", []):
+                holds = {True: "supported", False: "not supported", None: "undecided"}
+                lines.append(
+                    f"| {sec} | {exp} | {res['task']} | claim: {c['claim']} | stated | "
+                    f"- | {holds[c['holds']]} |"
+                )
+    lines.append("")
+    for exp, sec, title in EXPERIMENTS:
+        lines += [f"## {sec} {title} (`{exp}`)", ""]
+        runs = results.get(exp, [])
+        if not runs:
+            lines += [
+                (
+                    f"Not run yet: `python scripts/thesis_experiments.py {exp} --out "
+                    f"{results_dir}`."
+                ),
+                "",
+            ]
+            continue
+        for res in runs:
+            task = res["task"]
+            n_upd = res.get("numbers", {}).get("n_updates")
+            lines += [
+                f"### {task}",
+                "",
+                (
+                    f"- Device: {_device(res)}; wall time {res.get('wall_time_s', 0):.0f} s; "
+                    f"{res.get('rollouts', 0):,} rollouts of "
+                    f"{res.get('physics_steps_per_rollout', 0):,} physics steps."
+                ),
+                f"- Command: `{res['command']}`",
+                f"- Equivalent single command: `{res['equivalent_command']}`",
+                (
+                    f"- Versions: jax {res['versions'].get('jax')}, mujoco "
+                    f"{res['versions'].get('mujoco')}, mujoco-mjx "
+                    f"{res['versions'].get('mujoco_mjx')}, aicsm_jax "
+                    f"{res['versions'].get('aicsm_jax')}."
+                ),
+                f"- Summary: {res.get('summary', '')}",
+                "",
+            ]
+            if task == "toy":
+                lines += [
+                    (
+                        "The toy task is an analytic stand-in with the same interface: "
+                        "these numbers check the pipeline and are not comparable with "
+                        "the thesis's."
+                    ),
+                    "",
+                ]
+            rows = res.get("comparisons", [])
+            if rows:
+                lines += [
+                    "| Quantity | Thesis | Ours | 95 % CI | Verdict |",
+                    "|---|---|---|---|---|",
+                ]
+                for row in rows:
+                    lines.append(
+                        f"| {row['quantity']} | {_fmt(row['thesis'], row['unit'])} | "
+                        f"{_fmt(row['ours'], row['unit'])} | "
+                        f"{_ci(row.get('ci'), row['unit']) or '-'} | {verdict(row)} |"
+                    )
+                lines.append("")
+                for row in rows:
+                    lines.append(f"- {sentence(row, n_upd)}")
+                lines.append("")
+            for c in res.get("claims", []):
+                mark = {True: "Supported", False: "Not supported", None: "Undecided"}[
+                    c["holds"]
+                ]
+                lines.append(
+                    f"- Thesis: *{c['claim']}*. {mark} by our numbers: {c['evidence']}."
+                )
+            if res.get("claims"):
+                lines.append("")
+            for fig, name in res.get("figures", {}).items():
+                src = Path(res["_dir"]) / name
+                dst_name = f"{exp}_{task}_{name}"
+                if src.is_file():
+                    fig_dir.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(src, fig_dir / dst_name)
+                    lines += [f"![{fig} ({task})](figures/{dst_name})", ""]
+                else:
+                    lines += [f"{fig}: figure file {src} is missing.", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--results", default="results", help="thesis_experiments.py --out")
+    p.add_argument("--docs", default="docs", help="folder of results.md and figures/")
+    args = p.parse_args(argv)
+    results_dir, docs = Path(args.results), Path(args.docs)
+    if not results_dir.is_dir():
+        raise SystemExit(f"error: no results folder {results_dir}")
+    results = load_results(results_dir)
+    text = build_report(results, docs, results_dir)
+    _atomic_text(docs / "results.md", text)
+    n = sum(len(v) for v in results.values())
+    print(f"wrote {docs / 'results.md'} ({n} results)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

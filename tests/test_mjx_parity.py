@@ -1,0 +1,94 @@
+"""MJX against MuJoCo C on the ball-in-a-cup scene.
+
+The same compiled MjModel goes to ``mujoco.mj_step`` (float64) and, through
+``mjx.put_model``, to MJX (float32 on this CPU): same options, same initial
+state, same control sequence (the demo's joint targets, held for each 10 ms
+control period). The ball and rim positions are compared at every control step.
+
+Tolerance: 1 mm over the first 0.5 s (the ball swings on a taut string, no
+contact) and 5 mm over the whole 2.5 s episode (string slack and taut again,
+ball-cup contacts for 37 cm). The difference is float32 rounding (about 1e-7 m
+on positions of order 1 m) carried by the dynamics; measured on a 2-core x86
+CPU it stayed below 1e-5 m for the whole episode, so the bounds leave two
+orders of magnitude for other CPUs and XLA versions while staying far below
+what the reward resolves (the cup's 4.5 cm inner radius, the ball's 2 cm
+radius).
+"""
+
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from aicsm_jax.tasks.ball_in_cup import BallInCup
+
+TAUS = (35.0, 37.0)  # a near miss and a catch (ball-cup contacts)
+
+
+@pytest.fixture(scope="module")
+def task():
+    return BallInCup(batch_mode="map")
+
+
+def _c_trajectory(task, theta, tau):
+    """Sensordata (T, 9) after each control period, stepped by mujoco.mj_step."""
+    m = task.c_model(tau)
+    d = mujoco.MjData(m)
+    mujoco.mj_setState(
+        m, d, task.initial_state_c(tau), mujoco.mjtState.mjSTATE_FULLPHYSICS
+    )
+    ctrl = task.controls(theta)[0][0]
+    rows = []
+    for u in ctrl:
+        d.ctrl[:] = u
+        for _ in range(task.n_substeps):
+            mujoco.mj_step(m, d)
+        rows.append(d.sensordata.copy())
+    return np.array(rows)
+
+
+def test_options_are_identical(task):
+    mx = task._mjx_model
+    for tau in TAUS:
+        opt = task.c_model(tau).opt
+        assert float(mx.opt.timestep) == pytest.approx(opt.timestep, rel=1e-6)
+        assert int(mx.opt.iterations) == opt.iterations
+        assert int(mx.opt.ls_iterations) == opt.ls_iterations
+        assert int(mx.opt.integrator) == opt.integrator
+        assert int(mx.opt.solver) == opt.solver
+        assert int(mx.opt.cone) == opt.cone
+        assert task.c_model(tau).tendon_range[0, 1] == pytest.approx(tau / 100)
+
+
+@pytest.mark.parametrize("tau", TAUS)
+def test_mjx_matches_mujoco_c(task, tau):
+    theta = task.demo_theta()
+    sens_c = _c_trajectory(task, theta, tau)
+    sens_x = task.trajectory_mjx(theta, tau)["sensordata"]
+    assert sens_x.shape == sens_c.shape == (task.n_control, 9)
+    ball = np.linalg.norm(sens_x[:, 0:3] - sens_c[:, 0:3], axis=1)
+    rim = np.linalg.norm(sens_x[:, 3:6] - sens_c[:, 3:6], axis=1)
+    k = round(0.5 / 0.01)
+    assert ball[:k].max() < 1e-3 and rim[:k].max() < 1e-3
+    assert ball.max() < 5e-3 and rim.max() < 5e-3
+    # The ball really moved (a trivially still scene would pass too).
+    assert np.ptp(sens_c[:, 0]) > 0.3
+
+
+def test_episode_rewards_agree(task):
+    """Rewards scored from the MJX trajectories agree with the MuJoCo C rollouts."""
+    thetas = np.tile(task.demo_theta(), (len(TAUS), 1))
+    c = task.rollout_info_c(thetas, TAUS)
+    runs = [task.trajectory_mjx(thetas[0], tau) for tau in TAUS]
+    _ctrl, ik_error, ok = task.controls(thetas)
+    x = task._score_batch(
+        jnp.asarray(np.stack([r["sensordata"] for r in runs])),
+        jnp.asarray(np.stack([r["qvel"][:, task._arm_vadr] for r in runs])),
+        jnp.asarray(TAUS),
+        jnp.asarray(ik_error),
+        jnp.asarray(ok),
+    )
+    np.testing.assert_allclose(x.result.distance, c.result.distance, atol=1e-3)
+    np.testing.assert_allclose(x.result.reward_lin, c.result.reward_lin, atol=1e-2)
+    np.testing.assert_array_equal(x.result.success, c.result.success)
+    np.testing.assert_array_equal(c.result.success, [False, True])

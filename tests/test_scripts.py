@@ -1,0 +1,351 @@
+"""Scripts: thesis_experiments.py and results_report.py at tiny sizes (toy task, CPU)."""
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from aicsm_jax import learning_rate
+from aicsm_jax.study import load_results
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+RESULT_KEYS = {
+    "experiment",
+    "thesis_section",
+    "task",
+    "command",
+    "equivalent_command",
+    "config",
+    "seeds",
+    "versions",
+    "device",
+    "wall_time_s",
+    "numbers",
+    "comparisons",
+    "claims",
+    "figures",
+    "rollouts",
+    "summary",
+}
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+TE = _load("thesis_experiments")
+RR = _load("results_report")
+SMALL = ["--task", "toy", "--scale", "small"]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    """Every subcommand once, at the small preset, into one folder."""
+    out = tmp_path_factory.mktemp("thesis")
+    for exp in TE.EXPERIMENTS:
+        assert TE.main([exp, *SMALL, "--out", str(out)]) == 0
+    return out
+
+
+def _result(out: Path, exp: str) -> dict:
+    return json.loads((out / exp / "toy" / "result.json").read_text())
+
+
+def _all_numbers(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _all_numbers(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _all_numbers(v)
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        yield x
+
+
+@pytest.mark.parametrize("exp", TE.EXPERIMENTS)
+def test_each_experiment_writes_result_and_figures(results, exp):
+    res = _result(results, exp)
+    assert RESULT_KEYS <= set(res), RESULT_KEYS - set(res)
+    assert res["experiment"] == exp and res["task"] == "toy"
+    assert res["rollouts"] > 0
+    assert res["seeds"]["n_seeds"] == TE.PRESETS["small"][exp]["seeds"]
+    assert res["versions"]["jax"] == jax.__version__
+    assert res["device"]["backend"] == "cpu"
+    assert all(math.isfinite(v) for v in _all_numbers(res["numbers"]))
+    assert res["figures"], "no figure written"
+    for name in res["figures"].values():
+        data = (results / exp / "toy" / name).read_bytes()
+        assert data[:8] == PNG_MAGIC and len(data) > 10_000, name
+    # the equivalent command reproduces this experiment's config
+    args = TE.build_parser().parse_args(res["equivalent_command"].split()[2:])
+    o = TE.resolve_options(exp, args)
+    cfg = {k: o[k] for k in (*TE.OPTIONS[exp], *TE.COMMON)}
+    cfg["task_kwargs"] = TE.task_kwargs("toy", o)
+    assert TE.jsonable(cfg) == res["config"]
+
+
+def test_csm_optima_numbers(results):
+    n = _result(results, "csm-optima")["numbers"]
+    assert set(n["avg_reward"]) == {"gpdmp3", "rbf3", "rbf6"}
+    for nm, v in n["avg_reward"].items():
+        assert 0.0 <= v <= 1.0
+        assert v == pytest.approx(np.mean(n["avg_reward_per_seed"][nm]), rel=1e-6)
+        lo, hi = n["avg_reward_ci"][nm]
+        assert lo <= v <= hi
+    assert n["taus"] == [30.0, 32.0, 35.0, 37.0, 39.0, 41.0]
+    assert n["taus3"] == [30.0, 35.0, 41.0]
+    # the toy task has no thesis numbers
+    rows = _result(results, "csm-optima")["comparisons"]
+    assert all(r["thesis"] is None for r in rows)
+
+
+def test_learning_rate_numbers(results):
+    res = _result(results, "learning-rate")
+    n = res["numbers"]
+    S, T = res["seeds"]["n_seeds"], len(n["taus"])
+    assert 35.0 in n["taus"]
+    for model in ("fit_eq43", "fit_eq34", "fit_eq45"):
+        assert np.asarray(n[model]["a"]).shape == (S, T)
+        assert np.all(np.asarray(n[model]["a"]) > 0)
+    for key in ("translation_eq34", "translation_eq45"):
+        assert set(n[key]) == {
+            "a_cv",
+            "rms_individual",
+            "rms_common",
+            "ratio",
+            "rel_range",
+        }
+    U = TE.PRESETS["small"]["learning-rate"]["updates"]
+    assert 0 <= n["power_tau0_converged_median"] <= U
+    assert np.asarray(n["reward_exp_mean"]).shape == (T, U + 1)
+    assert set(res["figures"]) == {"Fig. 18", "Fig. 19"}
+
+
+def test_reward_model_numbers(results):
+    n = _result(results, "reward-model")["numbers"]
+    K = 15
+    for key in ("observed", "gp_mean", "gp_std", "delta_r", "eisp"):
+        assert np.asarray(n[key]).shape == (2, K), key
+    assert np.all(np.asarray(n["delta_r"]) >= 0)  # J is increasing
+    assert np.all(np.asarray(n["gp_std"]) >= 0)
+    assert n["rmse_eq38_prediction"] >= 0 and n["rmse_no_change"] >= 0
+
+
+def test_optimum_learners_orders(results):
+    for exp in ("random-optima", "dasilva"):
+        n = _result(results, exp)["numbers"]
+        orders = np.asarray(n["task_orders_first_seeds"])
+        p = TE.PRESETS["small"][exp]
+        assert orders.shape[1] == p["tasks_learned"] + 1
+        np.testing.assert_array_equal(orders[:, 0], 35.0)  # tau0 first
+        assert (
+            n["n_updates"] == p["init_updates"] + p["to_optimum"] * p["tasks_learned"]
+        )
+
+
+def test_active_vs_random_studies_and_stats(results):
+    res = _result(results, "active-vs-random")
+    p = TE.PRESETS["small"]["active-vs-random"]
+    for learner in ("active", "random"):
+        h = load_results(results / "active-vs-random" / "toy" / learner)
+        assert h["sp_exp"].shape == (p["seeds"], p["updates"])
+        assert h["meta"]["spec"]["learner"]["learner"] == learner
+    by_n = res["numbers"]["by_seed_count"]
+    assert set(by_n) == {str(n) for n in (*p["report_seeds"], p["seeds"])}
+    for b in by_n.values():
+        assert 0.0 <= b["random_success_rate_pct"] <= 100.0
+        assert 0.0 <= b["mann_whitney_updates"]["p"] <= 1.0
+        assert 1 <= b["at_update"] <= p["updates"]
+    assert "Fig. 22" in res["figures"]
+
+
+def test_ablation_reuses_the_active_study(results):
+    res = _result(results, "ablation")
+    assert res["studies"]["baseline"] == str(
+        results / "active-vs-random" / "toy" / "active"
+    )
+    rows = res["numbers"]["variants"]
+    assert set(rows) == {"baseline", "delta=1"}
+    assert "mann_whitney_vs_baseline" in rows["delta=1"]
+    # the reused baseline is the active study's numbers
+    avr = _result(results, "active-vs-random")["numbers"]["by_seed_count"]
+    big = avr[str(TE.PRESETS["small"]["active-vs-random"]["seeds"])]
+    assert rows["baseline"]["final_sp_mean"] == pytest.approx(
+        big["final_sp"]["active"][0]
+    )
+
+
+def test_all_loads_finished_experiments(results, capsys):
+    before = {p: p.stat().st_mtime_ns for p in results.glob("*/toy/result.json")}
+    assert TE.main(["all", *SMALL, "--out", str(results)]) == 0
+    text = capsys.readouterr().out
+    assert text.count("already done") == len(TE.EXPERIMENTS)
+    after = {p: p.stat().st_mtime_ns for p in results.glob("*/toy/result.json")}
+    assert before == after
+
+
+def test_other_settings_in_the_same_folder_are_refused(results):
+    with pytest.raises(SystemExit, match="other settings"):
+        TE.main(["csm-optima", *SMALL, "--seeds", "3", "--out", str(results)])
+
+
+def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):
+    out = tmp_path / "plan"
+    assert TE.main(["all", *SMALL, "--dry-run", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "total:" in text and not out.exists()
+    args = TE.build_parser().parse_args(["all", *SMALL])
+    task = TE.get_task("toy", TE.resolve_options("csm-optima", args))
+    for exp in ("csm-optima", "learning-rate", "reward-model", "random-optima"):
+        est = TE.estimate(exp, task, TE.resolve_options(exp, args))
+        assert est["rollouts"] == _result(results, exp)["rollouts"], exp
+    assert TE.main(["all", "--task", "toy", "--dry-run", "--out", str(out)]) == 0
+    assert "rollouts" in capsys.readouterr().out
+
+
+def test_results_report_mentions_every_experiment(results, tmp_path):
+    docs = tmp_path / "docs"
+    assert RR.main(["--results", str(results), "--docs", str(docs)]) == 0
+    text = (docs / "results.md").read_text()
+    for exp in TE.EXPERIMENTS:
+        assert f"`{exp}`" in text, exp
+        assert "Not run yet" not in text
+    links = [
+        ln[ln.index("](") + 2 : -1] for ln in text.splitlines() if ln.startswith("![")
+    ]
+    assert len(links) >= len(TE.EXPERIMENTS)
+    for link in links:
+        assert link.startswith("figures/")
+        assert (docs / link).read_bytes()[:8] == PNG_MAGIC
+    assert "cpu" in text and "python scripts/thesis_experiments.py" in text
+
+
+def test_results_report_lists_missing_experiments(results, tmp_path):
+    part = tmp_path / "part"
+    (part / "csm-optima").mkdir(parents=True)
+    src = results / "csm-optima" / "toy"
+    dst = part / "csm-optima" / "toy"
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    docs = tmp_path / "docs"
+    RR.main(["--results", str(part), "--docs", str(docs)])
+    text = (docs / "results.md").read_text()
+    assert text.count("Not run yet") == len(TE.EXPERIMENTS) - 1
+
+
+# --------------------------------------------------------------- the pieces
+def test_power_runs_batched_equals_alone_and_eager():
+    """A (seed, tau) curve does not depend on what runs beside it; jit == eager."""
+    args = TE.build_parser().parse_args(["csm-optima", *SMALL, "--updates", "3"])
+    o = TE.resolve_options("csm-optima", args)
+    task = TE.get_task("toy", o)
+    both, _ = TE.power_runs(task, np.array([30.0, 35.0], np.float32), o)
+    alone, _ = TE.power_runs(task, np.array([35.0], np.float32), {**o, "seeds": 1})
+    np.testing.assert_allclose(
+        both.reward_exp[:, :1, 1], alone.reward_exp[:, :, 0], rtol=1e-5, atol=1e-6
+    )
+    np.testing.assert_allclose(both.theta[:, 0, 1], alone.theta[:, 0, 0], atol=1e-5)
+    assert both.reward_exp.shape == (4, 2, 2)
+    # PoWER from the demo improves the mean policy's reward
+    assert np.all(both.reward_exp.max(axis=0) >= both.reward_exp[0])
+    run = TE.make_power_curves(task, 1, 2, 2)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    taus = jax.numpy.asarray([30.0, 41.0])
+    jitted = run(keys, taus)
+    with jax.disable_jit():
+        eager = run(keys, taus)
+    np.testing.assert_allclose(
+        np.asarray(eager.reward_lin), np.asarray(jitted.reward_lin), rtol=1e-4
+    )
+
+
+def test_mann_whitney_matches_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(0)
+    for n, m, shift in ((5, 5, 0.0), (12, 9, 1.0), (40, 35, 0.3)):
+        x = np.round(rng.normal(shift, 1, n), 1)  # rounding makes ties
+        y = np.round(rng.normal(0, 1, m), 1)
+        ours = TE.mann_whitney_u(x, y)
+        ref = stats.mannwhitneyu(x, y, alternative="two-sided", method="asymptotic")
+        assert ours["u"] == pytest.approx(ref.statistic)
+        assert ours["p"] == pytest.approx(ref.pvalue, rel=1e-6)
+    # censored counts (never succeeded = budget + 1) rank above every success
+    assert TE.mann_whitney_u(np.array([5.0, 6, 7]), np.array([41.0, 41, 41]))["u"] == 0
+
+
+def test_permutation_test_and_bootstrap():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(0, 1, 30), rng.normal(0, 1, 30)
+    assert TE.permutation_test(a, b, n_perm=500)["p"] > 0.05
+    assert TE.permutation_test(a + 2.0, b, n_perm=500)["p"] < 0.01
+    x = rng.normal(3.0, 1.0, 400)
+    lo, hi = TE.bootstrap_ci(x, np.median, n_boot=500)
+    assert lo < 3.0 < hi and hi - lo < 0.4
+    lo_s, hi_s = TE.bootstrap_ci(x[:25], np.median, n_boot=500)
+    assert hi_s - lo_s > hi - lo
+    with pytest.raises(ValueError, match="shape"):
+        TE.bootstrap_ci(np.zeros((2, 2)))
+
+
+def test_first_reaching_and_task_order():
+    curve = np.array([[0.0, 0.5, 0.96, 1.0, 0.99], [0.0, 0.0, 0.0, 0.2, 0.1]])
+    np.testing.assert_array_equal(TE.first_reaching(curve), [2, 3])
+    hist = np.array([[35, 35, 35, 30, 30, 41, 41], [35, 35, 35, 43, 43, 43, 43]])
+    np.testing.assert_array_equal(
+        TE.task_order(hist, n_init=3, block=2), [[35, 30, 41], [35, 43, 43]]
+    )
+
+
+def _curves(rates, shifts, noise, seed=0):
+    t = np.arange(16, dtype=np.float32)
+    rng = np.random.default_rng(seed)
+    J = np.stack(
+        [-np.exp(-a * (t - b)) for a, b in zip(rates, shifts)]
+    ) + noise * rng.normal(size=(len(rates), t.size))
+    return t, J[None].astype(np.float32)  # (1, T, n)
+
+
+def _fit45(t, J):
+    cfg = learning_rate.eq45()
+    f = jax.vmap(
+        jax.vmap(lambda j: learning_rate.fit(cfg, t, j, np.ones(t.size, bool)))
+    )
+    return f(J)
+
+
+def test_translation_analysis_tells_shifted_from_different_curves():
+    t, J = _curves([0.4, 0.4, 0.4], [-3.0, 0.0, 2.5], noise=0.01)
+    tr = TE.translation_analysis(t, J, _fit45(t, J), shift_c=False)
+    assert tr.a_cv < 0.05
+    assert tr.ratio < 1.5 and tr.rel_range < 0.05
+    t, J = _curves([0.15, 0.4, 1.2], [-3.0, 0.0, 2.5], noise=0.01)
+    tr2 = TE.translation_analysis(t, J, _fit45(t, J), shift_c=False)
+    assert tr2.a_cv > 0.5
+    assert tr2.ratio > 3.0
+
+
+def test_report_verdicts_and_sentences():
+    row = TE.comparison("x", 0.615, 0.60, (0.58, 0.63), better="higher")
+    assert RR.verdict(row) == "consistent"
+    assert "consistent" in RR.sentence(row)
+    row = TE.comparison("x", 0.615, 0.60, (0.599, 0.601), better="higher")
+    assert RR.verdict(row) == "close"
+    row = TE.comparison("u", 20, 31, (29, 33), unit="updates", better="lower")
+    assert RR.verdict(row) == "differs"
+    s = RR.sentence(row)
+    assert "55 % higher" in s and "worse than the thesis" in s
+    row = TE.comparison("u", 20, None, (None, None), unit="updates", better="lower")
+    assert RR.verdict(row) == "not reached"
+    assert "40 updates" in RR.sentence(row, 40)
+    assert RR.verdict(TE.comparison("q", None, 1.0)) == "no thesis number"
