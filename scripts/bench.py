@@ -68,7 +68,10 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
             ev, jnp.asarray(thetas), jnp.asarray(taus), repeat=repeat
         )
         mjx_sps = B * n_steps / med
-        # MuJoCo C on the same scene, controls and horizon, all cores.
+        # MuJoCo C on the same scene, controls and horizon, all cores (after a
+        # warm-up call that builds the per-tau models and the thread pool).
+        task.simulate_c(thetas[: min(B, 2 * threads)], taus[: min(B, 2 * threads)],
+                        n_threads=threads)
         t0 = time.perf_counter()
         task.simulate_c(thetas, taus, n_threads=threads)
         c_time = time.perf_counter() - t0
@@ -94,17 +97,22 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
 
 
 # -- 2. full study ----------------------------------------------------------------
-def bench_study(task_name, seeds_list, updates, horizon, learners=("active", "random")):
+def bench_study(
+    task_name, seeds_list, updates, horizon, learners=("active", "random"), out_root=None
+):
     rows = []
     for n in seeds_list:
         for lrn in learners:
+            if n > 256 and lrn != learners[0]:
+                continue  # the largest sizes once, to keep device time bounded
             cfg = LearnerConfig(learner=lrn, n_updates=updates)
             kw = {} if horizon is None else {"horizon": horizon}
             spec = StudySpec(
                 task=task_name, learner=cfg, n_seeds=n, chunk=updates, task_kwargs=kw
             )
             t0 = time.perf_counter()
-            hist = run_study(spec, None, progress=None)
+            out = None if out_root is None else f"{out_root}/{task_name}_{lrn}_{n}"
+            hist = run_study(spec, out, progress=None)
             wall = time.perf_counter() - t0
             rows.append(
                 {
@@ -216,11 +224,11 @@ def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
     K, N, P = lrn.n_tasks, cfg.n_rollouts, task.n_params
     keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
     state = jax.jit(jax.vmap(lrn.init))(keys)
-    state, _ = jax.jit(jax.vmap(lambda s: lrn.advance(s, 7)))(state)  # past init
+    step = jax.jit(jax.vmap(lambda s: lrn.advance(s, 1)))
+    for _ in range(cfg.n_init_updates + 1):  # past the initial run on tau0
+        state, _ = step(state)
     jax.block_until_ready(state)
     rows = {}
-
-    step = jax.jit(jax.vmap(lambda s: lrn.advance(s, 1)))
     _, rows["whole_update_s"], _ = _timed(step, state)
 
     thetas = jnp.broadcast_to(lrn.theta_demo, (n_seeds * (N + K), P))
@@ -274,18 +282,26 @@ def main(argv=None) -> int:
     p.add_argument("--study-seeds", default="32,256,1024")
     p.add_argument("--updates", type=int, default=40)
     p.add_argument("--horizon", type=float, default=None)
+    p.add_argument("--repeat", type=int, default=3, help="timed repeats (sim)")
+    p.add_argument("--study-out", default=None, help="keep the studies' results here")
+    p.add_argument("--study-learners", default="active,random")
     args = p.parse_args(argv)
     parts = set(args.parts.split(","))
     tasks = args.tasks.split(",")
+    prof_task = study_task = None
     if args.quick:
-        batches, seeds, updates, horizon = [4], [2], 4, 0.3
+        # CI-sized: the MJX scene at a tiny batch and horizon; the learner parts
+        # on the analytic toy task (compiling MJX learners takes minutes on a CPU).
+        batches, seeds, updates, horizon = [4], [2], 8, 0.2
         model_seeds, gp_steps, restarts, prof_seeds, repeat = 16, 30, 1, 2, 1
         tasks = tasks[:1]
+        prof_task = study_task = "toy"
     else:
         batches = [int(b) for b in args.batches.split(",")]
         seeds = [int(s) for s in args.study_seeds.split(",")]
         updates, horizon = args.updates, args.horizon
-        model_seeds, gp_steps, restarts, prof_seeds, repeat = 256, 100, 2, 256, 3
+        model_seeds, gp_steps, restarts, prof_seeds = 256, 100, 2, 256
+        repeat = args.repeat
     report = {
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
         "versions": versions(),
@@ -299,9 +315,14 @@ def main(argv=None) -> int:
     if "model" in parts:
         report["model"] = bench_model(model_seeds, gp_steps, restarts)
     if "profile" in parts:
-        report["profile"] = bench_profile(tasks[0], prof_seeds, horizon)
+        report["profile"] = bench_profile(
+            prof_task or tasks[0], prof_seeds, None if prof_task else horizon
+        )
     if "study" in parts:
-        report["study"] = bench_study(tasks[0], seeds, updates, horizon)
+        report["study"] = bench_study(
+            study_task or tasks[0], seeds, updates, None if study_task else horizon,
+            tuple(args.study_learners.split(",")), args.study_out,
+        )
     report["total_s"] = time.perf_counter() - t_all
     if args.out:
         with open(args.out, "w") as f:

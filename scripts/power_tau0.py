@@ -1,4 +1,4 @@
-"""PoWER on ball-in-a-cup at tau0 = 35 cm from the demonstration, many seeds.
+"""PoWER on tau0 (ball-in-a-cup 35 cm, basketball 180 cm) from the demo, many seeds.
 
 Thesis 5.4: PoWER on tau0 converged after 6 updates. For every seed this runs
 ``--updates`` PoWER updates (aicsm_jax.power) of ``--rollouts`` rollouts each,
@@ -33,7 +33,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicsm_jax import power
-from aicsm_jax.tasks.ball_in_cup import BallInCup
+from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks.base import Task
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -48,8 +49,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=1.0,
         help="multiplies the task's exploration std",
     )
-    p.add_argument("--horizon", type=float, default=2.5, help="episode length, s")
-    p.add_argument("--tau", type=float, default=35.0, help="string length, cm")
+    p.add_argument("--horizon", type=float, default=None, help="episode length, s")
+    p.add_argument("--task", choices=("ball_in_cup", "basketball"), default="ball_in_cup")
+    p.add_argument("--tau", type=float, default=None, help="task parameter (default tau0)")
     p.add_argument("--sim", choices=("mjx", "c"), default="mjx")
     p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
@@ -64,7 +66,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def make_run(
-    task: BallInCup,
+    task: Task,
     cfg: power.PowerConfig,
     n_seeds: int,
     n_updates: int,
@@ -113,7 +115,7 @@ def make_run(
 
 
 def run_c(
-    task: BallInCup,
+    task: Task,
     cfg: power.PowerConfig,
     n_seeds: int,
     n_updates: int,
@@ -161,6 +163,7 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
     firsts = [f for f in first if f is not None]
     return {
         "task": "ball_in_cup",
+        "task": args.task,
         "tau_cm": args.tau,
         "seeds": args.seeds,
         "updates": args.updates,
@@ -187,7 +190,10 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
-    task = BallInCup(horizon=args.horizon, batch_mode=args.batch_mode)
+    kw = {} if args.horizon is None else {"horizon": args.horizon}
+    task = make_task(args.task, batch_mode=args.batch_mode, **kw)
+    if args.tau is None:
+        args.tau = float(task.tau0)
     cfg = power.PowerConfig(
         n_params=task.n_params,
         n_rollouts=args.rollouts,

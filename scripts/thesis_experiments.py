@@ -2,8 +2,10 @@
 
     python scripts/thesis_experiments.py csm-optima --task toy --scale small
     python scripts/thesis_experiments.py active-vs-random --task ball_in_cup basketball
-    python scripts/thesis_experiments.py all --scale full --out results
-    python scripts/thesis_experiments.py all --scale full --dry-run   # the plan only
+    python scripts/thesis_experiments.py all --task ball_in_cup basketball \
+        --scale budget --out results
+    python scripts/thesis_experiments.py all --task ball_in_cup basketball \
+        --scale full --dry-run          # the plan: rollouts, batches, time model
 
 Subcommands (thesis section):
   csm-optima (5.1.1)       PoWER optima for 6 task parameters; CSMs GPDMP-3, RBF-3,
@@ -14,8 +16,9 @@ Subcommands (thesis section):
   learning-rate (5.2)      PoWER from the demo on several task parameters; eq. (43)
                            and eq. (34)/(45) fits; Figs. 18-20; are the eq. (44)
                            curves translations of one another?
-  reward-model (5.3)       reward GP, eq. (37) predictions and eq. (38) for one
-                           candidate after a few blocks of Algorithm 2; Fig. 21.
+  reward-model (5.3)       reward GP, eq. (37) predictions and eq. (38) for the
+                           next candidate after a few blocks of Algorithm 2, read
+                           from an active study's history; Fig. 21.
   active-vs-random (5.4)   Algorithm 2 vs random task order; Figs. 22-23; bootstrap
                            intervals and a Mann-Whitney test.
   ablation                 the thesis's hand-made choices, one at a time.
@@ -28,6 +31,12 @@ numbers and the comparisons ``scripts/results_report.py`` turns into
 last, so its presence means the experiment finished. Rerunning a finished
 experiment with the same config loads it (``--force`` recomputes); the studies
 of the learners resume from their checkpoints.
+
+Sharing: ``all`` runs csm-optima's and learning-rate's PoWER runs of the first
+task as one batch, and reward-model and ablation (baseline) reuse the active
+study of active-vs-random when their settings match (seed i's key does not
+depend on the seed count, and the first n updates of a longer study are the
+shorter one's).
 
 Batching: every rollout of a PoWER experiment (all task parameters and seeds)
 goes to the task in one ``evaluate`` call per update inside one ``lax.scan``;
@@ -61,7 +70,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import acquisition, batching, csm, gp, learning_rate, plots, power
+from aicsm_jax import acquisition, csm, gp, learning_rate, plots, power
 from aicsm_jax import study as study_mod
 from aicsm_jax._types import Array
 from aicsm_jax.learners import Learner, LearnerConfig, updates_to_success
@@ -69,13 +78,15 @@ from aicsm_jax.tasks import TASK_NAMES, make_task
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
+# In the order ``all`` runs them: reward-model and ablation reuse the active
+# study of active-vs-random.
 EXPERIMENTS = (
     "csm-optima",
     "learning-rate",
-    "reward-model",
     "random-optima",
     "dasilva",
     "active-vs-random",
+    "reward-model",
     "ablation",
 )
 SECTIONS = {
@@ -100,6 +111,8 @@ THESIS = {
     "random_optima_success_pct": 100.0 / 3.0,  # 5.1.2: 1 of 3 orders succeeded
     "random_optima_fastest": 13,  # 5.1.2: experiment 1, policy updates
 }
+# Fewer seeds than this leave a statistical claim undecided.
+MIN_SEEDS_FOR_TESTS = 5
 # Section 5.1.1's task parameters for the string length (29..43 cm).
 CSM_TAUS = (30.0, 32.0, 35.0, 37.0, 39.0, 41.0)
 CSM_TAUS3 = (30.0, 35.0, 41.0)
@@ -170,8 +183,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     },
     "full": {
         "csm-optima": {"seeds": 16, "updates": 20, "rollouts": 10},
-        "learning-rate": {"seeds": 8, "updates": 20, "rollouts": 10, "n_taus": 5},
-        "reward-model": {"seeds": 8, "delta": 2, "blocks": 4, "rollouts": 10},
+        "learning-rate": {"seeds": 16, "updates": 20, "rollouts": 10, "n_taus": 5},
+        "reward-model": {"seeds": 128, "delta": 2, "blocks": 4, "rollouts": 10},
         "random-optima": {
             "seeds": 32,
             "to_optimum": 6,
@@ -187,6 +200,35 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
             "report_seeds": [5],
         },
         "ablation": {"seeds": 64, "updates": 40, "delta": 2, "rollouts": 10},
+    },
+    # The GPU run cut to fit about 8 minutes of rollouts by the --dry-run time
+    # model: seeds are nearly free (small batches are latency-bound), policy
+    # updates are not, so seeds stay high and updates and variants are cut.
+    "budget": {
+        "csm-optima": {"seeds": 16, "updates": 10, "rollouts": 10},
+        "learning-rate": {"seeds": 16, "updates": 10, "rollouts": 10, "n_taus": 5},
+        "reward-model": {"seeds": 128, "delta": 2, "blocks": 4, "rollouts": 10},
+        "random-optima": {
+            "seeds": 64,
+            "to_optimum": 3,
+            "tasks_learned": 5,
+            "rollouts": 10,
+        },
+        "dasilva": {"seeds": 64, "to_optimum": 3, "tasks_learned": 5, "rollouts": 10},
+        "active-vs-random": {
+            "seeds": 128,
+            "updates": 30,
+            "delta": 2,
+            "rollouts": 10,
+            "report_seeds": [5],
+        },
+        "ablation": {
+            "seeds": 128,
+            "updates": 30,
+            "delta": 2,
+            "rollouts": 10,
+            "variants": ["baseline", "selection=all"],
+        },
     },
 }
 DEFAULTS = {
@@ -665,29 +707,66 @@ def make_power_curves(task, n_updates: int, n_rollouts: int, n_best: int):
     return jax.jit(run)
 
 
+_POWER_CACHE: dict[tuple, tuple[list[float], PowerCurves]] = {}
+
+
+def _power_key(task, o: dict) -> tuple:
+    kw = tuple(sorted(task_kwargs(task.name, o).items()))
+    return (
+        task.name,
+        kw,
+        int(o["seeds"]),
+        int(o["seed"]),
+        int(o["updates"]),
+        int(o["rollouts"]),
+        int(o["n_best"]),
+    )
+
+
 def power_runs(task, taus: np.ndarray, o: dict) -> tuple[PowerCurves, int]:
     """PoWER on every (seed, tau): curves with leaves (U+1, S, T, ...).
 
     The key of (seed s, tau) is fold_in(seed key s, grid index of tau), so a
-    curve does not depend on which other seeds or taus run beside it.
+    curve does not depend on which other seeds or taus run beside it; runs are
+    kept in memory and a later call for a subset of their taus (same sizes)
+    takes them from there (``all`` runs csm-optima's and learning-rate's taus
+    of one task as one batch).
+
+    Returns:
+      (curves, the rollouts they rest on).
     """
     S, T = int(o["seeds"]), len(taus)
+    U, N = int(o["updates"]), int(o["rollouts"])
     n_best = int(o["n_best"])
-    if not 1 <= n_best <= int(o["updates"]) * int(o["rollouts"]):
+    if not 1 <= n_best <= U * N:
         raise ValueError(f"n_best must lie in [1, updates * rollouts], got {n_best}")
+    rollouts = S * T * (1 + U * (N + 1))
+    key = _power_key(task, o)
+    hit = _POWER_CACHE.get(key)
+    want = [float(t) for t in taus]
+    if hit is not None and set(want) <= set(hit[0]):
+        idx = np.array([hit[0].index(t) for t in want])
+        return jax.tree.map(lambda x: x[:, :, idx], hit[1]), rollouts
     keys = study_mod.seed_keys(int(o["seed"]), S)
-    idx = jnp.asarray(grid_index(task, taus))
-    item_keys = jax.vmap(lambda k: jax.vmap(lambda i: jax.random.fold_in(k, i))(idx))(
+    gidx = jnp.asarray(grid_index(task, taus))
+    item_keys = jax.vmap(lambda k: jax.vmap(lambda i: jax.random.fold_in(k, i))(gidx))(
         keys
     ).reshape(S * T, -1)
     item_taus = jnp.tile(jnp.asarray(taus, jnp.float32), S)
-    run = make_power_curves(task, int(o["updates"]), int(o["rollouts"]), n_best)
+    run = make_power_curves(task, U, N, n_best)
     cur = jax.block_until_ready(run(item_keys, item_taus))
     cur = jax.tree.map(
         lambda x: np.asarray(x).reshape(x.shape[0], S, T, *x.shape[2:]), cur
     )
-    rollouts = S * T * (1 + int(o["updates"]) * (int(o["rollouts"]) + 1))
+    _POWER_CACHE[key] = (want, cur)
     return cur, rollouts
+
+
+def power_taus(exp: str, task, o: dict) -> np.ndarray:
+    """The task parameters a PoWER experiment runs."""
+    if exp == "csm-optima":
+        return scaled_taus(task, CSM_TAUS)
+    return spread_taus(task, int(o["n_taus"]))
 
 
 # ----------------------------------------------------------- study helpers
@@ -706,36 +785,48 @@ def learner_config(o: dict, task_name: str, **kw) -> LearnerConfig:
     return cfg
 
 
-def _spec_key(spec_json: dict) -> dict:
+def _spec_key(spec_json: dict, drop_updates: bool = False) -> dict:
     d = json.loads(json.dumps(spec_json, default=str))
     d.pop("n_seeds", None)
     d.pop("chunk", None)
+    if drop_updates:
+        d["learner"] = dict(d["learner"])
+        d["learner"].pop("n_updates", None)
     return d
 
 
 def run_or_load(
-    spec: study_mod.StudySpec, out_dir: Path, reuse: list[Path] = ()
+    spec: study_mod.StudySpec,
+    out_dir: Path,
+    reuse: list[Path] = (),
+    allow_longer: bool = False,
 ) -> dict:
     """Runs a study, resumes it, or loads it (or the first seeds of a reusable one).
 
     A folder in ``reuse`` whose finished study has the same spec (apart from the
     seed count and chunk) and at least as many seeds gives the answer without
-    running: seed i's key does not depend on the seed count.
+    running: seed i's key does not depend on the seed count. With
+    ``allow_longer`` a study with a larger budget of updates is reused too (its
+    first ``n_updates`` updates are the shorter run's: the budget only sizes
+    the masked database).
     """
-    want = _spec_key(spec.to_json())
+    want = _spec_key(spec.to_json(), allow_longer)
+    n_upd = spec.learner.n_updates
     for r in reuse:
         try:
             meta = study_mod.load_config(r)
         except study_mod.ResultsError:
             continue
+        have = meta["spec"]["learner"]["n_updates"]
         if (
             meta.get("complete")
-            and _spec_key(meta["spec"]) == want
+            and _spec_key(meta["spec"], allow_longer) == want
             and meta["spec"]["n_seeds"] >= spec.n_seeds
+            and (have == n_upd or (allow_longer and have >= n_upd))
         ):
             res = study_mod.load_results(r)
-            print(f"reusing the first {spec.n_seeds} seeds of {r}")
-            out = {k: res[k][: spec.n_seeds] for k in _HIST_KEYS}
+            print(f"reusing seeds 0..{spec.n_seeds - 1}, updates 1..{n_upd} of {r}")
+            out = {k: res[k][: spec.n_seeds, :n_upd] for k in _HIST_KEYS}
             out["meta"], out["tau_values"] = res["meta"], res["tau_values"]
             out["reused_from"] = str(r)
             return out
@@ -767,13 +858,24 @@ _HIST_KEYS = (
 )
 
 
+def default_chunk(n_updates: int) -> int:
+    """Updates per checkpoint: a divisor of the budget in 5..10 (one compiled
+    chunk, resumable after a time limit), else the whole budget."""
+    if n_updates <= 10:
+        return n_updates
+    for d in range(10, 4, -1):
+        if n_updates % d == 0:
+            return d
+    return n_updates
+
+
 def make_spec(task_name: str, cfg: LearnerConfig, o: dict, n_seeds=None):
     return study_mod.StudySpec(
         task=task_name,
         learner=cfg,
         n_seeds=int(n_seeds or o["seeds"]),
         seed=int(o["seed"]),
-        chunk=int(o.get("chunk") or cfg.n_updates),
+        chunk=int(o.get("chunk") or default_chunk(cfg.n_updates)),
         task_kwargs=task_kwargs(task_name, o),
         batch_mode=o["batch_mode"],
     )
@@ -814,7 +916,7 @@ def _seed_band(ax, y: np.ndarray, color: str, label: str, n_lines: int = 0):
 def exp_csm_optima(task_name: str, o: dict, out: Path) -> dict:
     """5.1.1: CSMs from PoWER optima; average reward (eq. 41) over tau_eval."""
     task = get_task(task_name, o)
-    taus6 = scaled_taus(task, CSM_TAUS)
+    taus6 = power_taus("csm-optima", task, o)
     taus3 = scaled_taus(task, CSM_TAUS3)
     if len(set(taus6.tolist())) != 6:
         raise ValueError(f"the task grid is too coarse for 6 optima: {taus6}")
@@ -951,6 +1053,8 @@ def exp_csm_optima(task_name: str, o: dict, out: Path) -> dict:
         for nm in names
     ]
     order_ok = bool(mean_avg["gpdmp3"] > mean_avg["rbf6"] > mean_avg["rbf3"])
+    if np.ptp(list(mean_avg.values())) < 1e-6:
+        order_ok = None  # all equal (e.g. no reward anywhere): undecided
     wins = float(np.mean((avg[:, 0] > avg[:, 2]) & (avg[:, 2] > avg[:, 1])))
     claims = [
         claim(
@@ -993,7 +1097,7 @@ def exp_csm_optima(task_name: str, o: dict, out: Path) -> dict:
 def exp_learning_rate(task_name: str, o: dict, out: Path) -> dict:
     """5.2: learning curves of PoWER from the demo; eqs. (43), (34), (45) fits."""
     task = get_task(task_name, o)
-    taus = spread_taus(task, int(o["n_taus"]))
+    taus = power_taus("learning-rate", task, o)
     cur, rollouts = power_runs(task, taus, o)
     U = int(o["updates"])
     t = np.arange(U + 1, dtype=np.float32)
@@ -1163,47 +1267,57 @@ def exp_learning_rate(task_name: str, o: dict, out: Path) -> dict:
 
 
 def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
-    """5.3: reward GP, eq. (37) per tau and eq. (38) for the best candidate."""
+    """5.3: reward GP, eq. (37) per tau and eq. (38) for the next candidate.
+
+    Everything comes from the history of an active study: the CSM's rewards on
+    tau_eval after ``n_before`` updates (a block boundary), the learning-rate
+    model in force, the task the learner practised next and the rewards after
+    that block. The active study of ``active-vs-random`` is reused when its
+    settings match (no rollouts), else a short one is run.
+    """
     task = get_task(task_name, o)
     delta = int(o["delta"])
     cfg = learner_config(o, task_name, learner="active", delta=delta)
     n_before = cfg.n_init_updates + delta * int(o["blocks"])
     cfg = cfg.replace(n_updates=n_before + delta)
-    lrn = Learner(task, cfg)
+    if cfg.lr_model != "exponential":
+        raise ValueError("reward-model reads eq. (34) parameters from the history")
+    lrn = Learner(task, cfg)  # its GP, learning-rate and EISP settings
     S = int(o["seeds"])
-    keys = study_mod.seed_keys(int(o["seed"]), S)
-    mode = o["batch_mode"]
-    init = jax.jit(lambda k: batching.batch_map(lrn.init, k, mode))
-    # One compiled chunk of g updates, called repeatedly: the snapshot after
-    # n_before updates and the block after it need no second compile.
-    g = math.gcd(cfg.n_init_updates, delta)
-    adv = jax.jit(lambda s: batching.batch_map(lambda x: lrn.advance(x, g), s, mode))
-    state = init(keys)
-    for _ in range(n_before // g):
-        state, _ = adv(state)
+    reuse = [out.parent.parent / "active-vs-random" / task_name / "active"]
+    hist = run_or_load(make_spec(task_name, cfg, o), out / "study", reuse, True)
+    u = n_before  # first update of the next block (0-based)
+    r_now = np.asarray(hist["reward_lin"])[:, u - 1]  # (S, K)
+    lrp = np.asarray(hist["lr_params"])[:, u - 1]  # (S, 3): a, b, c in force
+    lr_now = learning_rate.LRParams(
+        a=jnp.asarray(lrp[:, 0]),
+        b=jnp.asarray(lrp[:, 1]),
+        c=jnp.asarray(lrp[:, 2]),
+        d=jnp.zeros(S),
+    )
+    practised = np.asarray(hist["task"])[:, u]  # (S,) the learner's own choice
+    learner_eisp = np.asarray(hist["eisp"])[:, u]
+    after = np.asarray(hist["reward_lin"])[:, u + delta - 1]  # (S, K) after the block
     lo, hi = task.tau_low, task.tau_high
     taus = lrn.tau_eval
     fine = jnp.linspace(lo, hi, 141, dtype=jnp.float32)
-    use_exp = cfg.lr_model == "logistic"
 
     def scale(x):
         return (2.0 * (x - lo) / (hi - lo) - 1.0)[:, None]
 
-    def analyse(key, st):
-        y = (st.r_exp if use_exp else st.r_lin)[:, None]
+    def analyse(key, r, lr):
+        y = r[:, None]
         mask = jnp.ones(taus.shape[0], bool)
-        params = gp.fit(key, lrn.reward_gp, scale(taus), y, mask)
+        params = gp.fit(key, lrn.reward_gp, scale(taus), y, mask)  # line 8
         post = gp.posterior(lrn.reward_gp, params, scale(taus), y, mask)
         mu, var = gp.predict_batch(lrn.reward_gp, post, scale(taus))
         mu_f, var_f = gp.predict_batch(lrn.reward_gp, post, scale(fine))
-        dr = acquisition.predicted_improvement(
-            lrn.eisp_cfg, lrn.lr_cfg, st.lr, mu[:, 0]
-        )
+        dr = acquisition.predicted_improvement(lrn.eisp_cfg, lrn.lr_cfg, lr, mu[:, 0])
         dr_f = acquisition.predicted_improvement(
-            lrn.eisp_cfg, lrn.lr_cfg, st.lr, mu_f[:, 0]
+            lrn.eisp_cfg, lrn.lr_cfg, lr, mu_f[:, 0]
         )
         eisp = acquisition.eisp_learning_rate(
-            lrn.eisp_cfg, lrn.lr_cfg, st.lr, taus[:, None], mu[:, 0], lo, hi
+            lrn.eisp_cfg, lrn.lr_cfg, lr, taus[:, None], mu[:, 0], lo, hi
         )
         return {
             "y": y[:, 0],
@@ -1216,15 +1330,10 @@ def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
             "eisp": eisp,
         }
 
-    an = jax.jit(jax.vmap(analyse))(study_mod.seed_keys(int(o["seed"]) + 7, S), state)
+    an = jax.jit(jax.vmap(analyse))(
+        study_mod.seed_keys(int(o["seed"]) + 7, S), jnp.asarray(r_now), lr_now
+    )
     an = {k: np.asarray(v) for k, v in an.items()}
-    st2, hists = state, []
-    for _ in range(delta // g):
-        st2, h = adv(st2)
-        hists.append(h)
-    practised = np.asarray(hists[0].task)[:, 0]  # (S,) the learner's own choice
-    last = hists[-1].reward_exp if use_exp else hists[-1].reward_lin
-    after = np.asarray(last)[:, -1]  # (S, K) rewards of the CSM after the block
     taus_np = np.asarray(taus)
     c_d = cfg.c_d
 
@@ -1242,13 +1351,13 @@ def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
     rmse_same = float(np.sqrt(np.mean((an["y"] - after) ** 2)))
     gain_pred = an["dr"][np.arange(S), k_pr]
     gain_obs = after[np.arange(S), k_pr] - an["y"][np.arange(S), k_pr]
-    chosen = np.argmax(an["eisp"], axis=1)
+    chosen = np.argmax(an["eisp"], axis=1)  # our refit of line 8 (another key)
     agree = float(np.mean(taus_np[chosen] == practised))
 
-    # Fig. 21 (seed 0)
+    # Fig. 21 (seed 0), with the learner's own choice and EISP values.
     s = 0
     fine_np = np.asarray(fine)
-    c0 = int(chosen[s])
+    c0 = int(k_pr[s])
     tau_c = taus_np[c0]
     w_f = np.exp(c_d * (fine_np - tau_c) ** 2)
     gain_f = an["dr_f"][s] if cfg.eisp_variant == "as_written" else an["dr"][s, c0]
@@ -1285,16 +1394,19 @@ def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
         color="gold",
         ms=16,
         mec="k",
-        label="next task (max EISP)",
+        label="next task (the learner's max EISP)",
     )
-    ax.set_ylabel("reward, eq. (41)" if use_exp else "reward, eq. (44)")
+    ax.set_ylabel("reward, eq. (44)")
     ax.set_title(
         f"Fig. 21: reward model after {n_before} policy updates ({task_name}, seed 0)"
     )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     axe.bar(
-        taus_np, an["eisp"][s], width=0.8 * float(np.diff(taus_np).mean()), color="0.5"
+        taus_np,
+        learner_eisp[s],
+        width=0.8 * float(np.diff(taus_np).mean()),
+        color="0.5",
     )
     axe.set_xlabel(f"task parameter tau ({task.units})")
     axe.set_ylabel("EISP, eq. (39)")
@@ -1322,14 +1434,16 @@ def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
         "eisp": an["eisp"],
         "chosen_tau": taus_np[chosen],
         "practised_tau": practised,
+        "learner_eisp": learner_eisp,
         "our_choice_matches_learner_pct": 100 * agree,
         "rmse_eq38_prediction": rmse_pred,
         "rmse_no_change": rmse_same,
         "gain_predicted_mean": float(gain_pred.mean()),
         "gain_observed_mean": float(gain_obs.mean()),
-        "lr_params": {k: np.asarray(v) for k, v in state.lr._asdict().items()},
+        "lr_params": lrp,
+        "study": hist.get("reused_from", str(out / "study")),
     }
-    rollouts = S * (len(taus_np) + (n_before + delta) * (cfg.n_rollouts + len(taus_np)))
+    rollouts = int(np.asarray(hist["rollouts"])[:, -1].sum())
     summary = (
         f"after {n_before} updates: eq. (38) prediction RMS {rmse_pred:.4g} vs "
         f"no-change {rmse_same:.4g}; next task tau = {tau_c:g} (seed 0)"
@@ -1341,6 +1455,7 @@ def exp_reward_model(task_name: str, o: dict, out: Path) -> dict:
         "figures": figs,
         "rollouts": rollouts,
         "summary": summary,
+        "studies": {"study": hist.get("reused_from", str(out / "study"))},
     }
 
 
@@ -1572,7 +1687,9 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
     claims = [
         claim(
             "active learning learns faster on average (5.4)",
-            bool(
+            None
+            if S < MIN_SEEDS_FOR_TESTS
+            else bool(
                 big["mann_whitney_updates"]["p"] < 0.05
                 and big["mann_whitney_updates"]["p_x_greater"] < 0.5
             ),
@@ -1585,7 +1702,9 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
         ),
         claim(
             "active learning has smaller variance over runs (5.4)",
-            bool(
+            None
+            if S < MIN_SEEDS_FOR_TESTS
+            else bool(
                 big["sp_std_over_seeds_mean"]["active"]
                 < big["sp_std_over_seeds_mean"]["random"]
             ),
@@ -1686,7 +1805,9 @@ def exp_ablation(task_name: str, o: dict, out: Path) -> dict:
             claim(
                 "fitting the CSM on the most recent sample of each of three regions "
                 "works better than on all samples (6)",
-                bool(a["final_sp_mean"] > b["final_sp_mean"]),
+                None
+                if int(o["seeds"]) < MIN_SEEDS_FOR_TESTS
+                else bool(a["final_sp_mean"] > b["final_sp_mean"]),
                 f"final SP regions {a['final_sp_mean']:.3f} vs all "
                 f"{b['final_sp_mean']:.3f} (permutation p = "
                 f"{b['permutation_final_sp_vs_baseline']['p']:.3g}); median updates "
@@ -1772,40 +1893,113 @@ def equivalent_command(exp: str, task: str, o: dict, out: str, scale: str) -> st
     return shlex.join(parts)
 
 
-def estimate(exp: str, task, o: dict) -> dict:
-    """Rollouts and physics steps an experiment needs (from its sizes)."""
-    K = len(task.tau_values)
-    N = int(o["rollouts"])
-    S = int(o["seeds"])
-    name = task.name
+def sequential_rollouts(exp: str, task, o: dict, n_taus: int | None = None):
+    """(count, worlds) of the batched rollouts an experiment runs one after another.
 
-    def study(n_updates, seeds=S):
-        return seeds * (K + n_updates * (N + K))
+    A PoWER experiment runs per update one batch of exploratory rollouts and
+    one of the mean policies; a learner study per update one batch of PoWER
+    rollouts and one evaluation of the CSM on tau_eval (``learners._step``),
+    after one evaluation of the demo (``Learner.init``).
+    """
+    K, N, S = len(task.tau_values), int(o["rollouts"]), int(o["seeds"])
+    init = int(o.get("init_updates") or INIT_UPDATES.get(task.name, 6))
 
-    init = int(o.get("init_updates") or INIT_UPDATES.get(name, 6))
+    def study(n_updates):
+        return [(1, S * K), (n_updates, S * N), (n_updates, S * K)]
+
     if exp in ("csm-optima", "learning-rate"):
-        T = 6 if exp == "csm-optima" else int(o["n_taus"])
-        r = S * T * (1 + int(o["updates"]) * (N + 1))
-        r += S * 3 * K if exp == "csm-optima" else 0
-        programs = 1
-    elif exp == "reward-model":
-        r = study(init + int(o["delta"]) * (int(o["blocks"]) + 1))
-        programs = 1
-    elif exp in ("random-optima", "dasilva"):
-        r = study(init + int(o["to_optimum"]) * int(o["tasks_learned"]))
-        programs = 1
-    elif exp == "active-vs-random":
-        r = 2 * study(int(o["updates"]))
-        programs = 2
-    else:
-        n = len([v for v in o["variants"] if v != "baseline"]) + 1
-        r = n * study(int(o["updates"]))
-        programs = n
+        T = n_taus or (6 if exp == "csm-optima" else int(o["n_taus"]))
+        U = int(o["updates"])
+        out = [(1, S * T), (U, S * T * N), (U, S * T)]
+        return out + ([(1, S * 3 * K)] if exp == "csm-optima" else [])
+    if exp == "reward-model":
+        return study(init + int(o["delta"]) * (int(o["blocks"]) + 1))
+    if exp in ("random-optima", "dasilva"):
+        return study(init + int(o["to_optimum"]) * int(o["tasks_learned"]))
+    if exp == "active-vs-random":
+        return 2 * study(int(o["updates"]))
+    n = len([v for v in o["variants"] if v != "baseline"]) + 1
+    return n * study(int(o["updates"]))
+
+
+def estimate(
+    exp: str,
+    task,
+    o: dict,
+    step_ms: float = 0.8,
+    world_us: float = 0.12,
+    skip: tuple[str, ...] = (),
+    n_taus: int | None = None,
+) -> dict:
+    """Rollouts, physics steps, programs and a rollout-time estimate (s).
+
+    Time model: one physics step of a batch of B worlds takes
+    ``step_ms + B * world_us / 1000`` ms (MJX on one H100, 7-joint arm scene,
+    ``../shared/NOTES.md``: latency-bound below a few thousand worlds), and the
+    batches of ``sequential_rollouts`` run one after another. Compilation is
+    not included.
+
+    Args:
+      skip: parts served by another experiment's results: ``"baseline"``
+        (ablation's baseline, reward-model's study) or ``"power"`` (PoWER runs
+        shared with csm-optima).
+    """
+    seq = sequential_rollouts(exp, task, o, n_taus)
+    programs = {"active-vs-random": 2}.get(exp, 1)
+    if exp == "ablation":
+        programs = len(seq) // 3
+    if "baseline" in skip and exp in ("reward-model", "ablation"):
+        seq, programs = seq[3:], programs - 1
+    if "power" in skip:
+        seq, programs = [], 0
+    r = sum(c * b for c, b in seq)
+    n_steps = steps_per_rollout(task)
+    t = sum(c * n_steps * (step_ms + b * world_us / 1000.0) / 1000.0 for c, b in seq)
     return {
         "rollouts": int(r),
-        "physics_steps": int(r * steps_per_rollout(task)),
-        "learner_programs": programs,
+        "physics_steps": int(r * n_steps),
+        "sequential_rollouts": int(sum(c for c, _ in seq)),
+        "programs": int(programs),
+        "rollout_time_s": float(t) if n_steps else 0.0,
     }
+
+
+def _learner_fields(o: dict) -> tuple:
+    return tuple(
+        o.get(k)
+        for k in ("init_updates", "delta", "rollouts", "gp_steps", "gp_restarts")
+    ) + tuple(o[k] for k in COMMON)
+
+
+def reuses_active_study(exp: str, task_name: str, args) -> bool:
+    """Whether reward-model / ablation will reuse active-vs-random's active study."""
+    if exp not in ("reward-model", "ablation"):
+        return False
+    o, a = resolve_options(exp, args), resolve_options("active-vs-random", args)
+    path = Path(args.out) / "active-vs-random" / task_name / "result.json"
+    if args.exp != "all" and not path.exists():
+        return False
+    if _learner_fields(o) != _learner_fields(a) or int(a["seeds"]) < int(o["seeds"]):
+        return False
+    if exp == "ablation":
+        return int(o["updates"]) == int(a["updates"])
+    init = int(o.get("init_updates") or INIT_UPDATES.get(task_name, 6))
+    return int(a["updates"]) >= init + int(o["delta"]) * (int(o["blocks"]) + 1)
+
+
+def shared_power_taus(task_name: str, args) -> np.ndarray | None:
+    """With ``all``: csm-optima's and learning-rate's taus of a task, if they can share."""
+    if args.exp != "all" or task_name != args.task[0]:
+        return None
+    oc = resolve_options("csm-optima", args)
+    ol = resolve_options("learning-rate", args)
+    task = get_task(task_name, oc)
+    if _power_key(task, oc) != _power_key(task, ol):
+        return None
+    both = np.concatenate(
+        [power_taus("csm-optima", task, oc), power_taus("learning-rate", task, ol)]
+    )
+    return np.unique(both)
 
 
 def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict | None:
@@ -1815,10 +2009,23 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
     task = get_task(task_name, o)
     cmd = equivalent_command(exp, task_name, o, args.out, args.scale)
     if args.dry_run:
-        est = estimate(exp, task, o)
+        skip, n_taus = [], None
+        if reuses_active_study(exp, task_name, args):
+            skip.append("baseline")
+        shared = shared_power_taus(task_name, args)
+        if shared is not None and exp == "csm-optima":
+            n_taus = len(shared)
+        if shared is not None and exp == "learning-rate":
+            skip.append("power")
+        est = estimate(
+            exp, task, o, args.step_ms, args.world_us, tuple(skip), n_taus=n_taus
+        )
+        note = f"  (reuses {', '.join(skip)})" if skip else ""
         print(
             f"{exp:17s} {task_name:12s} rollouts {est['rollouts']:>9,d}  physics "
-            f"steps {est['physics_steps']:>14,d}  programs {est['learner_programs']}"
+            f"steps {est['physics_steps']:>13,d}  sequential batches "
+            f"{est['sequential_rollouts']:>4d}  ~{est['rollout_time_s']:6.0f} s  "
+            f"programs {est['programs']}{note}"
         )
         print(f"    {cmd}")
         return est
@@ -1880,9 +2087,10 @@ def _add_common(p: argparse.ArgumentParser, exp: str | None) -> None:
     )
     p.add_argument(
         "--scale",
-        choices=["small", "full"],
+        choices=["small", "budget", "full"],
         default="full",
-        help="size preset: small = tiny CPU sizes, full = the GPU run",
+        help="size preset: small = tiny CPU sizes; full = the brief's GPU sizes; "
+        "budget = full cut to about 8 minutes of GPU rollouts (see --dry-run)",
     )
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
@@ -1903,6 +2111,18 @@ def _add_common(p: argparse.ArgumentParser, exp: str | None) -> None:
     p.add_argument(
         "--cache-dir", default=None, help="JAX persistent compilation cache folder"
     )
+    p.add_argument(
+        "--step-ms",
+        type=float,
+        default=0.8,
+        help="--dry-run time model: ms per physics step of a small batch",
+    )
+    p.add_argument(
+        "--world-us",
+        type=float,
+        default=0.12,
+        help="--dry-run time model: extra us per step per world in the batch",
+    )
     if exp is None:
         p.add_argument(
             "--every-task",
@@ -1920,7 +2140,7 @@ def _add_common(p: argparse.ArgumentParser, exp: str | None) -> None:
         "delta": "PoWER updates per selected task (Delta)",
         "gp_steps": "Adam steps per reward-GP fit",
         "gp_restarts": "restarts per reward-GP fit",
-        "chunk": "updates per checkpoint (default: all in one)",
+        "chunk": "updates per checkpoint (default: a divisor in 5..10)",
         "n_taus": "task parameters spread over the range",
         "blocks": "task blocks of Algorithm 2 before the snapshot",
         "to_optimum": "PoWER updates per task ('to the optimum')",
@@ -1984,7 +2204,19 @@ def main(argv: list[str] | None = None) -> int:
             plan += [(exp, t) for t in tasks]
     else:
         plan = [(args.exp, t) for t in args.task]
-    total = {"rollouts": 0, "physics_steps": 0, "learner_programs": 0}
+    if not args.dry_run:
+        for t in dict.fromkeys(args.task):
+            shared = shared_power_taus(t, args)
+            done = all(
+                (Path(args.out) / e / t / "result.json").exists()
+                for e in ("csm-optima", "learning-rate")
+            )
+            if shared is not None and not done:
+                o = resolve_options("csm-optima", args)
+                print(f"[power/{t}] PoWER from the demo on tau = {shared.tolist()}")
+                power_runs(get_task(t, o), shared, o)
+    keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
+    total = dict.fromkeys((*keys, "rollout_time_s"), 0)
     for exp, t in plan:
         r = run_experiment(exp, t, args)
         if args.dry_run:
@@ -1993,7 +2225,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.dry_run:
         print(
             f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
-            f"physics steps, {total['learner_programs']} learner programs"
+            f"physics steps, {total['sequential_rollouts']} sequential batches, "
+            f"~{total['rollout_time_s']:.0f} s of rollouts by the time model "
+            f"(--step-ms {args.step_ms}, --world-us {args.world_us}), "
+            f"{total['programs']} programs to compile (not included)"
         )
     return 0
 
