@@ -104,6 +104,15 @@ def versions() -> dict:
     return out
 
 
+def _peak_device_bytes() -> int | None:
+    """Peak bytes in use on the first local device, where the backend reports it."""
+    try:
+        stats = jax.local_devices()[0].memory_stats() or {}
+    except Exception:  # noqa: BLE001 - the CPU backend may not report
+        return None
+    return stats.get("peak_bytes_in_use")
+
+
 def device_info() -> dict:
     devs = jax.local_devices()
     return {
@@ -122,6 +131,10 @@ def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") ->
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp makes 0600 files; results are meant to be shared like any file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -320,6 +333,7 @@ def run_study(
             meta["updates_done"] = done
             meta["complete"] = done >= n_total
             meta["wall_time_s"] = wall0 + time.perf_counter() - t_start
+            meta["peak_device_bytes"] = _peak_device_bytes()
             # Results first, then the checkpoint: an interruption between the two
             # leaves results ahead of the checkpoint, and resume cuts them back.
             _write_npz(out / "results.npz", _results_arrays(chunks, meta))

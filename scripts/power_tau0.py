@@ -56,6 +56,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
     p.add_argument("--out", type=Path, default=Path("power_tau0.json"))
+    p.add_argument(
+        "--save-thetas", type=Path, default=None, help=".npy of the final mean policies"
+    )
     args = p.parse_args(argv)
     for name in ("seeds", "updates", "rollouts", "n_best"):
         if getattr(args, name) < 1:
@@ -206,14 +209,18 @@ def main(argv=None) -> dict:
         run = jax.jit(
             make_run(task, cfg, args.seeds, args.updates, args.tau, args.sigma_scale)
         )
-        means, _ = jax.block_until_ready(run(key))
+        means, thetas = jax.block_until_ready(run(key))
         device = str(jax.devices()[0])
     else:
-        means, _ = run_c(
+        means, thetas = run_c(
             task, cfg, args.seeds, args.updates, args.tau, key, args.sigma_scale
         )
         device = "mujoco C (cpu)"
     record = summarise(means, args, time.time() - t0, device)
+    if args.save_thetas is not None:
+        # (updates + 1, seeds, P) or (seeds, P): keep the final mean policy per seed
+        th = np.asarray(thetas)
+        np.save(args.save_thetas, th[-1] if th.ndim == 3 else th)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(args.out.suffix + ".tmp")
     tmp.write_text(json.dumps(record, indent=1))

@@ -23,7 +23,7 @@ TINY = LearnerConfig(
 )
 def test_tiny_study_writes_results_that_plot_draws(tmp_path, task, learner):
     spec = StudySpec(
-        task=task, learner=TINY.replace(learner=learner), n_seeds=2, chunk=2,
+        task=task, learner=TINY.replace(learner=learner), n_seeds=2, chunk=3,
         task_kwargs={"horizon": 0.2},
     )
     out = tmp_path / f"{task}_{learner}"

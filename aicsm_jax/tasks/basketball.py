@@ -49,6 +49,8 @@ MJX parity test, and the source of ``qpos_trajectory`` for rendering.
 
 from __future__ import annotations
 
+import dataclasses
+
 import os
 from typing import NamedTuple
 
@@ -365,7 +367,16 @@ class Basketball:
         return self._sigma.copy()
 
     def _exploration_std(self) -> np.ndarray:
-        jac = jax.jacfwd(lambda th: self.joint_plan(th))(jnp.asarray(self._theta_demo))
+        # Over the DMP's whole duration, not the (possibly shorter) horizon, so the
+        # std does not depend on the horizon and no kernel has zero influence.
+        n_full = round(HORIZON / CONTROL_DT)  # the default episode, whatever the horizon
+        cfg_full = dataclasses.replace(self._dmp_cfg, n_steps=n_full)
+        params = self._dmp_params
+
+        def plan_full(th):
+            return dmp.rollout(cfg_full, dmp.with_theta(params, th)).y
+
+        jac = jax.jacfwd(plan_full)(jnp.asarray(self._theta_demo))
         jac = np.abs(np.asarray(jac)).max(axis=0)  # (3, 60): per DoF, per weight
         dof = np.repeat(np.arange(3), self._dmp_cfg.n_basis)
         influence = jac[dof, np.arange(self.n_params)]
