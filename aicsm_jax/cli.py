@@ -14,6 +14,8 @@ def _task_kwargs(args) -> dict:
     kw = {}
     if getattr(args, "horizon", None) is not None:
         kw["horizon"] = args.horizon
+    if getattr(args, "backend", "mjx") != "mjx":
+        kw["backend"] = args.backend
     return kw
 
 
@@ -157,7 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--c-d", type=float, default=-0.1)
     r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
     r.add_argument("--chunk", type=int, default=5, help="updates per checkpoint")
-    r.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default="auto")
+    r.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None,
+                   help="seeds per device: vmap (GPU, and with --backend c), map (CPU)")
+    r.add_argument("--backend", choices=["mjx", "c"], default="mjx",
+                   help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)")
     r.add_argument("--out", required=True)
     r.add_argument("--resume", action="store_true")
     r.set_defaults(fn=cmd_run)
@@ -174,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)
+    ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
     ro.set_defaults(fn=cmd_rollout)
 
     re = sub.add_parser("render", help="write a GIF and a PNG filmstrip of a rollout")

@@ -235,6 +235,7 @@ DEFAULTS = {
     "seed": 0,
     "horizon": None,
     "batch_mode": "auto",
+    "backend": "mjx",
     "toy_params": 4,
     "n_best": None,
     "init_updates": None,
@@ -306,7 +307,7 @@ OPTIONS = {
         "variants",
     ],
 }
-COMMON = ["seed", "horizon", "batch_mode", "toy_params"]
+COMMON = ["seed", "horizon", "batch_mode", "backend", "toy_params"]
 
 
 # ----------------------------------------------------------------- statistics
@@ -601,7 +602,10 @@ def task_kwargs(name: str, o: dict) -> dict:
     if name == "toy":
         # The toy task on the ball-in-a-cup grid 29..43 cm with tau0 = 35 cm.
         return {"n_params": int(o["toy_params"]), "tau0": 35.0}
-    return {} if o.get("horizon") is None else {"horizon": float(o["horizon"])}
+    kw = {} if o.get("horizon") is None else {"horizon": float(o["horizon"])}
+    if o.get("backend", "mjx") != "mjx":
+        kw["backend"] = o["backend"]
+    return kw
 
 
 def get_task(name: str, o: dict):
@@ -2096,6 +2100,12 @@ def _add_common(p: argparse.ArgumentParser, exp: str | None) -> None:
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
     p.add_argument("--horizon", type=float, default=None, help="episode length, s")
     p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None)
+    p.add_argument(
+        "--backend",
+        choices=["mjx", "c"],
+        default=None,
+        help="physics: MJX (GPU) or MuJoCo C through a callback (CPU)",
+    )
     p.add_argument(
         "--toy-params",
         type=int,

@@ -7,12 +7,28 @@ from aicsm_jax.tasks.base import RolloutResult, Task, check_inputs
 TASK_NAMES = ("ball_in_cup", "basketball", "toy")
 
 
-def make_task(name: str, **kwargs) -> Task:
+def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
     """Returns the task called ``name`` built with ``kwargs``.
 
+    Args:
+      name: ``ball_in_cup``, ``basketball`` or ``toy``.
+      backend: ``mjx`` (MuJoCo MJX in the JAX program; fast on a GPU) or ``c``
+        (MuJoCo C through a callback; fast on a CPU), for the MuJoCo tasks.
+
     Raises:
-      ValueError: for an unknown name.
+      ValueError: for an unknown name or backend.
     """
+    if backend not in ("mjx", "c"):
+        raise ValueError(f"backend must be 'mjx' or 'c', got {backend!r}")
+    task = _make(name, **kwargs)
+    if backend == "c":
+        from aicsm_jax.tasks.c_backend import CTask
+
+        return CTask(task)
+    return task
+
+
+def _make(name: str, **kwargs) -> Task:
     if name == "ball_in_cup":
         from aicsm_jax.tasks.ball_in_cup import BallInCup
 
