@@ -159,10 +159,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--c-d", type=float, default=-0.1)
     r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
     r.add_argument("--chunk", type=int, default=5, help="updates per checkpoint")
-    r.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None,
-                   help="seeds per device: vmap (GPU, and with --backend c), map (CPU)")
-    r.add_argument("--backend", choices=["mjx", "c"], default="mjx",
-                   help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)")
+    r.add_argument(
+        "--batch-mode",
+        choices=["auto", "vmap", "map"],
+        default=None,
+        help="seeds per device: vmap (GPU, and with --backend c), map (CPU)",
+    )
+    r.add_argument(
+        "--backend",
+        choices=["mjx", "c"],
+        default="mjx",
+        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)",
+    )
     r.add_argument("--out", required=True)
     r.add_argument("--resume", action="store_true")
     r.set_defaults(fn=cmd_run)

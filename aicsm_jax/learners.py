@@ -206,7 +206,9 @@ class Learner:
             self.lr_cfg = learning_rate.eq43("best")
         else:
             self.lr_cfg = learning_rate.LRConfig(model="exponential")
-        self._model_reward = "reward_exp" if cfg.lr_model == "logistic" else "reward_lin"
+        self._model_reward = (
+            "reward_exp" if cfg.lr_model == "logistic" else "reward_lin"
+        )
         self.reward_gp = gp.GPConfig(
             kind="rbf",
             noise=True,

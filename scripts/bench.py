@@ -70,8 +70,11 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
         mjx_sps = B * n_steps / med
         # MuJoCo C on the same scene, controls and horizon, all cores (after a
         # warm-up call that builds the per-tau models and the thread pool).
-        task.simulate_c(thetas[: min(B, 2 * threads)], taus[: min(B, 2 * threads)],
-                        n_threads=threads)
+        task.simulate_c(
+            thetas[: min(B, 2 * threads)],
+            taus[: min(B, 2 * threads)],
+            n_threads=threads,
+        )
         t0 = time.perf_counter()
         task.simulate_c(thetas, taus, n_threads=threads)
         c_time = time.perf_counter() - t0
@@ -98,7 +101,12 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
 
 # -- 2. full study ----------------------------------------------------------------
 def bench_study(
-    task_name, seeds_list, updates, horizon, learners=("active", "random"), out_root=None
+    task_name,
+    seeds_list,
+    updates,
+    horizon,
+    learners=("active", "random"),
+    out_root=None,
 ):
     rows = []
     for n in seeds_list:
@@ -320,8 +328,12 @@ def main(argv=None) -> int:
         )
     if "study" in parts:
         report["study"] = bench_study(
-            study_task or tasks[0], seeds, updates, None if study_task else horizon,
-            tuple(args.study_learners.split(",")), args.study_out,
+            study_task or tasks[0],
+            seeds,
+            updates,
+            None if study_task else horizon,
+            tuple(args.study_learners.split(",")),
+            args.study_out,
         )
     report["total_s"] = time.perf_counter() - t_all
     if args.out:

@@ -50,8 +50,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="multiplies the task's exploration std",
     )
     p.add_argument("--horizon", type=float, default=None, help="episode length, s")
-    p.add_argument("--task", choices=("ball_in_cup", "basketball"), default="ball_in_cup")
-    p.add_argument("--tau", type=float, default=None, help="task parameter (default tau0)")
+    p.add_argument(
+        "--task", choices=("ball_in_cup", "basketball"), default="ball_in_cup"
+    )
+    p.add_argument(
+        "--tau", type=float, default=None, help="task parameter (default tau0)"
+    )
     p.add_argument("--sim", choices=("mjx", "c"), default="mjx")
     p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
@@ -165,7 +169,6 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
     frac = float(np.mean([f is not None and f <= within for f in first]))
     firsts = [f for f in first if f is not None]
     return {
-        "task": "ball_in_cup",
         "task": args.task,
         "tau_cm": args.tau,
         "seeds": args.seeds,

@@ -11,8 +11,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_bench_quick_writes_every_part(tmp_path):
     out = tmp_path / "bench.json"
     subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "bench.py"), "--quick", "--out", str(out)],
-        check=True, timeout=600, cwd=tmp_path,
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "bench.py"),
+            "--quick",
+            "--out",
+            str(out),
+        ],
+        check=True,
+        timeout=600,
+        cwd=tmp_path,
     )
     rep = json.loads(out.read_text())
     assert rep["device"]["backend"] == "cpu"

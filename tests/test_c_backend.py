@@ -17,21 +17,34 @@ def ctask(request):
 def test_evaluate_matches_rollout_c_eager_jit_vmap(ctask):
     rng = np.random.default_rng(0)
     taus = ctask.tau_values[:4]
-    th = ctask.demo_theta()[None] + rng.normal(size=(4, ctask.n_params)).astype(
-        np.float32
-    ) * ctask.exploration_std()[None]
+    th = (
+        ctask.demo_theta()[None]
+        + rng.normal(size=(4, ctask.n_params)).astype(np.float32)
+        * ctask.exploration_std()[None]
+    )
     ref = ctask._task.rollout_c(th, taus)
     got = jax.jit(ctask.evaluate)(jnp.asarray(th), jnp.asarray(taus))
     for a, b in zip(got, ref):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # vmapped over two groups: one batch reaches MuJoCo C, same answers
-    both = jax.vmap(ctask.evaluate)(jnp.asarray(th).reshape(2, 2, -1), taus.reshape(2, 2))
-    np.testing.assert_array_equal(np.asarray(both.reward_lin).reshape(-1), ref.reward_lin)
+    both = jax.vmap(ctask.evaluate)(
+        jnp.asarray(th).reshape(2, 2, -1), taus.reshape(2, 2)
+    )
+    np.testing.assert_array_equal(
+        np.asarray(both.reward_lin).reshape(-1), ref.reward_lin
+    )
 
 
 def test_learner_runs_on_c_backend(ctask):
-    cfg = LearnerConfig(n_updates=4, n_init_updates=2, delta=1, n_rollouts=3, n_best=3,
-                        gp_steps=10, gp_restarts=1)
+    cfg = LearnerConfig(
+        n_updates=4,
+        n_init_updates=2,
+        delta=1,
+        n_rollouts=3,
+        n_best=3,
+        gp_steps=10,
+        gp_restarts=1,
+    )
     run = jax.jit(jax.vmap(Learner(ctask, cfg).run))
     h = run(jax.random.split(jax.random.PRNGKey(0), 2))
     assert h.sp_exp.shape == (2, 4)
@@ -48,10 +61,24 @@ def test_cli_rollout_prints_json(capsys):
 
     from aicsm_jax import cli
 
-    assert cli.main(["rollout", "--task", "ball_in_cup", "--tau", "35",
-                     "--policy", "demo", "--backend", "c"]) == 0
+    assert (
+        cli.main(
+            [
+                "rollout",
+                "--task",
+                "ball_in_cup",
+                "--tau",
+                "35",
+                "--policy",
+                "demo",
+                "--backend",
+                "c",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
-    res = json.loads(out[out.index("{"):])
+    res = json.loads(out[out.index("{") :])
     assert res["tau"] == 35.0 and res["success"] is False  # the demo misses at tau0
     assert 0.0 < res["reward_exp"] < 1.0
     with pytest.raises(SystemExit, match="tau must lie"):

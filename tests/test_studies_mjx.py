@@ -11,19 +11,32 @@ from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import StudySpec, load_results, run_study
 
 TINY = LearnerConfig(
-    n_updates=3, n_init_updates=2, delta=1, dasilva_task_updates=1, n_rollouts=3,
-    n_best=3, gp_steps=10, gp_restarts=1,
+    n_updates=3,
+    n_init_updates=2,
+    delta=1,
+    dasilva_task_updates=1,
+    n_rollouts=3,
+    n_best=3,
+    gp_steps=10,
+    gp_restarts=1,
 )
 
 
 @pytest.mark.parametrize(
     "task,learner",
-    [("ball_in_cup", "active"), ("ball_in_cup", "random"), ("ball_in_cup", "dasilva"),
-     ("basketball", "active")],
+    [
+        ("ball_in_cup", "active"),
+        ("ball_in_cup", "random"),
+        ("ball_in_cup", "dasilva"),
+        ("basketball", "active"),
+    ],
 )
 def test_tiny_study_writes_results_that_plot_draws(tmp_path, task, learner):
     spec = StudySpec(
-        task=task, learner=TINY.replace(learner=learner), n_seeds=2, chunk=3,
+        task=task,
+        learner=TINY.replace(learner=learner),
+        n_seeds=2,
+        chunk=3,
         task_kwargs={"horizon": 0.2},
     )
     out = tmp_path / f"{task}_{learner}"

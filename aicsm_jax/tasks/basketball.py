@@ -50,7 +50,6 @@ MJX parity test, and the source of ``qpos_trajectory`` for rendering.
 from __future__ import annotations
 
 import dataclasses
-
 import os
 from typing import NamedTuple
 
@@ -369,7 +368,9 @@ class Basketball:
     def _exploration_std(self) -> np.ndarray:
         # Over the DMP's whole duration, not the (possibly shorter) horizon, so the
         # std does not depend on the horizon and no kernel has zero influence.
-        n_full = round(HORIZON / CONTROL_DT)  # the default episode, whatever the horizon
+        n_full = round(
+            HORIZON / CONTROL_DT
+        )  # the default episode, whatever the horizon
         cfg_full = dataclasses.replace(self._dmp_cfg, n_steps=n_full)
         params = self._dmp_params
 

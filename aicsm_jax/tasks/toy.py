@@ -72,7 +72,7 @@ class ToyTask:
         sum_v = 10.0 * jnp.mean(jnp.abs(theta))
         r_exp, r_lin = rewards_from(dist, sum_v)
         return RolloutResult(
-            r_exp, r_lin, dist, dist < self.success_distance, dist != dist
+            r_exp, r_lin, dist, dist < self.success_distance, jnp.isnan(dist)
         )
 
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
