@@ -276,6 +276,10 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"error: no results folder {results_dir}")
     results = load_results(results_dir)
     text = build_report(results, docs, results_dir)
+    # Hand-written reading of the numbers, kept across regenerations.
+    notes = docs / "results_discussion.md"
+    if notes.is_file():
+        text = text.rstrip("\n") + "\n\n" + notes.read_text()
     _atomic_text(docs / "results.md", text)
     n = sum(len(v) for v in results.values())
     print(f"wrote {docs / 'results.md'} ({n} results)")
