@@ -60,7 +60,7 @@ def cmd_run(args) -> int:
         seed=args.seed,
         chunk=args.chunk,
         task_kwargs=_task_kwargs(args),
-        batch_mode=args.batch_mode,
+        batch_mode=args.batch_mode or ("vmap" if args.backend == "c" else "auto"),
     )
     try:
         hist = run_study(spec, args.out, resume=args.resume)
