@@ -68,7 +68,9 @@ class LearnerConfig:
         da Silva).
       n_regions: regions of the task range for ``"regions"`` (thesis: 3).
       fit_csm_hyper: fit the CSM GP's hyper-parameters by evidence each refit.
-      lr_model: ``"exponential"`` (eq. 34) or ``"logistic"`` (eq. 42).
+      lr_model: ``"exponential"`` (eq. 34), ``"exponential_c0"`` (eq. 45: the
+        asymptote fixed at 0, the best eq. (44) reward) or ``"logistic"``
+        (eq. 43 on eq. (41) rewards).
       gp_steps: Adam steps of each reward-GP evidence fit.
       gp_restarts: random restarts of each reward-GP fit.
     """
@@ -88,7 +90,7 @@ class LearnerConfig:
     csm_selection: Literal["regions", "all"] | None = None
     n_regions: int = 3
     fit_csm_hyper: bool = False
-    lr_model: Literal["exponential", "logistic"] = "exponential"
+    lr_model: Literal["exponential", "exponential_c0", "logistic"] = "exponential"
     gp_steps: int = 100
     gp_restarts: int = 2
 
@@ -97,6 +99,11 @@ class LearnerConfig:
 
     def validate(self) -> None:
         """Raises ValueError for settings that cannot run."""
+        if self.lr_model not in ("exponential", "exponential_c0", "logistic"):
+            raise ValueError(
+                "lr_model must be 'exponential', 'exponential_c0' or 'logistic', "
+                f"got {self.lr_model!r}"
+            )
         if self.learner not in ("active", "random", "dasilva"):
             raise ValueError(
                 f"learner must be 'active', 'random' or 'dasilva', got {self.learner!r}"
@@ -204,6 +211,8 @@ class Learner:
         # with eq. (41) rewards, the exponential model (eq. 34) with eq. (44).
         if cfg.lr_model == "logistic":
             self.lr_cfg = learning_rate.eq43("best")
+        elif cfg.lr_model == "exponential_c0":
+            self.lr_cfg = learning_rate.eq45()
         else:
             self.lr_cfg = learning_rate.LRConfig(model="exponential")
         self._model_reward = (

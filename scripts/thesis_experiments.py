@@ -130,6 +130,7 @@ ABLATION_VARIANTS = {
     "delta=4": {"delta": 4},
     "c_d=-0.01": {"c_d": -0.01},
     "c_d=-1": {"c_d": -1.0},
+    "lr=eq45": {"lr_model": "exponential_c0"},
 }
 
 # Sizes. ``small``: a tiny CPU smoke run (seconds per experiment on the toy

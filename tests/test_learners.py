@@ -98,3 +98,16 @@ def test_updates_to_success():
     first = updates_to_success(sr)
     assert first[0] == 2 and np.isinf(first[1])
     assert jnp.asarray(first).shape == (2,)
+
+
+def test_learning_rate_model_options():
+    for lr_model in ("exponential_c0", "logistic"):
+        cfg = SMALL.replace(learner="active", n_updates=6, lr_model=lr_model)
+        h = jax.jit(make_run(TASK, cfg))(jax.random.PRNGKey(0))
+        assert np.all(np.isfinite(np.asarray(h.eisp)))
+        if lr_model == "exponential_c0":  # eq. (45): the asymptote stays at 0
+            np.testing.assert_allclose(
+                np.asarray(h.lr_params[cfg.n_init_updates :, 2]), 0.0
+            )
+    with pytest.raises(ValueError, match="lr_model"):
+        Learner(TASK, SMALL.replace(lr_model="linear"))
