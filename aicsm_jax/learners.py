@@ -225,13 +225,7 @@ class Learner:
             n_steps=cfg.gp_steps,
             n_restarts=cfg.gp_restarts,
         )
-        self.dasilva_gp = gp.GPConfig(
-            kind="spatiotemporal",
-            noise=True,
-            center_y=True,
-            n_steps=cfg.gp_steps,
-            n_restarts=cfg.gp_restarts,
-        )
+        self.dasilva_gp = dataclasses.replace(self.reward_gp, kind="spatiotemporal")
         self.eisp_cfg = acquisition.EISPConfig(
             delta=cfg.delta, c_d=cfg.c_d, variant=cfg.eisp_variant
         )

@@ -104,7 +104,7 @@ def versions() -> dict:
     return out
 
 
-def _peak_device_bytes() -> int | None:
+def peak_device_bytes() -> int | None:
     """Peak bytes in use on the first local device, where the backend reports it."""
     try:
         stats = jax.local_devices()[0].memory_stats() or {}
@@ -333,7 +333,7 @@ def run_study(
             meta["updates_done"] = done
             meta["complete"] = done >= n_total
             meta["wall_time_s"] = wall0 + time.perf_counter() - t_start
-            meta["peak_device_bytes"] = _peak_device_bytes()
+            meta["peak_device_bytes"] = peak_device_bytes()
             # Results first, then the checkpoint: an interruption between the two
             # leaves results ahead of the checkpoint, and resume cuts them back.
             _write_npz(out / "results.npz", _results_arrays(chunks, meta))

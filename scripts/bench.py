@@ -23,7 +23,13 @@ import numpy as np
 
 from aicsm_jax import acquisition, gp, learning_rate
 from aicsm_jax.learners import Learner, LearnerConfig
-from aicsm_jax.study import StudySpec, device_info, run_study, versions
+from aicsm_jax.study import (
+    StudySpec,
+    device_info,
+    peak_device_bytes,
+    run_study,
+    versions,
+)
 from aicsm_jax.tasks import make_task
 
 
@@ -38,14 +44,6 @@ def _timed(fn, *args, repeat: int = 3):
         out = jax.block_until_ready(fn(*args))
         times.append(time.perf_counter() - t0)
     return first, float(np.median(times)), out
-
-
-def peak_memory_bytes() -> int | None:
-    try:
-        stats = jax.local_devices()[0].memory_stats() or {}
-    except Exception:  # noqa: BLE001 - not every backend reports
-        return None
-    return stats.get("peak_bytes_in_use")
 
 
 # -- 1. simulation throughput ---------------------------------------------------
@@ -132,7 +130,7 @@ def bench_study(
                     "s_per_seed": wall / n,
                     "final_sp_exp": float(hist["sp_exp"][:, -1].mean()),
                     "final_success": float(hist["success_rate"][:, -1].mean()),
-                    "peak_bytes": peak_memory_bytes(),
+                    "peak_bytes": peak_device_bytes(),
                 }
             )
             print(
