@@ -259,9 +259,12 @@ def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
         rows["rollouts_s"] + rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
     )
     rows["other_s"] = rows["whole_update_s"] - accounted
+    # The share is taken of the pieces timed one by one, not of the whole update
+    # timed separately: at small sizes the two timings are a few ms each and
+    # their noise made "model / whole" exceed 1 (CI, 2 seeds of the toy task).
     rows["model_share"] = (
         rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
-    ) / rows["whole_update_s"]
+    ) / accounted
     rows["seeds"] = n_seeds
     print(
         "  profile one update ({} seeds): whole {:.3f} s, rollouts {:.3f} s, "

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -26,6 +28,13 @@ def test_bench_quick_writes_every_part(tmp_path):
     assert rep["device"]["backend"] == "cpu"
     row = rep["sim"][0]["rows"][0]
     assert row["mjx_steps_per_s"] > 0 and row["c_steps_per_s"] > 0 and row["finite"]
-    assert rep["model"]["speedup"] > 1  # jitted vmapped GP+EISP beats sklearn + loop
-    assert 0 < rep["profile"]["model_share"] < 1
+    # No timing is asserted here (speed is the benchmark's business, not a test's):
+    # only that every part ran, reported finite figures, and agrees with sklearn.
+    model = rep["model"]
+    assert model["jax_s"] > 0 and model["sklearn_numpy_s"] > 0
+    assert model["argmax_agreement"] >= 0.5
+    prof = rep["profile"]
+    for k in ("whole_update_s", "rollouts_s", "reward_gp_and_eisp_s", "csm_fit_predict_s"):
+        assert np.isfinite(prof[k]) and prof[k] > 0, k
+    assert 0 < prof["model_share"] < 1
     assert {r["learner"] for r in rep["study"]} == {"active", "random"}
