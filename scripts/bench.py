@@ -31,6 +31,7 @@ from aicsm_jax.study import (
     versions,
 )
 from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks.c_rollout import cpu_cores
 
 
 def _timed(fn, *args, repeat: int = 3):
@@ -53,7 +54,7 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
     n_steps = int(task.n_control * task.n_substeps)  # physics steps per rollout
     rng = np.random.default_rng(0)
     out = {"task": task_name, "physics_steps_per_rollout": n_steps, "rows": []}
-    threads = os.cpu_count() or 1
+    threads = cpu_cores()
     for B in batches:
         taus = rng.choice(task.tau_values, size=B).astype(np.float32)
         thetas = (
@@ -66,16 +67,21 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
             ev, jnp.asarray(thetas), jnp.asarray(taus), repeat=repeat
         )
         mjx_sps = B * n_steps / med
-        # MuJoCo C on the same scene, controls and horizon, all cores (after a
-        # warm-up call that builds the per-tau models and the thread pool).
-        task.simulate_c(
-            thetas[: min(B, 2 * threads)],
-            taus[: min(B, 2 * threads)],
-            n_threads=threads,
-        )
+        # MuJoCo C on the same scene, controls and horizon, one thread per core,
+        # after a warm-up call that builds the per-tau models, initial states and
+        # the thread pool. Two figures: ``mujoco.rollout`` alone on prepared
+        # controls (the physics, the strict baseline the ratio uses), and the
+        # task's whole C path (plans in JAX, rollout, copies) as the C backend
+        # runs it.
+        warm = min(B, 2 * threads)
+        task.simulate_c(thetas[:warm], taus[:warm], n_threads=threads)
+        ctrl, _, _ = task.controls(thetas)
+        t0 = time.perf_counter()
+        task._c_rollout().run(ctrl, taus, threads)
+        c_time = time.perf_counter() - t0
         t0 = time.perf_counter()
         task.simulate_c(thetas, taus, n_threads=threads)
-        c_time = time.perf_counter() - t0
+        c_path_time = time.perf_counter() - t0
         c_sps = B * n_steps / c_time
         row = {
             "batch": B,
@@ -85,6 +91,8 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
             "c_threads": threads,
             "c_s": c_time,
             "c_steps_per_s": c_sps,
+            "c_path_s": c_path_time,
+            "c_path_steps_per_s": B * n_steps / c_path_time,
             "ratio_mjx_over_c": mjx_sps / c_sps,
             "finite": bool(np.all(np.isfinite(np.asarray(res.reward_lin)))),
         }

@@ -83,3 +83,39 @@ def test_cli_rollout_prints_json(capsys):
     assert 0.0 < res["reward_exp"] < 1.0
     with pytest.raises(SystemExit, match="tau must lie"):
         cli.main(["rollout", "--task", "ball_in_cup", "--tau", "50", "--backend", "c"])
+
+
+def test_cached_pool_and_states_give_the_fresh_rollout_in_any_order(ctask):
+    """The cached thread pool, MjData and initial states change no number: the
+    same worlds in another order, or again, give bit-identical states, equal to a
+    rollout on fresh MjData (no warm-start or other state leaks between calls)."""
+    import mujoco
+    from mujoco import rollout as mj_rollout
+
+    task = ctask._task
+    rng = np.random.default_rng(1)
+    taus = rng.choice(task.tau_values, size=5).astype(np.float32)
+    th = (
+        task.demo_theta()[None]
+        + rng.normal(size=(5, task.n_params)).astype(np.float32)
+        * task.exploration_std()[None]
+    )
+    ctrl, _, _ = task.controls(th)
+    models = [task.c_model(t) for t in taus]
+    sub = task.n_substeps
+    fresh, _ = mj_rollout.rollout(
+        models,
+        [mujoco.MjData(models[0]) for _ in range(2)],
+        np.stack([task.initial_state_c(t) for t in taus]),
+        np.repeat(ctrl, sub, axis=1),
+    )
+    fresh = fresh[:, sub - 1 :: sub]
+    cr = task._c_rollout()
+    a, _ = cr.run(ctrl, taus, 2)
+    b, _ = cr.run(ctrl[::-1], taus[::-1], 2)
+    c, _ = cr.run(ctrl, taus, 1)
+    np.testing.assert_array_equal(a, fresh)
+    np.testing.assert_array_equal(b[::-1], fresh)
+    np.testing.assert_array_equal(c, fresh)
+    with pytest.raises(ValueError, match="ctrl must be"):
+        cr.run(ctrl[:2], taus, 2)

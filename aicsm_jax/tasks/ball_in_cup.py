@@ -36,7 +36,6 @@ reference of the MJX parity test.
 from __future__ import annotations
 
 import copy
-import os
 from typing import NamedTuple
 
 import jax
@@ -44,7 +43,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from mujoco import rollout as mj_rollout
 
 from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
@@ -56,6 +54,7 @@ from aicsm_jax.tasks.base import (
     check_inputs,
     rewards_from,
 )
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
 
 WORLD_FILE = "ball_in_cup_world.xml"
 TOOL_FILE = "ball_in_cup_tool.xml"
@@ -340,6 +339,7 @@ class BallInCup:
         self._mjx_model = mjx.put_model(m)
         self._mjx_data0 = mjx.make_data(self._mjx_model)
         self._c_models: dict[float, mujoco.MjModel] = {}
+        self._c_sim: CRollout | None = None
         self._evaluate_jit = jax.jit(self.evaluate)
         self._info_jit = jax.jit(self.evaluate_info)
         self._plan_batch = jax.jit(jax.vmap(self._plan))
@@ -524,12 +524,14 @@ class BallInCup:
 
     def initial_state_c(self, tau_cm: float) -> np.ndarray:
         """The full-physics MuJoCo state at t = 0 for string length tau (cm)."""
+        return self._c_rollout().state0(tau_cm).copy()
+
+    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)
         d = mujoco.MjData(m)
         d.qpos[:] = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        state = np.empty(mujoco.mj_stateSize(m, spec))
-        mujoco.mj_getState(m, d, state, spec)
+        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
+        mujoco.mj_getState(m, d, state, FULLPHYSICS)
         return state
 
     def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -557,24 +559,18 @@ class BallInCup:
         state for each tau (cm). Returns ``sensordata``, ``qpos``, ``qvel`` per
         control step as in ``simulate_c``.
         """
-        ctrl = np.asarray(ctrl, float)
-        taus = np.asarray(taus, float)
-        models = [self.c_model(t) for t in taus]
-        state0 = np.stack([self.initial_state_c(t) for t in taus])
-        n_threads = n_threads or max(1, min(len(taus), os.cpu_count() or 1))
-        datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
-        sub = self.n_substeps
-        state, sens = mj_rollout.rollout(
-            models, datas, state0, np.repeat(ctrl, sub, axis=1)
-        )
-        k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
+        state, sens = self._c_rollout().run(ctrl, taus, n_threads)
         m = self.mj_model
-        state = state[:, k]
         return {
-            "sensordata": sens[:, k],
+            "sensordata": sens,
             "qpos": state[..., 1 : 1 + m.nq],
             "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
         }
+
+    def _c_rollout(self) -> CRollout:
+        if self._c_sim is None:
+            self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
+        return self._c_sim
 
     def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
         tau_m = tau_cm / 100.0

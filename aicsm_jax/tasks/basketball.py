@@ -50,7 +50,6 @@ MJX parity test, and the source of ``qpos_trajectory`` for rendering.
 from __future__ import annotations
 
 import dataclasses
-import os
 from typing import NamedTuple
 
 import jax
@@ -58,7 +57,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from mujoco import rollout as mj_rollout
 
 from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
@@ -70,6 +68,7 @@ from aicsm_jax.tasks.base import (
     check_inputs,
     rewards_from,
 )
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
 
 WORLD_FILE = "basketball_world.xml"
 TOOL_FILE = "basketball_tool.xml"
@@ -312,6 +311,7 @@ class Basketball:
         self._mjx_model = mjx.put_model(m)
         self._mjx_data0 = mjx.make_data(self._mjx_model)
         self._c_models: dict[float, mujoco.MjModel] = {}
+        self._c_sim: CRollout | None = None
         self._info_jit = jax.jit(self.evaluate_info)
         self._plan_batch = jax.jit(jax.vmap(self._plan))
         self._score_batch = jax.jit(jax.vmap(self._score_recorded))
@@ -505,13 +505,15 @@ class Basketball:
 
     def initial_state_c(self, tau_cm: float) -> np.ndarray:
         """The full-physics MuJoCo state at t = 0 (the same for every tau)."""
+        return self._c_rollout().state0(tau_cm).copy()
+
+    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)
         d = mujoco.MjData(m)
         d.qpos[:] = self._qpos0
         d.qvel[:] = self._qvel0
-        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        state = np.empty(mujoco.mj_stateSize(m, spec))
-        mujoco.mj_getState(m, d, state, spec)
+        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
+        mujoco.mj_getState(m, d, state, FULLPHYSICS)
         return state
 
     def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -537,23 +539,17 @@ class Basketball:
         Each control is held for one control period from the task's initial
         state. Returns ``qpos``, ``qvel`` per control step as in ``simulate_c``.
         """
-        ctrl = np.asarray(ctrl, float)
-        taus = np.asarray(taus, float)
-        models = [self.c_model(t) for t in taus]
-        state0 = np.stack([self.initial_state_c(t) for t in taus])
-        n_threads = n_threads or max(1, min(len(taus), os.cpu_count() or 1))
-        datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
-        sub = self.n_substeps
-        state, _ = mj_rollout.rollout(
-            models, datas, state0, np.repeat(ctrl, sub, axis=1)
-        )
-        k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
+        state, _ = self._c_rollout().run(ctrl, taus, n_threads)
         m = self.mj_model
-        state = state[:, k]
         return {
             "qpos": state[..., 1 : 1 + m.nq],
             "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
         }
+
+    def _c_rollout(self) -> CRollout:
+        if self._c_sim is None:
+            self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
+        return self._c_sim
 
     def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
         b, bv = self._ball_qadr, self._ball_vadr

@@ -1,0 +1,123 @@
+"""The MuJoCo C rollout that both tasks' C paths share.
+
+``mujoco.rollout`` steps a batch of worlds on a pool of threads. What made our
+C path slow was around it, not in it: every call built a new thread pool and
+new ``MjData`` per thread, and every world's initial state was rebuilt from
+scratch (for ball-in-a-cup, a jitted JAX call per world, which costs a device
+dispatch on a GPU host). ``CRollout`` keeps one pool, its ``MjData`` and one
+initial state per task parameter for the life of the task.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def cpu_cores() -> int:
+    """Cores this process may use: its CPU affinity, capped by a cgroup quota.
+
+    ``os.cpu_count()`` counts the host's cores, which in a container can be many
+    more than the process gets; too many threads then slow MuJoCo C down.
+    """
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    try:
+        with open("/sys/fs/cgroup/cpu.max") as f:
+            quota, period = f.read().split()[:2]
+        if quota != "max":
+            n = min(n, max(1, int(int(quota) // int(period))))
+    except (OSError, ValueError):
+        pass
+    return max(1, n)
+
+
+def default_threads(n_worlds: int) -> int:
+    """One thread per core, never more threads than worlds."""
+    return max(1, min(n_worlds, cpu_cores()))
+
+
+class CRollout:
+    """Cached thread pool, ``MjData`` and initial states for ``mujoco.rollout``.
+
+    Args:
+      n_substeps: physics steps per control step (each control is held for
+        that many steps; the state is returned at the end of each control step).
+      model_of: task parameter (rounded key) -> ``MjModel``.
+      state0_of: task parameter (rounded key) -> full-physics initial state.
+    """
+
+    def __init__(
+        self,
+        n_substeps: int,
+        model_of: Callable[[float], mujoco.MjModel],
+        state0_of: Callable[[float], np.ndarray],
+    ):
+        self.n_substeps = int(n_substeps)
+        self._model_of = model_of
+        self._state0_of = state0_of
+        self._state0: dict[float, np.ndarray] = {}
+        self._pools: dict[int, tuple[mj_rollout.Rollout, list[mujoco.MjData]]] = {}
+        # One pool's MjData must not be stepped by two callers at once (jax may
+        # run the callbacks of several devices concurrently).
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(tau: float) -> float:
+        return round(float(tau), 4)
+
+    def state0(self, tau: float) -> np.ndarray:
+        """The initial state for tau, built once (read-only view)."""
+        k = self.key(tau)
+        if k not in self._state0:
+            s = np.asarray(self._state0_of(k), float).copy()
+            s.flags.writeable = False
+            self._state0[k] = s
+        return self._state0[k]
+
+    def _pool(self, n_threads: int, model: mujoco.MjModel):
+        if n_threads not in self._pools:
+            nthread = 0 if n_threads == 1 else n_threads
+            pool = mj_rollout.Rollout(nthread=nthread)
+            datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
+            self._pools[n_threads] = (pool, datas)
+        return self._pools[n_threads]
+
+    def run(
+        self,
+        ctrl: np.ndarray,
+        taus: Sequence[float],
+        n_threads: int | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Rolls out ctrl (B, n_control, nu) from each tau's initial state.
+
+        Returns (state, sensordata) at the end of every control step:
+        (B, n_control, nstate) and (B, n_control, nsensordata).
+        """
+        ctrl = np.asarray(ctrl, float)
+        keys = [self.key(t) for t in np.asarray(taus, float).reshape(-1)]
+        if ctrl.ndim != 3 or ctrl.shape[0] != len(keys):
+            raise ValueError(
+                f"ctrl must be (B, n_control, nu) with B = {len(keys)} task "
+                f"parameters, got shape {ctrl.shape}"
+            )
+        models = [self._model_of(k) for k in keys]
+        state0 = np.stack([self.state0(k) for k in keys])
+        n = n_threads or default_threads(len(keys))
+        sub = self.n_substeps
+        with self._lock:
+            pool, datas = self._pool(n, models[0])
+            state, sens = pool.rollout(
+                models, datas, state0, np.repeat(ctrl, sub, axis=1)
+            )
+        k = np.arange(sub - 1, ctrl.shape[1] * sub, sub)
+        return state[:, k], sens[:, k]
