@@ -133,6 +133,10 @@ ABLATION_VARIANTS = {
     "lr=eq45": {"lr_model": "exponential_c0"},
 }
 
+# Options that only choose what is reported from studies kept in their own
+# folders: changing them re-analyses a finished experiment instead of refusing.
+REANALYSABLE = {"variants", "report_seeds"}
+
 # Sizes. ``small``: a tiny CPU smoke run (seconds per experiment on the toy
 # task). ``full``: the GPU run; see ``--dry-run`` for its rollouts.
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
@@ -2042,8 +2046,21 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
         if old.get("config") == jsonable(config):
             print(f"[{exp}/{task_name}] already done: {path}")
             return old
-        raise SystemExit(
-            f"error: {path} was made with other settings; pass --force or another --out"
+        new_cfg = jsonable(config)
+        changed = {
+            k
+            for k in set(new_cfg) | set(old.get("config", {}))
+            if new_cfg.get(k) != old.get("config", {}).get(k)
+        }
+        if not changed <= REANALYSABLE:
+            raise SystemExit(
+                f"error: {path} was made with other settings ({', '.join(sorted(changed))});"
+                " pass --force or another --out"
+            )
+        # Only which variants or seed subsets are reported changed: analyse
+        # again; each study folder is reused where its own settings match.
+        print(
+            f"[{exp}/{task_name}] {', '.join(sorted(changed))} changed: analysing again"
         )
     if args.force and out.exists():
         for p in out.glob("*"):

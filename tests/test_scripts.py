@@ -199,6 +199,17 @@ def test_other_settings_in_the_same_folder_are_refused(results):
         TE.main(["csm-optima", *SMALL, "--seeds", "3", "--out", str(results)])
 
 
+def test_more_ablation_variants_reuse_the_finished_ones(results, capsys):
+    folder = results / "ablation" / "toy" / "delta_1"
+    before = (folder / "results.npz").stat().st_mtime_ns
+    argv = ["ablation", *SMALL, "--variants", "baseline", "delta=1", "delta=4"]
+    assert TE.main([*argv, "--out", str(results)]) == 0
+    assert "variants changed: analysing again" in capsys.readouterr().out
+    assert (folder / "results.npz").stat().st_mtime_ns == before  # not rerun
+    rows = _result(results, "ablation")["numbers"]["variants"]
+    assert set(rows) == {"baseline", "delta=1", "delta=4"}
+
+
 def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):
     out = tmp_path / "plan"
     assert TE.main(["all", *SMALL, "--dry-run", "--out", str(out)]) == 0
