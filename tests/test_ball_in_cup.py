@@ -101,7 +101,7 @@ def test_bad_inputs_raise_before_compiling():
             fresh.rollout(thetas, taus)
         with pytest.raises(ValueError):
             fresh.rollout_c(thetas, taus)
-    assert fresh._evaluate_jit._cache_size() == 0
+    assert fresh._info_jit._cache_size() == 0
     with pytest.raises(ValueError):
         BallInCup(horizon=0.0)
     with pytest.raises(ValueError):

@@ -34,7 +34,12 @@ def test_bench_quick_writes_every_part(tmp_path):
     assert model["jax_s"] > 0 and model["sklearn_numpy_s"] > 0
     assert model["argmax_agreement"] >= 0.5
     prof = rep["profile"]
-    for k in ("whole_update_s", "rollouts_s", "reward_gp_and_eisp_s", "csm_fit_predict_s"):
+    for k in (
+        "whole_update_s",
+        "rollouts_s",
+        "reward_gp_and_eisp_s",
+        "csm_fit_predict_s",
+    ):
         assert np.isfinite(prof[k]) and prof[k] > 0, k
     assert 0 < prof["model_share"] < 1
     assert {r["learner"] for r in rep["study"]} == {"active", "random"}

@@ -47,6 +47,7 @@ from mujoco import mjx
 from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import planar_ik, scene
+from aicsm_jax.tasks.arm_task import ArmTask, ids
 from aicsm_jax.tasks.base import (
     WORST_REWARD_EXP,
     WORST_REWARD_LIN,
@@ -54,7 +55,7 @@ from aicsm_jax.tasks.base import (
     check_inputs,
     rewards_from,
 )
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS
 
 WORLD_FILE = "ball_in_cup_world.xml"
 TOOL_FILE = "ball_in_cup_tool.xml"
@@ -161,10 +162,6 @@ def demo_trajectory(via=DEMO_VIA, dt: float = CONTROL_DT) -> np.ndarray:
     return np.stack([HOME_RIM[0] + x, HOME_RIM[1] + z], axis=-1)
 
 
-def _ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
-    return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
-
-
 def _monitor_init(rel0: Array, h0: Array) -> _Monitor:
     return _Monitor(
         prev_rel=rel0,
@@ -241,7 +238,7 @@ def _finish(mon: _Monitor, last_sens: Array, ik_error: Array, plan_ok: Array):
     )
 
 
-class BallInCup:
+class BallInCup(ArmTask):
     """The ball-in-a-cup task (thesis 4.2.1) as a batched MJX rollout.
 
     Args:
@@ -261,6 +258,7 @@ class BallInCup:
     tau_low = 29.0
     tau_high = 43.0
     tau0 = 35.0
+    plan_diagnostic = "ik_error"  # simulate_c's name for the plan's IK error
     render_camera = "side"  # camera of the world file (aicsm_jax.render)
     qpos_dt = CONTROL_DT  # s between the poses of qpos_trajectory
 
@@ -271,40 +269,13 @@ class BallInCup:
         map_batch_size: int | None = None,
         demo_via=DEMO_VIA,
     ):
-        if not (np.isfinite(horizon) and horizon >= 2 * CONTROL_DT):
-            raise ValueError(f"horizon must be >= {2 * CONTROL_DT} s, got {horizon}")
-        batching.resolve(batch_mode)  # raises on a bad mode
-        self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
-        self.horizon = float(horizon)
-        self.batch_mode = batch_mode
-        self.map_batch_size = map_batch_size
-        self.n_control = round(horizon / CONTROL_DT)
-
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
-        self.mj_model = m
-        self.n_substeps = round(CONTROL_DT / m.opt.timestep)
-        if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
-            raise ValueError(
-                f"the control period {CONTROL_DT} s must be a multiple of the "
-                f"timestep {m.opt.timestep} s"
-            )
-        jnt = mujoco.mjtObj.mjOBJ_JOINT
-        arm_j = _ids(m, jnt, scene.ARM_JOINTS)
-        plan_j = _ids(m, jnt, PLANAR_JOINTS)
-        ball_j = _ids(m, jnt, ("ball_x", "ball_z"))
-        self._arm_qadr = m.jnt_qposadr[arm_j]
-        self._arm_vadr = m.jnt_dofadr[arm_j]
-        self._plan_qadr = m.jnt_qposadr[plan_j]
+        self._setup(m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS)
+        self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
+        ball_j = ids(m, mujoco.mjtObj.mjOBJ_JOINT, ("ball_x", "ball_z"))
         self._ball_qadr = m.jnt_qposadr[ball_j]
-        act = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, PLANAR_JOINTS)
-        self._plan_act = act
-        # Position servo: force = kp (ctrl - q) - kv qd. Commanding
-        # q* + (kv / kp) qd* turns it into kp (q* - q) + kv (qd* - qd): velocity
-        # feed-forward, so the cup follows the plan without a velocity lag.
-        kp = m.actuator_gainprm[act, 0]
-        kv = -m.actuator_biasprm[act, 2]
-        self._kv_over_kp = kv / kp
+        act = self._plan_act
 
         self.arm = self._planar_arm(m)
         self._dmp_cfg = dmp.DMPConfig(
@@ -336,15 +307,8 @@ class BallInCup:
         self._ball_q_at_anchor = np.array(
             [anchor[0] - ball_body[0], anchor[2] - ball_body[2]]
         )
-        self._mjx_model = mjx.put_model(m)
-        self._mjx_data0 = mjx.make_data(self._mjx_model)
-        self._c_models: dict[float, mujoco.MjModel] = {}
-        self._c_sim: CRollout | None = None
-        self._evaluate_jit = jax.jit(self.evaluate)
-        self._info_jit = jax.jit(self.evaluate_info)
-        self._plan_batch = jax.jit(jax.vmap(self._plan))
-        self._score_batch = jax.jit(jax.vmap(self._score_recorded))
         self._trajectory_jit = None
+        self._finish_setup()
 
     # ------------------------------------------------------------------ setup
 
@@ -354,16 +318,16 @@ class BallInCup:
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
         jnt = mujoco.mjtObj.mjOBJ_JOINT
-        ids = _ids(m, jnt, PLANAR_JOINTS)
-        pts = d.xanchor[ids]
+        jid = ids(m, jnt, PLANAR_JOINTS)
+        pts = d.xanchor[jid]
         rim = d.site("cup_rim").xpos
         lengths = (
             float(np.linalg.norm(pts[1] - pts[0])),
             float(np.linalg.norm(pts[2] - pts[1])),
             float(np.linalg.norm(rim - pts[2])),
         )
-        lo = tuple(float(v) for v in m.jnt_range[ids, 0])
-        hi = tuple(float(v) for v in m.jnt_range[ids, 1])
+        lo = tuple(float(v) for v in m.jnt_range[jid, 0])
+        hi = tuple(float(v) for v in m.jnt_range[jid, 1])
         return planar_ik.PlanarArm(
             base=(float(pts[0, 0]), float(pts[0, 2])),
             lengths=lengths,
@@ -464,33 +428,6 @@ class BallInCup:
         info = _finish(mon, d.sensordata, ik_error, plan_ok)
         return (info, out) if record else info
 
-    def evaluate_info(self, thetas: Array, taus: Array) -> BallInCupInfo:
-        """Pure, jittable: (B, 40) policies and (B,) string lengths (cm) -> info."""
-        return batching.batch_map(
-            lambda xs: self._one_world(*xs),
-            (thetas, taus),
-            self.batch_mode,
-            self.map_batch_size,
-        )
-
-    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
-        """Pure, jittable: (B, 40) policies, (B,) string lengths in cm -> result.
-
-        One compiled call for the whole batch; inputs are not checked (use
-        ``rollout``).
-        """
-        return self.evaluate_info(thetas, taus).result
-
-    def rollout(self, thetas, taus) -> RolloutResult:
-        """Eager: checks shapes and ranges (ValueError), then runs ``evaluate``."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        return self._evaluate_jit(jnp.asarray(thetas), jnp.asarray(taus))
-
-    def rollout_info(self, thetas, taus) -> BallInCupInfo:
-        """Eager ``evaluate_info`` with the checks of ``rollout``."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
-
     def trajectory_mjx(self, theta, tau_cm: float) -> dict:
         """MJX run of one policy, recorded after every control period.
 
@@ -522,10 +459,6 @@ class BallInCup:
             self._c_models[key] = m
         return self._c_models[key]
 
-    def initial_state_c(self, tau_cm: float) -> np.ndarray:
-        """The full-physics MuJoCo state at t = 0 for string length tau (cm)."""
-        return self._c_rollout().state0(tau_cm).copy()
-
     def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)
         d = mujoco.MjData(m)
@@ -533,24 +466,6 @@ class BallInCup:
         state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
         mujoco.mj_getState(m, d, state, FULLPHYSICS)
         return state
-
-    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Control sequences of a batch: ctrl (B, T, nu), ik error (B,), finite (B,)."""
-        thetas, _ = check_inputs(self, thetas, self.tau0)
-        ctrl, ik_error, ok = self._plan_batch(jnp.asarray(thetas))
-        return np.asarray(ctrl, float), np.asarray(ik_error), np.asarray(ok)
-
-    def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
-
-        Returns a dict of numpy arrays per control step: ``sensordata``
-        (B, T, 9), ``qpos`` (B, T, nq), ``qvel`` (B, T, nv), and ``ik_error``,
-        ``plan_ok`` (B,).
-        """
-        thetas, taus = check_inputs(self, thetas, taus)
-        ctrl, ik_error, ok = self.controls(thetas)
-        out = self.simulate_ctrl_c(ctrl, taus, n_threads)
-        return dict(out, ik_error=ik_error, plan_ok=ok)
 
     def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
         """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
@@ -567,10 +482,8 @@ class BallInCup:
             "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
         }
 
-    def _c_rollout(self) -> CRollout:
-        if self._c_sim is None:
-            self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
-        return self._c_sim
+    def _recorded(self, out: dict):
+        return out["sensordata"], out["qvel"][..., self._arm_vadr]
 
     def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
         tau_m = tau_cm / 100.0
@@ -582,22 +495,6 @@ class BallInCup:
 
         mon, _ = jax.lax.scan(step, mon0, (sens, qvel_arm))
         return _finish(mon, sens[-1], ik_error, plan_ok)
-
-    def rollout_info_c(self, thetas, taus) -> BallInCupInfo:
-        """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        out = self.simulate_c(thetas, taus)
-        return self._score_batch(
-            jnp.asarray(out["sensordata"], jnp.float32),
-            jnp.asarray(out["qvel"][..., self._arm_vadr], jnp.float32),
-            jnp.asarray(taus),
-            jnp.asarray(out["ik_error"]),
-            jnp.asarray(out["plan_ok"]),
-        )
-
-    def rollout_c(self, thetas, taus) -> RolloutResult:
-        """Like ``rollout`` but simulated by MuJoCo C."""
-        return self.rollout_info_c(thetas, taus).result
 
     def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
         """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering."""

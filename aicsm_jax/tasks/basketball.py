@@ -61,14 +61,14 @@ from mujoco import mjx
 from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
+from aicsm_jax.tasks.arm_task import ArmTask
 from aicsm_jax.tasks.base import (
     WORST_REWARD_EXP,
     WORST_REWARD_LIN,
     RolloutResult,
-    check_inputs,
     rewards_from,
 )
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS
 
 WORLD_FILE = "basketball_world.xml"
 TOOL_FILE = "basketball_tool.xml"
@@ -152,10 +152,6 @@ def demo_trajectory(dt: float = CONTROL_DT) -> np.ndarray:
     return q0 + (qw - q0) * s_wind + (q1 - qw) * s_throw[:, None]
 
 
-def _ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
-    return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
-
-
 def _monitor_init(ball0: Array, hoop: Array) -> _Monitor:
     dtype = ball0.dtype
     return _Monitor(
@@ -235,7 +231,7 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     )
 
 
-class Basketball:
+class Basketball(ArmTask):
     """The basketball task (thesis 4.2.2) as a batched MJX rollout.
 
     Args:
@@ -253,6 +249,7 @@ class Basketball:
     tau_low = 120.0
     tau_high = 240.0
     tau0 = 180.0
+    plan_diagnostic = "limit_excess"  # simulate_c's name for the plan's excess
 
     def __init__(
         self,
@@ -260,39 +257,17 @@ class Basketball:
         batch_mode: batching.BatchMode = "auto",
         map_batch_size: int | None = None,
     ):
-        if not (np.isfinite(horizon) and horizon >= 2 * CONTROL_DT):
-            raise ValueError(f"horizon must be >= {2 * CONTROL_DT} s, got {horizon}")
-        batching.resolve(batch_mode)  # raises on a bad mode
-        self.tau_values = np.arange(120.0, 241.0, 10.0, dtype=np.float32)
-        self.horizon = float(horizon)
-        self.batch_mode = batch_mode
-        self.map_batch_size = map_batch_size
-        self.n_control = round(horizon / CONTROL_DT)
-
         m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
-        self.mj_model = m
-        self.n_substeps = round(CONTROL_DT / m.opt.timestep)
-        if abs(self.n_substeps * m.opt.timestep - CONTROL_DT) > 1e-9:
-            raise ValueError(
-                f"the control period {CONTROL_DT} s must be a multiple of the "
-                f"timestep {m.opt.timestep} s"
-            )
-        jnt = mujoco.mjtObj.mjOBJ_JOINT
-        arm_j = _ids(m, jnt, scene.ARM_JOINTS)
-        plan_j = _ids(m, jnt, PLANAR_JOINTS)
-        self._arm_vadr = m.jnt_dofadr[arm_j]
-        self._plan_qadr = m.jnt_qposadr[plan_j]
+        self._setup(m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS)
+        self.tau_values = np.arange(120.0, 241.0, 10.0, dtype=np.float32)
+        plan_j = self._plan_joints
         ball_j = m.joint("ball")
         self._ball_qadr = int(ball_j.qposadr[0])
         self._ball_vadr = int(ball_j.dofadr[0])
         self._hoop_body = m.body("hoop").id
         self._q_low = m.jnt_range[plan_j, 0].copy()
         self._q_high = m.jnt_range[plan_j, 1].copy()
-        act = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, PLANAR_JOINTS)
-        self._plan_act = act
-        kp = m.actuator_gainprm[act, 0]
-        kv = -m.actuator_biasprm[act, 2]
-        self._kv_over_kp = kv / kp
+        act = self._plan_act
 
         self._dmp_cfg = dmp.DMPConfig(
             n_dof=3, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
@@ -308,13 +283,7 @@ class Basketball:
         self._ctrl_home[act] = np.asarray(self._dmp_params.y0, float)
         self._qpos0, self._qvel0 = self._settled_state(m)
 
-        self._mjx_model = mjx.put_model(m)
-        self._mjx_data0 = mjx.make_data(self._mjx_model)
-        self._c_models: dict[float, mujoco.MjModel] = {}
-        self._c_sim: CRollout | None = None
-        self._info_jit = jax.jit(self.evaluate_info)
-        self._plan_batch = jax.jit(jax.vmap(self._plan))
-        self._score_batch = jax.jit(jax.vmap(self._score_recorded))
+        self._finish_setup()
 
     # ------------------------------------------------------------------ setup
 
@@ -454,15 +423,6 @@ class Basketball:
         info = _finish(mon, hoop, excess, plan_ok)
         return (info, qpos) if record else info
 
-    def evaluate_info(self, thetas: Array, taus: Array) -> BasketballInfo:
-        """Pure, jittable: (B, 60) policies and (B,) distances (cm) -> info."""
-        return batching.batch_map(
-            lambda xs: self._one_world(*xs),
-            (thetas, taus),
-            self.batch_mode,
-            self.map_batch_size,
-        )
-
     def evaluate_record(self, thetas: Array, taus: Array):
         """Pure, jittable: like ``evaluate_info`` plus qpos (B, n_control, nq).
 
@@ -475,23 +435,6 @@ class Basketball:
             self.map_batch_size,
         )
 
-    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
-        """Pure, jittable: (B, 60) policies, (B,) hoop distances in cm -> result.
-
-        One compiled call for the whole batch; inputs are not checked (use
-        ``rollout``).
-        """
-        return self.evaluate_info(thetas, taus).result
-
-    def rollout(self, thetas, taus) -> RolloutResult:
-        """Eager: checks shapes and ranges (ValueError), then runs ``evaluate``."""
-        return self.rollout_info(thetas, taus).result
-
-    def rollout_info(self, thetas, taus) -> BasketballInfo:
-        """Eager ``evaluate_info`` with the checks of ``rollout``."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
-
     # --------------------------------------------------------- MuJoCo C path
 
     def c_model(self, tau_cm: float) -> mujoco.MjModel:
@@ -503,10 +446,6 @@ class Basketball:
             self._c_models[key] = m
         return self._c_models[key]
 
-    def initial_state_c(self, tau_cm: float) -> np.ndarray:
-        """The full-physics MuJoCo state at t = 0 (the same for every tau)."""
-        return self._c_rollout().state0(tau_cm).copy()
-
     def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)
         d = mujoco.MjData(m)
@@ -515,23 +454,6 @@ class Basketball:
         state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
         mujoco.mj_getState(m, d, state, FULLPHYSICS)
         return state
-
-    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Control sequences of a batch: ctrl (B, T, nu), excess (B,), finite (B,)."""
-        thetas, _ = check_inputs(self, thetas, self.tau0)
-        ctrl, excess, ok = self._plan_batch(jnp.asarray(thetas))
-        return np.asarray(ctrl, float), np.asarray(excess), np.asarray(ok)
-
-    def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
-
-        Returns a dict of numpy arrays per control step: ``qpos`` (B, T, nq),
-        ``qvel`` (B, T, nv), and ``limit_excess``, ``plan_ok`` (B,).
-        """
-        thetas, taus = check_inputs(self, thetas, taus)
-        ctrl, excess, ok = self.controls(thetas)
-        out = self.simulate_ctrl_c(ctrl, taus, n_threads)
-        return dict(out, limit_excess=excess, plan_ok=ok)
 
     def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
         """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
@@ -546,10 +468,8 @@ class Basketball:
             "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
         }
 
-    def _c_rollout(self) -> CRollout:
-        if self._c_sim is None:
-            self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
-        return self._c_sim
+    def _recorded(self, out: dict):
+        return out["qpos"], out["qvel"]
 
     def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
         b, bv = self._ball_qadr, self._ball_vadr
@@ -565,22 +485,6 @@ class Basketball:
 
         mon, _ = jax.lax.scan(step, mon0, (qpos, qvel))
         return _finish(mon, hoop, excess, plan_ok)
-
-    def rollout_info_c(self, thetas, taus) -> BasketballInfo:
-        """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
-        thetas, taus = check_inputs(self, thetas, taus)
-        out = self.simulate_c(thetas, taus)
-        return self._score_batch(
-            jnp.asarray(out["qpos"], jnp.float32),
-            jnp.asarray(out["qvel"], jnp.float32),
-            jnp.asarray(taus),
-            jnp.asarray(out["limit_excess"]),
-            jnp.asarray(out["plan_ok"]),
-        )
-
-    def rollout_c(self, thetas, taus) -> RolloutResult:
-        """Like ``rollout`` but simulated by MuJoCo C."""
-        return self.rollout_info_c(thetas, taus).result
 
     def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
         """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering.
