@@ -318,31 +318,57 @@ class Learner:
         )
         return acquisition.select(eisp), eisp
 
-    def _step(self, s: LearnerState, _) -> tuple[LearnerState, History]:
-        cfg = self.cfg
-        key, k_choose, k_sample, k_csm = jax.random.split(s.key, 4)
-        u = s.update
-
-        # Lines 3 and 7-13 of Algorithm 2: at the start of a block, fit J(t) (once,
-        # after the initial run) and choose the next task.
-        first_block = u == cfg.n_init_updates
-        t_init = jnp.arange(cfg.n_init_updates + 1, dtype=jnp.float32)
-        lr_new = learning_rate.fit(
+    def _fit_lr(self, s: LearnerState) -> learning_rate.LRParams:
+        t_init = jnp.arange(self.cfg.n_init_updates + 1, dtype=jnp.float32)
+        return learning_rate.fit(
             self.lr_cfg, t_init, s.init_rewards, jnp.ones_like(t_init, bool)
         )
-        lr = jax.tree.map(lambda a, b: jnp.where(first_block, a, b), lr_new, s.lr)
-        s = s._replace(lr=lr)
-        start = (u >= cfg.n_init_updates) & (u == s.block_end)
+
+    def _start_block(self, k_choose, k_csm, s: LearnerState):
+        """Chooses the next task; returns (its index, EISP (K,), PoWER state on it)."""
         idx_new, eisp_new = self._choose(k_choose, s)
         theta_start = csm.predict(
             self.csm_cfg,
             csm.fit(k_csm, self.csm_cfg, s.db),
             self.tau_eval[idx_new][None],
         )
-        pw_new = power.init(self.power_cfg, theta_start, self.sigma0)
-        pw = jax.tree.map(lambda a, b: jnp.where(start, a, b), pw_new, s.power)
-        task_idx = jnp.where(start, idx_new, s.task_idx)
-        eisp = jnp.where(start, eisp_new, s.eisp)
+        return idx_new, eisp_new, power.init(self.power_cfg, theta_start, self.sigma0)
+
+    def _step(self, s: LearnerState, u_known) -> tuple[LearnerState, History]:
+        cfg = self.cfg
+        key, k_choose, k_sample, k_csm = jax.random.split(s.key, 4)
+        u = s.update
+
+        # Lines 3 and 7-13 of Algorithm 2: at the start of a block, fit J(t) (once,
+        # after the initial run) and choose the next task.
+        if u_known is None:
+            # The update count is part of the (batched) state: both branches
+            # are computed and one is selected.
+            first_block = u == cfg.n_init_updates
+            lr_new = self._fit_lr(s)
+            lr = jax.tree.map(lambda a, b: jnp.where(first_block, a, b), lr_new, s.lr)
+            s = s._replace(lr=lr)
+            start = (u >= cfg.n_init_updates) & (u == s.block_end)
+            idx_new, eisp_new, pw_new = self._start_block(k_choose, k_csm, s)
+            pw = jax.tree.map(lambda a, b: jnp.where(start, a, b), pw_new, s.power)
+            task_idx = jnp.where(start, idx_new, s.task_idx)
+            eisp = jnp.where(start, eisp_new, s.eisp)
+        else:
+            # The update count is known outside the seed batch (the scan's
+            # index): the schedule is the same for every seed, so the fits run
+            # only where they are needed, under a real (unbatched) cond.
+            n0 = cfg.n_init_updates
+            lr = jax.lax.cond(
+                u_known == n0, lambda st: self._fit_lr(st), lambda st: st.lr, s
+            )
+            s = s._replace(lr=lr)
+            start = (u_known >= n0) & ((u_known - n0) % cfg.block_updates == 0)
+            task_idx, eisp, pw = jax.lax.cond(
+                start,
+                lambda st: self._start_block(k_choose, k_csm, st),
+                lambda st: (st.task_idx, st.eisp, st.power),
+                s,
+            )
         block_end = jnp.where(start, u + cfg.block_updates, s.block_end)
         tau = self.tau_eval[task_idx]
 
@@ -403,13 +429,27 @@ class Learner:
         )
         return new, rec
 
-    def advance(self, state: LearnerState, n: int) -> tuple[LearnerState, History]:
-        """Runs ``n`` policy updates; returns the new state and their records."""
-        return jax.lax.scan(self._step, state, None, length=n)
+    def advance(
+        self, state: LearnerState, n: int, first_update: int | Array | None = None
+    ) -> tuple[LearnerState, History]:
+        """Runs ``n`` policy updates; returns the new state and their records.
+
+        Args:
+          first_update: the number of updates ``state`` has done, if the caller
+            knows it (an int, or an unbatched traced scalar under ``vmap``). It
+            must equal ``state.update``. With it the reward GP, EISP, CSM and
+            learning-rate fits run only at block starts (a real ``lax.cond``
+            under ``vmap``); without it they run at every update and are
+            selected by ``jnp.where``. The results are the same.
+        """
+        if first_update is None:
+            return jax.lax.scan(self._step, state, None, length=n)
+        xs = jnp.asarray(first_update, jnp.int32) + jnp.arange(n, dtype=jnp.int32)
+        return jax.lax.scan(self._step, state, xs)
 
     def run(self, key: Array) -> History:
         """Runs the whole budget of ``cfg.n_updates`` updates from a key."""
-        _, hist = self.advance(self.init(key), self.cfg.n_updates)
+        _, hist = self.advance(self.init(key), self.cfg.n_updates, 0)
         return hist
 
 

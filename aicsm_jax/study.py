@@ -176,13 +176,14 @@ class _Runner:
 
         self._init = jax.jit(self._sharded(local_init))
 
-    def _sharded(self, fn):
+    def _sharded(self, fn, n_replicated: int = 0):
+        """fn(seed-batched tree, *replicated scalars), sharded over the seeds."""
         if self.n_dev == 1:
             return fn
         return jax.shard_map(
             fn,
             mesh=self.mesh,
-            in_specs=P("seeds"),
+            in_specs=(P("seeds"), *([P()] * n_replicated)),
             out_specs=P("seeds"),
             check_vma=False,
         )
@@ -204,16 +205,22 @@ class _Runner:
     def init(self, keys: jax.Array):
         return self._init(self.put(self.pad(keys)))
 
-    def advance(self, state, n: int):
+    def advance(self, state, n: int, done: int):
+        """Runs n updates of every seed; ``done`` is the updates state has done.
+
+        ``done`` is a traced argument, so every chunk of n updates shares one
+        program, and it is the same for all seeds, so the learner runs its
+        block-start fits under a real ``lax.cond``.
+        """
         if n not in self._advance:
 
-            def local(st):
+            def local(st, u0):
                 return batching.batch_map(
-                    lambda s: self.learner.advance(s, n), st, self.mode
+                    lambda s: self.learner.advance(s, n, u0), st, self.mode
                 )
 
-            self._advance[n] = jax.jit(self._sharded(local))
-        return self._advance[n](self.put(state))
+            self._advance[n] = jax.jit(self._sharded(local, n_replicated=1))
+        return self._advance[n](self.put(state), jnp.int32(done))
 
 
 def _tree_to_arrays(tree) -> dict:
@@ -324,7 +331,7 @@ def run_study(
     while done < n_total:
         n = min(spec.chunk, n_total - done)
         t0 = time.perf_counter()
-        state, hist = runner.advance(state, n)
+        state, hist = runner.advance(state, n, done)
         hist = jax.tree.map(lambda x: np.asarray(x)[: spec.n_seeds], hist)
         jax.block_until_ready(state)
         done += n

@@ -229,30 +229,51 @@ def bench_model(n_seeds: int, gp_steps: int, restarts: int) -> dict:
 
 
 # -- 4. where the time goes ------------------------------------------------------
-def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
-    """Times the pieces of one active-learner update for n_seeds seeds at once."""
+def bench_profile(
+    task_name: str, n_seeds: int, horizon: float | None, backend: str = "mjx"
+) -> dict:
+    """Times a block of active-learner updates for n_seeds seeds, and its pieces.
+
+    The pieces are timed one by one as the learner runs them: the two rollout
+    calls of every update (PoWER's rollouts on the practised task, then the
+    CSM's evaluation on every task parameter), the CSM fit + prediction of
+    every update, and the reward-GP fit + EISP sweep of a block start (once per
+    ``delta`` updates; per update it counts 1/delta).
+    """
     kw = {} if horizon is None else {"horizon": horizon}
-    task = make_task(task_name, **kw)
-    cfg = LearnerConfig(learner="active", n_updates=8)
+    task = make_task(task_name, backend=backend, **kw)
+    cfg = LearnerConfig(learner="active", n_updates=16)
     lrn = Learner(task, cfg)
     K, N, P = lrn.n_tasks, cfg.n_rollouts, task.n_params
+    bu = cfg.block_updates
     keys = jax.random.split(jax.random.PRNGKey(0), n_seeds)
     state = jax.jit(jax.vmap(lrn.init))(keys)
-    step = jax.jit(jax.vmap(lambda s: lrn.advance(s, 1)))
-    for _ in range(cfg.n_init_updates + 1):  # past the initial run on tau0
-        state, _ = step(state)
+    n0 = cfg.n_init_updates  # past the initial run on tau0: a block starts here
+    state, _ = jax.jit(jax.vmap(lambda s: lrn.advance(s, n0, 0)))(state)
     jax.block_until_ready(state)
-    rows = {}
-    _, rows["whole_update_s"], _ = _timed(step, state)
+    rows = {"seeds": n_seeds, "backend": backend, "delta": bu}
+    block = jax.jit(jax.vmap(lambda s: lrn.advance(s, bu, n0)))
+    _, rows["block_s"], _ = _timed(block, state)
+    rows["whole_update_s"] = rows["block_s"] / bu
+    # The baseline in the same run: the update count taken from the batched
+    # state, so every update computes the block-start fits and selects them.
+    block_where = jax.jit(jax.vmap(lambda s: lrn.advance(s, bu)))
+    _, rows["block_where_s"], _ = _timed(block_where, state)
+    rows["speedup_cond_over_where"] = rows["block_where_s"] / rows["block_s"]
 
-    thetas = jnp.broadcast_to(lrn.theta_demo, (n_seeds * (N + K), P))
-    taus = jnp.full((n_seeds * (N + K),), task.tau0)
-    _, rows["rollouts_s"], _ = _timed(jax.jit(task.evaluate), thetas, taus)
+    ev = jax.jit(task.evaluate)
+    th_n = jnp.broadcast_to(lrn.theta_demo, (n_seeds * N, P))
+    th_k = jnp.broadcast_to(lrn.theta_demo, (n_seeds * K, P))
+    _, t_n, _ = _timed(ev, th_n, jnp.full((n_seeds * N,), task.tau0))
+    _, t_k, _ = _timed(ev, th_k, jnp.tile(lrn.tau_eval, n_seeds))
+    rows["rollouts_s"] = t_n + t_k
 
     def choose(s):
         return lrn._choose(jax.random.PRNGKey(0), s)
 
-    _, rows["reward_gp_and_eisp_s"], _ = _timed(jax.jit(jax.vmap(choose)), state)
+    _, t_choose, _ = _timed(jax.jit(jax.vmap(choose)), state)
+    rows["reward_gp_and_eisp_per_block_s"] = t_choose
+    rows["reward_gp_and_eisp_s"] = t_choose / bu
 
     from aicsm_jax import csm
 
@@ -273,16 +294,21 @@ def bench_profile(task_name: str, n_seeds: int, horizon: float | None) -> dict:
     rows["model_share"] = (
         rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
     ) / accounted
-    rows["seeds"] = n_seeds
+    rows["gp_eisp_share"] = rows["reward_gp_and_eisp_s"] / accounted
     print(
-        "  profile one update ({} seeds): whole {:.3f} s, rollouts {:.3f} s, "
-        "GP+EISP {:.3f} s, CSM {:.3f} s, model share {:.1f}%".format(
+        "  profile {} ({}, {} seeds), per update: whole {:.3f} s, rollouts {:.3f} s, "
+        "GP+EISP {:.3f} s, CSM {:.3f} s, GP+EISP share {:.1f}%, model share {:.1f}%; "
+        "fits only at block starts {:.2f}x faster than selected fits".format(
+            task_name,
+            backend,
             n_seeds,
             rows["whole_update_s"],
             rows["rollouts_s"],
             rows["reward_gp_and_eisp_s"],
             rows["csm_fit_predict_s"],
+            100 * rows["gp_eisp_share"],
             100 * rows["model_share"],
+            rows["speedup_cond_over_where"],
         ),
         flush=True,
     )
@@ -302,6 +328,13 @@ def main(argv=None) -> int:
     p.add_argument("--repeat", type=int, default=3, help="timed repeats (sim)")
     p.add_argument("--study-out", default=None, help="keep the studies' results here")
     p.add_argument("--study-learners", default="active,random")
+    p.add_argument(
+        "--profile-backend",
+        default="mjx",
+        choices=("mjx", "c"),
+        help="rollouts of the profile in MJX or MuJoCo C (the fast CPU path)",
+    )
+    p.add_argument("--profile-seeds", type=int, default=256)
     args = p.parse_args(argv)
     parts = set(args.parts.split(","))
     tasks = args.tasks.split(",")
@@ -317,7 +350,8 @@ def main(argv=None) -> int:
         batches = [int(b) for b in args.batches.split(",")]
         seeds = [int(s) for s in args.study_seeds.split(",")]
         updates, horizon = args.updates, args.horizon
-        model_seeds, gp_steps, restarts, prof_seeds = 256, 100, 2, 256
+        model_seeds, gp_steps, restarts = 256, 100, 2
+        prof_seeds = args.profile_seeds
         repeat = args.repeat
     report = {
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
@@ -333,7 +367,10 @@ def main(argv=None) -> int:
         report["model"] = bench_model(model_seeds, gp_steps, restarts)
     if "profile" in parts:
         report["profile"] = bench_profile(
-            prof_task or tasks[0], prof_seeds, None if prof_task else horizon
+            prof_task or tasks[0],
+            prof_seeds,
+            None if prof_task else horizon,
+            "mjx" if prof_task else args.profile_backend,
         )
     if "study" in parts:
         report["study"] = bench_study(

@@ -111,3 +111,30 @@ def test_learning_rate_model_options():
             )
     with pytest.raises(ValueError, match="lr_model"):
         Learner(TASK, SMALL.replace(lr_model="linear"))
+
+
+@pytest.mark.parametrize("name", ["active", "random", "dasilva"])
+def test_known_update_count_gives_the_same_run_in_chunks(name):
+    """advance(state, n, first_update) (fits only at block starts, under a real
+    cond) gives the run of the where-selected path, in chunks and vmapped."""
+    cfg = SMALL.replace(learner=name, dasilva_task_updates=3, delta=2)
+    lrn = Learner(TASK, cfg)
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    init = jax.vmap(lrn.init)(keys)
+    _, ref = jax.jit(jax.vmap(lambda s: lrn.advance(s, cfg.n_updates)))(init)
+
+    def chunk(s, n, u0):
+        return jax.vmap(lambda x: lrn.advance(x, n, u0), in_axes=0)(s)
+
+    run = jax.jit(chunk, static_argnums=1)
+    s, h1 = run(init, 3, jnp.int32(0))
+    s, h2 = run(s, 7, jnp.int32(3))
+    got = jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=1), h1, h2)
+    for a, b, f in zip(got, ref, ref._fields):
+        np.testing.assert_allclose(
+            np.asarray(a, np.float64),
+            np.asarray(b, np.float64),
+            rtol=1e-5,
+            atol=1e-6,
+            err_msg=f"{name}: {f}",
+        )
