@@ -255,6 +255,26 @@ def test_results_report_lists_missing_experiments(results, tmp_path):
     assert text.count("Not run yet") == len(TE.EXPERIMENTS) - 1
 
 
+def test_results_report_labels_a_second_results_folder(results, tmp_path):
+    more = tmp_path / "results_more"
+    src = results / "active-vs-random" / "toy"
+    dst = more / "active-vs-random" / "toy"
+    dst.mkdir(parents=True)
+    for f in src.iterdir():
+        if f.is_file():
+            (dst / f.name).write_bytes(f.read_bytes())
+    docs = tmp_path / "docs"
+    assert RR.main(["--results", str(results), str(more), "--docs", str(docs)]) == 0
+    text = (docs / "results.md").read_text()
+    seeds = TE.PRESETS["small"]["active-vs-random"]["seeds"]
+    assert f"### toy, {seeds} seeds (results_more)" in text
+    assert f"--results {results} {more}" in text
+    tagged = [ln for ln in text.splitlines() if "results_more_" in ln and "![" in ln]
+    assert tagged and all(
+        (docs / ln[ln.index("](") + 2 : -1]).is_file() for ln in tagged
+    )
+
+
 # --------------------------------------------------------------- the pieces
 def test_power_runs_batched_equals_alone_and_eager():
     """A (seed, tau) curve does not depend on what runs beside it; jit == eager."""
