@@ -440,7 +440,11 @@ class Learner:
             must equal ``state.update``. With it the reward GP, EISP, CSM and
             learning-rate fits run only at block starts (a real ``lax.cond``
             under ``vmap``); without it they run at every update and are
-            selected by ``jnp.where``. The results are the same.
+            selected by ``jnp.where``. The results are the same up to
+            floating-point rounding (XLA fuses the two programs differently;
+            EISP values were seen to differ by ~1e-7, so a near-tie in its
+            argmax could choose another task). A wrong value shifts every
+            block start silently; ``study.run_study`` checks it per chunk.
         """
         if first_update is None:
             return jax.lax.scan(self._step, state, None, length=n)

@@ -212,6 +212,13 @@ class _Runner:
         program, and it is the same for all seeds, so the learner runs its
         block-start fits under a real ``lax.cond``.
         """
+        # The schedule follows ``done``: it must be the state's own count.
+        have = np.asarray(jax.device_get(state.update)).reshape(-1)
+        if have.size and not np.all(have == done):
+            raise ResultsError(
+                f"the learner state has done {sorted(set(have.tolist()))} updates, "
+                f"not {done}: the checkpoint does not match the results"
+            )
         if n not in self._advance:
 
             def local(st, u0):

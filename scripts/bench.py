@@ -73,8 +73,13 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
         # controls (the physics, the strict baseline the ratio uses), and the
         # task's whole C path (plans in JAX, rollout, copies) as the C backend
         # runs it.
-        warm = min(B, 2 * threads)
-        task.simulate_c(thetas[:warm], taus[:warm], n_threads=threads)
+        # Warm-up on every tau of the grid (so the timed runs build nothing).
+        grid = np.asarray(task.tau_values, np.float32)
+        task.simulate_c(
+            np.broadcast_to(thetas[:1], (grid.size, task.n_params)),
+            grid,
+            n_threads=threads,
+        )
         ctrl, _, _ = task.controls(thetas)
         t0 = time.perf_counter()
         task._c_rollout().run(ctrl, taus, threads)
@@ -295,6 +300,12 @@ def bench_profile(
         rows["reward_gp_and_eisp_s"] + rows["csm_fit_predict_s"]
     ) / accounted
     rows["gp_eisp_share"] = rows["reward_gp_and_eisp_s"] / accounted
+    rows["notes"] = (
+        "shares are of the pieces timed one by one (rollouts + GP/EISP + CSM), not "
+        "of whole_update_s; reward_gp_and_eisp_s is the block start's cost / delta; "
+        "csm_fit_predict_s is the per-update CSM fit + prediction and leaves out "
+        "the block start's extra CSM fit (another 1/delta of it per update)"
+    )
     print(
         "  profile {} ({}, {} seeds), per update: whole {:.3f} s, rollouts {:.3f} s, "
         "GP+EISP {:.3f} s, CSM {:.3f} s, GP+EISP share {:.1f}%, model share {:.1f}%; "
@@ -334,7 +345,13 @@ def main(argv=None) -> int:
         choices=("mjx", "c"),
         help="rollouts of the profile in MJX or MuJoCo C (the fast CPU path)",
     )
-    p.add_argument("--profile-seeds", type=int, default=256)
+    p.add_argument(
+        "--profile-seeds",
+        type=int,
+        default=256,
+        help="seeds of the profile (with --quick: 2 seeds of the toy task, and "
+        "--profile-backend is not used)",
+    )
     args = p.parse_args(argv)
     parts = set(args.parts.split(","))
     tasks = args.tasks.split(",")

@@ -139,15 +139,26 @@ def load_results(results_dirs) -> dict[str, list[dict]]:
     in name order). Accepts one folder or a list of them."""
     if isinstance(results_dirs, (str, Path)):
         results_dirs = [results_dirs]
+    roots: list[Path] = []
+    for d in results_dirs:  # a folder given twice counts once
+        if Path(d).resolve() not in [r.resolve() for r in roots]:
+            roots.append(Path(d))
+    # Folder tags for labels and figure names: the base name, or the whole
+    # path where two folders share a base name.
+    names = [r.name for r in roots]
+    tags = [
+        r.name if names.count(r.name) == 1 else str(r).strip("/").replace("/", "_")
+        for r in roots
+    ]
     out: dict[str, list[dict]] = {}
-    for i, root in enumerate(Path(d) for d in results_dirs):
+    for i, root in enumerate(roots):
         for path in sorted(root.glob("*/*/result.json")):
             try:
                 res = json.loads(path.read_text())
             except (OSError, json.JSONDecodeError) as e:
                 raise SystemExit(f"error: {path} is unreadable: {e}") from None
             res["_dir"] = str(path.parent)
-            res["_root"] = root.name
+            res["_root"] = tags[i]
             res["_root_index"] = i
             out.setdefault(res["experiment"], []).append(res)
     return out

@@ -2041,6 +2041,7 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
     config = {k: o[k] for k in (*OPTIONS[exp], *COMMON)}
     config["task_kwargs"] = task_kwargs(task_name, o)
     path = out / "result.json"
+    earlier = None  # a finished result this run re-analyses
     if path.exists() and not args.force:
         old = json.loads(path.read_text())
         if old.get("config") == jsonable(config):
@@ -2062,6 +2063,7 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
         print(
             f"[{exp}/{task_name}] {', '.join(sorted(changed))} changed: analysing again"
         )
+        earlier = old
     if args.force and out.exists():
         for p in out.glob("*"):
             if p.is_file():
@@ -2092,6 +2094,17 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
         "physics_steps_per_rollout": steps_per_rollout(task),
         **body,
     }
+    if earlier is not None:
+        # The studies it reused took their time in earlier runs: the wall time
+        # is theirs plus this run's, and each earlier run is kept on record.
+        result["wall_time_s"] = wall + float(earlier.get("wall_time_s", 0.0))
+        result["earlier_runs"] = [
+            *earlier.get("earlier_runs", []),
+            {
+                k: earlier.get(k)
+                for k in ("command", "config", "device", "versions", "wall_time_s")
+            },
+        ]
     write_json(path, result)
     print(
         f"[{exp}/{task_name}] {body['summary']}  ({wall:.1f} s, {body['rollouts']:,d} rollouts)"

@@ -206,8 +206,12 @@ def test_more_ablation_variants_reuse_the_finished_ones(results, capsys):
     assert TE.main([*argv, "--out", str(results)]) == 0
     assert "variants changed: analysing again" in capsys.readouterr().out
     assert (folder / "results.npz").stat().st_mtime_ns == before  # not rerun
-    rows = _result(results, "ablation")["numbers"]["variants"]
-    assert set(rows) == {"baseline", "delta=1", "delta=4"}
+    res = _result(results, "ablation")
+    assert set(res["numbers"]["variants"]) == {"baseline", "delta=1", "delta=4"}
+    # the earlier run's record is kept, and its time counted in
+    (earlier,) = res["earlier_runs"]
+    assert earlier["config"]["variants"] == ["baseline", "delta=1"]
+    assert res["wall_time_s"] > earlier["wall_time_s"]
 
 
 def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):

@@ -153,3 +153,20 @@ def test_sharded_over_four_cpu_devices_matches_one(finished, tmp_path):
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=600)
     sp4 = np.load(tmp_path / "sp.npy")
     np.testing.assert_allclose(sp4, hist["sp_exp"], rtol=1e-5, atol=1e-6)
+
+
+def test_runner_refuses_an_update_count_that_is_not_the_states():
+    """The block schedule follows the count passed to advance; a wrong one is an
+    error, not a silently shifted schedule."""
+    import jax
+
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.study import _Runner, seed_keys
+    from aicsm_jax.tasks import make_task
+
+    runner = _Runner(Learner(make_task("toy"), CFG), 2, "auto")
+    state = runner.init(seed_keys(0, 2))
+    with pytest.raises(ResultsError, match="has done \\[0\\] updates, not 1"):
+        runner.advance(state, 2, 1)
+    state, _ = runner.advance(state, 2, 0)
+    assert np.all(np.asarray(jax.device_get(state.update)) == 2)

@@ -25,7 +25,9 @@ def cpu_cores() -> int:
     """Cores this process may use: its CPU affinity, capped by a cgroup quota.
 
     ``os.cpu_count()`` counts the host's cores, which in a container can be many
-    more than the process gets; too many threads then slow MuJoCo C down.
+    more than the process gets; too many threads then slow MuJoCo C down. Only
+    the cgroup-v2 quota at ``/sys/fs/cgroup/cpu.max`` is read (not cgroup v1,
+    not a parent's quota); without one the affinity decides.
     """
     try:
         n = len(os.sched_getaffinity(0))
@@ -41,9 +43,9 @@ def cpu_cores() -> int:
     return max(1, n)
 
 
-def default_threads(n_worlds: int) -> int:
-    """One thread per core, never more threads than worlds."""
-    return max(1, min(n_worlds, cpu_cores()))
+def pool_threads() -> int:
+    """The size of the one pool a task keeps by default: one thread per core."""
+    return cpu_cores()
 
 
 class CRollout:
@@ -68,7 +70,9 @@ class CRollout:
         self._state0: dict[float, np.ndarray] = {}
         self._pools: dict[int, tuple[mj_rollout.Rollout, list[mujoco.MjData]]] = {}
         # One pool's MjData must not be stepped by two callers at once (jax may
-        # run the callbacks of several devices concurrently).
+        # run the callbacks of several devices concurrently). The initial-state
+        # cache is filled outside the lock: two callers may both build a state,
+        # and either (equal) one is kept.
         self._lock = threading.Lock()
 
     @staticmethod
@@ -83,6 +87,13 @@ class CRollout:
             s.flags.writeable = False
             self._state0[k] = s
         return self._state0[k]
+
+    def close(self) -> None:
+        """Stops the thread pools (a later ``run`` starts new ones)."""
+        with self._lock:
+            for pool, _ in self._pools.values():
+                pool.close()
+            self._pools.clear()
 
     def _pool(self, n_threads: int, model: mujoco.MjModel):
         if n_threads not in self._pools:
@@ -112,7 +123,9 @@ class CRollout:
             )
         models = [self._model_of(k) for k in keys]
         state0 = np.stack([self.state0(k) for k in keys])
-        n = n_threads or default_threads(len(keys))
+        # One pool per thread count asked for; by default one thread per core
+        # (a pool copes with fewer worlds than threads), so a task keeps one.
+        n = n_threads or pool_threads()
         sub = self.n_substeps
         with self._lock:
             pool, datas = self._pool(n, models[0])
