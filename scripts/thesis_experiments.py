@@ -1665,6 +1665,11 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
         fig, out / f"{fig_no.replace('. ', '').lower()}_active_vs_random.png"
     )
 
+    outcomes = outcome_analysis(results, int(cfg.n_init_updates), task_name)
+    figs["outcomes"] = save_figure(
+        outcome_figure(outcomes, task_name, S), out / "outcomes.png"
+    )
+
     th_u = THESIS["active_updates"].get(task_name)
     th_r = THESIS["random_success_pct"].get(task_name)
     comps = []
@@ -1732,7 +1737,7 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
         f"(thesis {th_r}); Mann-Whitney p = {big['mann_whitney_updates']['p']:.3g}"
     )
     return {
-        "numbers": {"by_seed_count": by_n, "n_updates": U},
+        "numbers": {"by_seed_count": by_n, "n_updates": U, "outcomes": outcomes},
         "comparisons": comps,
         "claims": claims,
         "figures": figs,
@@ -1740,6 +1745,90 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
         "summary": summary,
         "studies": {k: str(out / k) for k in results},
     }
+
+
+STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
+
+
+def outcome_analysis(results: dict, n_init: int, task_name: str) -> dict:
+    """How the seeds end: the final success rate per seed, and what each group
+    of seeds practised after the initial run (share of updates per tau)."""
+    out: dict[str, Any] = {"stuck_below": STUCK, "high_from": HIGH}
+    for k, r in results.items():
+        fin = np.asarray(r["success_rate"])[:, -1]
+        sr = np.asarray(r["success_rate"])
+        tasks = np.asarray(r["task"])[:, n_init:]
+        grid = np.asarray(r["tau_values"], float)
+        groups = {
+            "all": np.ones(fin.shape, bool),
+            "stuck": fin < STUCK,
+            "high": fin >= HIGH,
+        }
+        practised = {}
+        for g, m in groups.items():
+            t = tasks[m].reshape(-1)
+            share = [float(np.mean(np.isclose(t, v))) if t.size else 0.0 for v in grid]
+            practised[g] = share
+        out[k] = {
+            "final_success_quantiles": {
+                str(q): float(np.quantile(fin, q)) for q in (0.1, 0.25, 0.5, 0.75, 0.9)
+            },
+            "final_success_per_seed": fin.tolist(),
+            "stuck_pct": 100 * float(np.mean(groups["stuck"])),
+            "high_pct": 100 * float(np.mean(groups["high"])),
+            "stuck_best_success_mean": float(sr[groups["stuck"]].max(1).mean())
+            if groups["stuck"].any()
+            else None,
+            "practised_share": practised,
+            "tau_values": grid.tolist(),
+        }
+    return out
+
+
+def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
+    """Left: final success rate per seed; right: where each group practised."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    bins = np.linspace(0, 1, 11)
+    colors = {"active": "tab:blue", "random": "tab:grey"}
+    for k in ("active", "random"):
+        if k not in outcomes:
+            continue
+        ax1.hist(
+            outcomes[k]["final_success_per_seed"],
+            bins=bins,
+            alpha=0.6,
+            color=colors[k],
+            label=f"{k}: {outcomes[k]['stuck_pct']:.0f} % below {STUCK:.0%}, "
+            f"{outcomes[k]['high_pct']:.0f} % from {HIGH:.0%}",
+        )
+    ax1.set_xlabel("success rate over tau after the last update")
+    ax1.set_ylabel("seeds")
+    ax1.set_title(f"{task_name}: how the {n_seeds} seeds end")
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3)
+    styles = [
+        ("active", "high", "tab:blue", "-", f"active, ended >= {HIGH:.0%}"),
+        ("active", "stuck", "tab:red", "-", f"active, ended < {STUCK:.0%}"),
+        ("random", "all", "tab:grey", "--", "random, all seeds"),
+    ]
+    for k, g, c, ls, lab in styles:
+        if k in outcomes and any(outcomes[k]["practised_share"][g]):
+            o = outcomes[k]
+            ax2.plot(
+                o["tau_values"],
+                100 * np.asarray(o["practised_share"][g]),
+                marker="o",
+                color=c,
+                ls=ls,
+                label=lab,
+            )
+    ax2.set_xlabel("task parameter practised (after the initial run)")
+    ax2.set_ylabel("share of policy updates (%)")
+    ax2.set_title("where the practice went")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
 
 
 def exp_ablation(task_name: str, o: dict, out: Path) -> dict:
@@ -2044,25 +2133,25 @@ def run_experiment(exp: str, task_name: str, args: argparse.Namespace) -> dict |
     earlier = None  # a finished result this run re-analyses
     if path.exists() and not args.force:
         old = json.loads(path.read_text())
-        if old.get("config") == jsonable(config):
-            print(f"[{exp}/{task_name}] already done: {path}")
-            return old
         new_cfg = jsonable(config)
         changed = {
             k
             for k in set(new_cfg) | set(old.get("config", {}))
             if new_cfg.get(k) != old.get("config", {}).get(k)
         }
+        if not changed and not args.reanalyse:
+            print(f"[{exp}/{task_name}] already done: {path}")
+            return old
         if not changed <= REANALYSABLE:
             raise SystemExit(
                 f"error: {path} was made with other settings ({', '.join(sorted(changed))});"
                 " pass --force or another --out"
             )
-        # Only which variants or seed subsets are reported changed: analyse
-        # again; each study folder is reused where its own settings match.
-        print(
-            f"[{exp}/{task_name}] {', '.join(sorted(changed))} changed: analysing again"
-        )
+        # New analysis code (--reanalyse), or only which variants or seed
+        # subsets are reported changed: analyse again; each study folder is
+        # reused where its own settings match, and the earlier run stays on record.
+        why = ", ".join(sorted(changed)) + " changed" if changed else "--reanalyse"
+        print(f"[{exp}/{task_name}] {why}: analysing again")
         earlier = old
     if args.force and out.exists():
         for p in out.glob("*"):
@@ -2144,6 +2233,11 @@ def _add_common(p: argparse.ArgumentParser, exp: str | None) -> None:
         help="policy size of the toy task (default 4)",
     )
     p.add_argument("--force", action="store_true", help="recompute finished results")
+    p.add_argument(
+        "--reanalyse",
+        action="store_true",
+        help="analyse finished studies again (new analysis code), reusing them",
+    )
     p.add_argument(
         "--dry-run",
         action="store_true",

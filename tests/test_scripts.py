@@ -167,6 +167,34 @@ def test_active_vs_random_studies_and_stats(results):
         assert 0.0 <= b["mann_whitney_updates"]["p"] <= 1.0
         assert 1 <= b["at_update"] <= p["updates"]
     assert "Fig. 22" in res["figures"]
+    # how the seeds end, and where each group practised
+    oc = res["numbers"]["outcomes"]
+    for learner in ("active", "random"):
+        h = load_results(results / "active-vs-random" / "toy" / learner)
+        fin = h["success_rate"][:, -1]
+        np.testing.assert_allclose(oc[learner]["final_success_per_seed"], fin)
+        assert oc[learner]["stuck_pct"] == pytest.approx(100 * np.mean(fin < 0.2))
+        share = np.asarray(oc[learner]["practised_share"]["all"])
+        assert share.shape == (len(h["tau_values"]),)
+        assert share.sum() == pytest.approx(1.0)
+    png = results / "active-vs-random" / "toy" / res["figures"]["outcomes"]
+    assert png.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_reanalyse_reuses_the_studies_and_keeps_the_record(results, capsys):
+    folder = results / "active-vs-random" / "toy" / "active"
+    before = (folder / "results.npz").stat().st_mtime_ns
+    old = _result(results, "active-vs-random")
+    argv = ["active-vs-random", *SMALL, "--reanalyse", "--out", str(results)]
+    assert TE.main(argv) == 0
+    assert "--reanalyse: analysing again" in capsys.readouterr().out
+    assert (folder / "results.npz").stat().st_mtime_ns == before  # not rerun
+    new = _result(results, "active-vs-random")
+    assert new["numbers"]["by_seed_count"] == old["numbers"]["by_seed_count"]
+    assert new["earlier_runs"][-1]["command"] == old["command"]
+    # --reanalyse does not open a folder to other settings
+    with pytest.raises(SystemExit, match="other settings"):
+        TE.main([*argv[:-2], "--seeds", "4", "--out", str(results)])
 
 
 def test_ablation_reuses_the_active_study(results):
