@@ -24,15 +24,50 @@ def test_evaluate_matches_rollout_c_eager_jit_vmap(ctask):
     )
     ref = ctask._task.rollout_c(th, taus)
     got = jax.jit(ctask.evaluate)(jnp.asarray(th), jnp.asarray(taus))
-    for a, b in zip(got, ref):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # Same physics; the plan and the score are traced into the calling program,
+    # so floats agree to rounding and the booleans exactly.
+    for f, a, b in zip(ref._fields, got, ref):
+        if np.asarray(b).dtype == bool:
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f)
+        else:
+            np.testing.assert_allclose(
+                np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6, err_msg=f
+            )
     # vmapped over two groups: one batch reaches MuJoCo C, same answers
     both = jax.vmap(ctask.evaluate)(
         jnp.asarray(th).reshape(2, 2, -1), taus.reshape(2, 2)
     )
-    np.testing.assert_array_equal(
-        np.asarray(both.reward_lin).reshape(-1), ref.reward_lin
+    np.testing.assert_allclose(
+        np.asarray(both.reward_lin).reshape(-1), ref.reward_lin, rtol=1e-5, atol=1e-6
     )
+
+
+def test_the_physics_callback_calls_no_jax(ctask):
+    """JAX called inside a pure_callback can deadlock on the CPU (it hung two
+    studies): the callback's work, from empty caches on, touches no JAX."""
+    import sys
+
+    task = make_task(ctask.name, horizon=0.3)  # fresh: no cached models or states
+    taus = task.tau_values[:3]
+    ctrl, _, _ = task.controls(np.broadcast_to(task.demo_theta(), (3, task.n_params)))
+    calls = []
+
+    def profile(frame, event, arg):
+        if event == "call" and "/jax/" in frame.f_code.co_filename.replace("\\", "/"):
+            calls.append(frame.f_code.co_name)
+        elif event == "c_call" and (
+            "jax" in str(getattr(arg, "__module__", "") or "")
+            or "Pjit" in type(arg).__name__
+        ):
+            calls.append(repr(arg))
+
+    sys.setprofile(profile)
+    try:
+        out = task.physics_c(ctrl, taus)
+    finally:
+        sys.setprofile(None)
+    assert not calls, f"JAX called inside the physics callback: {calls[:5]}"
+    assert all(x.dtype == np.float32 and x.shape[:2] == ctrl.shape[:2] for x in out)
 
 
 def test_learner_runs_on_c_backend(ctask):

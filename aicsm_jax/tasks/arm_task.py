@@ -8,7 +8,7 @@ A subclass provides the physics of one world and its scoring:
   joint-limit excess), which ``simulate_c`` returns under that name;
 - ``_score_recorded(*recorded, tau, diagnostic, finite) -> info`` to score a
   MuJoCo C run from ``_recorded(out)``, the arrays it needs of what
-  ``simulate_ctrl_c`` returned;
+  ``simulate_ctrl_c`` returned, whose trailing sizes ``_recorded_dims()`` gives;
 - ``_initial_state_c(tau) -> state`` and ``c_model(tau) -> MjModel``.
 """
 
@@ -153,6 +153,18 @@ class ArmTask:
             jnp.asarray(taus),
             jnp.asarray(out[self.plan_diagnostic]),
             jnp.asarray(out["plan_ok"]),
+        )
+
+    def physics_c(self, ctrl, taus) -> tuple[np.ndarray, ...]:
+        """MuJoCo C only (numpy in, numpy out, no JAX call): the recorded arrays
+        ``_score_recorded`` needs, float32, for ctrl (..., T, nu) and taus (...)."""
+        ctrl = np.asarray(ctrl)
+        taus = np.asarray(taus)
+        lead = taus.shape
+        out = self.simulate_ctrl_c(ctrl.reshape(-1, *ctrl.shape[-2:]), taus.reshape(-1))
+        return tuple(
+            np.ascontiguousarray(x, np.float32).reshape(*lead, *x.shape[1:])
+            for x in self._recorded(out)
         )
 
     def rollout_c(self, thetas, taus) -> RolloutResult:

@@ -459,10 +459,20 @@ class BallInCup(ArmTask):
             self._c_models[key] = m
         return self._c_models[key]
 
+    def _initial_qpos_np(self, tau_cm: float) -> np.ndarray:
+        """``initial_qpos`` in numpy, float32 arithmetic as in JAX (no JAX call:
+        it runs inside the C backend's callback, where JAX may deadlock)."""
+        q = self._q_home.astype(np.float32)
+        q[self._ball_qadr[0]] = np.float32(self._ball_q_at_anchor[0])
+        q[self._ball_qadr[1]] = np.float32(self._ball_q_at_anchor[1]) - np.float32(
+            tau_cm
+        ) / np.float32(100.0)
+        return q
+
     def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)
         d = mujoco.MjData(m)
-        d.qpos[:] = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
+        d.qpos[:] = self._initial_qpos_np(tau_cm).astype(float)
         state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
         mujoco.mj_getState(m, d, state, FULLPHYSICS)
         return state
@@ -484,6 +494,9 @@ class BallInCup(ArmTask):
 
     def _recorded(self, out: dict):
         return out["sensordata"], out["qvel"][..., self._arm_vadr]
+
+    def _recorded_dims(self) -> tuple[int, ...]:
+        return (self.mj_model.nsensordata, len(self._arm_vadr))
 
     def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
         tau_m = tau_cm / 100.0

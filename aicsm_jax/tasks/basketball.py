@@ -471,6 +471,9 @@ class Basketball(ArmTask):
     def _recorded(self, out: dict):
         return out["qpos"], out["qvel"]
 
+    def _recorded_dims(self) -> tuple[int, ...]:
+        return (self.mj_model.nq, self.mj_model.nv)
+
     def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
         b, bv = self._ball_qadr, self._ball_vadr
         hoop = self.hoop_centre(tau_cm)

@@ -2,55 +2,55 @@
 
 On a CPU, multithreaded MuJoCo C (``mujoco.rollout``) is 10-100x faster than
 MJX on the same scene (docs/scenes.md), while MJX wins on a GPU. ``CTask``
-wraps a task so that its pure ``evaluate`` calls the task's MuJoCo C path
-through ``jax.pure_callback``: the learners, studies and scripts run unchanged,
-jit and vmap included (a vmapped call reaches MuJoCo C as one batch of worlds).
-The physics is the same scene and control sequence; tests/test_mjx_parity.py
-checks MJX against MuJoCo C. Not differentiable, and for CPU hosts only.
+wraps a task so that its pure ``evaluate`` runs the physics in MuJoCo C through
+``jax.pure_callback``: the learners, studies and scripts run unchanged, jit and
+vmap included (a vmapped call reaches MuJoCo C as one batch of worlds).
+
+Only the physics crosses into the callback. The plan (DMP rollout, IK, servo
+targets) and the scoring of the recorded states are the task's own JAX
+functions, traced into the calling program; the callback gets the control
+sequences and returns the recorded states, and does numpy and MuJoCo C only.
+JAX called from inside a ``pure_callback`` can deadlock on the CPU (jax issue
+#24255; it hung two of our studies after hours), so nothing in it may call JAX.
+The physics is the same scene and control sequence as MJX's;
+tests/test_mjx_parity.py checks MJX against MuJoCo C. Not differentiable, and
+for CPU hosts only.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import RolloutResult
 
-_DTYPES = (np.float32, np.float32, np.float32, np.bool_, np.bool_)
-
 
 class CTask:
-    """A task whose ``evaluate`` runs MuJoCo C (the wrapped task's ``rollout_c``)."""
+    """A task whose ``evaluate`` simulates in MuJoCo C (``physics_c``)."""
 
     def __init__(self, task):
-        if not hasattr(task, "rollout_c"):
-            raise ValueError(f"task {task.name!r} has no MuJoCo C path (rollout_c)")
+        if not hasattr(task, "physics_c"):
+            raise ValueError(f"task {task.name!r} has no MuJoCo C path (physics_c)")
         self._task = task
         self.backend = "c"
 
     def __getattr__(self, name):
         return getattr(self._task, name)
 
-    def _host(self, thetas, taus) -> tuple:
-        thetas = np.asarray(thetas, np.float32)
-        taus = np.asarray(taus, np.float32)
-        lead = taus.shape
-        res = self._task.rollout_c(
-            thetas.reshape(-1, thetas.shape[-1]), taus.reshape(-1)
-        )
-        return tuple(
-            np.asarray(x).reshape(lead).astype(dt) for x, dt in zip(res, _DTYPES)
-        )
-
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
         """Pure (to JAX): (B, P), (B,) -> RolloutResult of (B,), by MuJoCo C."""
-        shapes = tuple(jax.ShapeDtypeStruct(taus.shape, dt) for dt in _DTYPES)
-        out = jax.pure_callback(
-            self._host, shapes, thetas, taus, vmap_method="broadcast_all"
+        t = self._task
+        ctrl, diag, ok = jax.vmap(t._plan)(thetas)
+        T = ctrl.shape[-2]
+        shapes = tuple(
+            jax.ShapeDtypeStruct((*taus.shape, T, d), jnp.float32)
+            for d in t._recorded_dims()
         )
-        return RolloutResult(*(jnp.asarray(x) for x in out))
+        recorded = jax.pure_callback(
+            t.physics_c, shapes, ctrl, taus, vmap_method="broadcast_all"
+        )
+        return jax.vmap(t._score_recorded)(*recorded, taus, diag, ok).result
 
     def rollout(self, thetas, taus) -> RolloutResult:
         """Eager, checked: the wrapped task's MuJoCo C rollout."""
