@@ -1698,15 +1698,15 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
                 "neutral",
             ),
         ]
+    mw, perm = big["mann_whitney_updates"], big["permutation_sp_at_update"]
+    faster = mw["p"] < 0.05 and mw["p_x_greater"] < 0.5  # fewer updates to success
+    sp_worse = perm["p"] < 0.05 and perm["stat"] < 0  # lower SP at that update
     claims = [
         claim(
             "active learning learns faster on average (5.4)",
-            None
-            if S < MIN_SEEDS_FOR_TESTS
-            else bool(
-                big["mann_whitney_updates"]["p"] < 0.05
-                and big["mann_whitney_updates"]["p_x_greater"] < 0.5
-            ),
+            # Mixed evidence (significantly faster to full success, but
+            # significantly lower skill performance) is undecided, not support.
+            None if S < MIN_SEEDS_FOR_TESTS or (faster and sp_worse) else bool(faster),
             f"Mann-Whitney on updates to success, {S} seeds per learner: "
             f"P(active > random) = {big['mann_whitney_updates']['p_x_greater']:.2f}, "
             f"p = {big['mann_whitney_updates']['p']:.3g}; SP at update "
