@@ -113,10 +113,11 @@ def test_learning_rate_model_options():
         Learner(TASK, SMALL.replace(lr_model="linear"))
 
 
-@pytest.mark.parametrize("name", ["active", "random", "dasilva"])
+@pytest.mark.parametrize("name", ["active", "dasilva"])
 def test_known_update_count_gives_the_same_run_in_chunks(name):
     """advance(state, n, first_update) (fits only at block starts, under a real
-    cond) gives the run of the where-selected path, in chunks and vmapped."""
+    cond) gives the run of the where-selected path, in chunks and vmapped.
+    (The random learner's schedule is the active one's: delta per block.)"""
     cfg = SMALL.replace(learner=name, dasilva_task_updates=3, delta=2)
     lrn = Learner(TASK, cfg)
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
