@@ -43,11 +43,13 @@ class EISPConfig:
       delta: Delta, policy updates run on the selected task (5.4: 2).
       c_d: similarity constant of eq. (38), 1 / (task unit)^2 (thesis: -0.1 in
         cm). Must be <= 0 so the gain decays with distance.
-      variant: which improvement eq. (38) spreads. ``candidate``:
+      variant: which improvement eq. (38) spreads. ``as_written`` (the
+        default): Delta R(tau), each task's own improvement, as eq. (38) is
+        printed; it reproduces the thesis's 5.4 on both tasks. ``candidate``:
         Delta R(tau_c), the candidate's own predicted improvement, as the text
-        around eq. (38) and line 10 of Algorithm 2 say (the default).
-        ``as_written``: Delta R(tau), each task's own improvement, as eq. (38)
-        is printed. See docs/thesis_ambiguities.md.
+        around eq. (38) and line 10 of Algorithm 2 can be read (the default
+        until 2026-12-13; it sends practice to the worst task and fails on
+        ball-in-a-cup). See docs/thesis_ambiguities.md.
       nonnegative: clip Delta R at 0. J is increasing, so Delta more updates
         never lower the predicted reward; a reward above the fitted asymptote
         would otherwise give a negative eq. (37).
@@ -55,7 +57,7 @@ class EISPConfig:
 
     delta: float = 2.0
     c_d: float = -0.1
-    variant: Variant = "candidate"
+    variant: Variant = "as_written"
     nonnegative: bool = True
 
     def __post_init__(self):

@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--kernel", choices=["gpdmp", "rbf"], default="gpdmp")
     r.add_argument("--selection", choices=["regions", "all"], default=None)
     r.add_argument(
-        "--eisp-variant", choices=["as_written", "candidate"], default="candidate"
+        "--eisp-variant", choices=["as_written", "candidate"], default="as_written"
     )
     r.add_argument("--c-d", type=float, default=-0.1)
     r.add_argument("--horizon", type=float, default=None, help="episode length (s)")

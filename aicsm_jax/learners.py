@@ -57,7 +57,8 @@ class LearnerConfig:
       delta: PoWER updates per selected task (thesis: 2).
       dasilva_task_updates: PoWER updates per task for ``"dasilva"``.
       c_d: similarity constant of eq. (38), per task unit squared (thesis -0.1).
-      eisp_variant: eq. (38) ``"as_written"`` (Delta R(tau)) or ``"candidate"``.
+      eisp_variant: eq. (38) ``"as_written"`` (Delta R(tau), the default) or
+        ``"candidate"`` (Delta R(tau_c)); docs/thesis_ambiguities.md.
       n_rollouts: PoWER rollouts per update (N of Algorithm 1).
       n_best: PoWER importance sampler: best n of all rollouts on the task.
       sigma_scale: multiplies the task's ``exploration_std()``.
@@ -81,7 +82,7 @@ class LearnerConfig:
     delta: int = 2
     dasilva_task_updates: int = 6
     c_d: float = -0.1
-    eisp_variant: Literal["as_written", "candidate"] = "candidate"
+    eisp_variant: Literal["as_written", "candidate"] = "as_written"
     n_rollouts: int = 10
     n_best: int = 10
     sigma_scale: float = 1.0

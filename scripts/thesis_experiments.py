@@ -126,6 +126,7 @@ ABLATION_VARIANTS = {
     "baseline": {},
     "selection=all": {"csm_selection": "all"},
     "eisp=as_written": {"eisp_variant": "as_written"},
+    "eisp=candidate": {"eisp_variant": "candidate"},
     "delta=1": {"delta": 1},
     "delta=4": {"delta": 4},
     "c_d=-0.01": {"c_d": -0.01},

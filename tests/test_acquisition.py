@@ -66,7 +66,9 @@ def test_eisp_by_hand_two_tasks():
     g = 1 - np.exp(-1.0)
     dr = -r * g  # [g, 2 g]
     w = np.exp(-0.1)
-    cand = acq.eisp_learning_rate(acq.EISPConfig(), lr.eq45(), P45, taus, r, 30.0, 31.0)
+    cand = acq.eisp_learning_rate(
+        acq.EISPConfig(variant="candidate"), lr.eq45(), P45, taus, r, 30.0, 31.0
+    )
     np.testing.assert_allclose(cand, [dr[0] * (1 + w), dr[1] * (1 + w)], rtol=1e-5)
     cfg = acq.EISPConfig(variant="as_written")
     wrt = acq.eisp_learning_rate(cfg, lr.eq45(), P45, taus, r, 30.0, 31.0)
