@@ -44,6 +44,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import optax
 
+from aicsm_jax import _linalg
 from aicsm_jax._types import Array
 
 KernelKind = Literal["rbf", "dot", "spatiotemporal"]
@@ -271,7 +272,7 @@ def posterior(
     """
     _check_data(cfg, X, Y, mask)
     Yc, y_mean = _centre(cfg, Y, mask)
-    L = jnp.linalg.cholesky(_masked_cov(cfg, params, X, mask))
+    L = _linalg.cholesky(_masked_cov(cfg, params, X, mask))
     alpha = jsl.cho_solve((L, True), Yc)
     return GPPosterior(params, _clean(X, mask), mask, L, alpha, y_mean)
 
@@ -320,7 +321,7 @@ def log_marginal_likelihood(
     """
     _check_data(cfg, X, Y, mask)
     Yc, _ = _centre(cfg, Y, mask)
-    L = jnp.linalg.cholesky(_masked_cov(cfg, params, X, mask))
+    L = _linalg.cholesky(_masked_cov(cfg, params, X, mask))
     alpha = jsl.cho_solve((L, True), Yc)
     n = jnp.sum(mask.astype(Y.dtype))
     k = Y.shape[1]

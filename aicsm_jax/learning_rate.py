@@ -24,6 +24,7 @@ from typing import Literal, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from aicsm_jax import _linalg
 from aicsm_jax._types import Array
 
 ModelKind = Literal["exponential", "logistic"]
@@ -290,7 +291,7 @@ def fit(cfg: LRConfig, t: Array, J: Array, mask: Array) -> LRParams:
         g = jac.T @ r
         dh = jnp.diag(h)
         damp = lam * (dh + 1e-9 * jnp.maximum(dh.max(), 1e-30))
-        dz = jnp.linalg.solve(h + jnp.diag(damp), -g)
+        dz = _linalg.spd_solve(h + jnp.diag(damp), -g)  # J^T J + damping: SPD
         z_new = z + dz
         f_new = cost(z_new)
         good = jnp.isfinite(f_new) & (f_new < f) & jnp.all(jnp.isfinite(dz))

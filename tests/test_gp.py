@@ -289,3 +289,33 @@ def test_bad_inputs_raise():
 
 def test_x64_does_not_leak():
     assert jnp.ones(1).dtype == jnp.float32
+
+
+def test_cholesky_loop_matches_lapack_batched_and_differentiated(x64):
+    """The CPU Cholesky (a loop of XLA ops, no LAPACK kernel) is LAPACK's."""
+    from aicsm_jax._linalg import cholesky_loop as _cholesky_loop
+    from aicsm_jax._linalg import spd_solve
+
+    rng = np.random.default_rng(0)
+    b = rng.normal(size=(5, 12, 12))
+    a = jnp.asarray(b @ np.swapaxes(b, 1, 2) + 12 * np.eye(12), jnp.float64)
+    got = jax.jit(jax.vmap(_cholesky_loop))(a)
+    np.testing.assert_allclose(
+        got, np.linalg.cholesky(np.asarray(a)), rtol=1e-12, atol=1e-12
+    )
+    assert np.all(np.triu(np.asarray(got), 1) == 0)
+
+    # gradients through a symmetric parameterisation (as the GP's evidence is
+    # differentiated) agree with LAPACK's
+    sym = jnp.asarray(b[1] + b[1].T, jnp.float64)
+
+    def logdet(f, t):
+        return 2 * jnp.sum(jnp.log(jnp.diagonal(f(a[0] + t * sym))))
+
+    g1 = jax.grad(lambda t: logdet(_cholesky_loop, t))(0.1)
+    g2 = jax.grad(lambda t: logdet(jnp.linalg.cholesky, t))(0.1)
+    np.testing.assert_allclose(g1, g2, rtol=1e-9)
+    # not positive definite: NaN, never a silent wrong factor
+    assert np.isnan(np.asarray(_cholesky_loop(-a[0]))).any()
+    x = jax.vmap(spd_solve)(a, jnp.ones((5, 12)))
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", a, x), 1.0, rtol=1e-10)
