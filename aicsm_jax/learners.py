@@ -359,9 +359,7 @@ class Learner:
             # index): the schedule is the same for every seed, so the fits run
             # only where they are needed, under a real (unbatched) cond.
             n0 = cfg.n_init_updates
-            lr = jax.lax.cond(
-                u_known == n0, lambda st: self._fit_lr(st), lambda st: st.lr, s
-            )
+            lr = jax.lax.cond(u_known == n0, self._fit_lr, lambda st: st.lr, s)
             s = s._replace(lr=lr)
             start = (u_known >= n0) & ((u_known - n0) % cfg.block_updates == 0)
             task_idx, eisp, pw = jax.lax.cond(

@@ -9,7 +9,9 @@ A subclass provides the physics of one world and its scoring:
 - ``_score_recorded(*recorded, tau, diagnostic, finite) -> info`` to score a
   MuJoCo C run from ``_recorded(out)``, the arrays it needs of what
   ``simulate_ctrl_c`` returned, whose trailing sizes ``_recorded_dims()`` gives;
-- ``_initial_state_c(tau) -> state`` and ``c_model(tau) -> MjModel``.
+- ``_build_c_model(tau) -> MjModel`` (``c_model`` caches it) and
+  ``_initial_qpos_qvel_c(tau) -> (qpos, qvel or None)`` in numpy (it runs
+  inside the C backend's callback, where JAX must not be called).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from aicsm_jax import batching
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
-from aicsm_jax.tasks.c_rollout import CRollout
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
 
 
 def ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
@@ -122,6 +124,24 @@ class ArmTask:
             self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
         return self._c_sim
 
+    def c_model(self, tau_cm: float) -> mujoco.MjModel:
+        """A MuJoCo C model for tau (task units); cached per rounded tau."""
+        key = CRollout.key(tau_cm)
+        if key not in self._c_models:
+            self._c_models[key] = self._build_c_model(key)
+        return self._c_models[key]
+
+    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
+        m = self.c_model(tau_cm)
+        d = mujoco.MjData(m)
+        qpos, qvel = self._initial_qpos_qvel_c(tau_cm)
+        d.qpos[:] = qpos
+        if qvel is not None:
+            d.qvel[:] = qvel
+        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
+        mujoco.mj_getState(m, d, state, FULLPHYSICS)
+        return state
+
     def initial_state_c(self, tau_cm: float) -> np.ndarray:
         """The full-physics MuJoCo state at t = 0 for tau (a copy of the cached one)."""
         return self._c_rollout().state0(tau_cm).copy()
@@ -146,13 +166,10 @@ class ArmTask:
     def rollout_info_c(self, thetas, taus):
         """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
         thetas, taus = check_inputs(self, thetas, taus)
-        out = self.simulate_c(thetas, taus)
-        recorded = [jnp.asarray(x, jnp.float32) for x in self._recorded(out)]
+        ctrl, diag, ok = self.controls(thetas)
+        recorded = self.physics_c(ctrl, taus)
         return self._score_batch(
-            *recorded,
-            jnp.asarray(taus),
-            jnp.asarray(out[self.plan_diagnostic]),
-            jnp.asarray(out["plan_ok"]),
+            *recorded, jnp.asarray(taus), jnp.asarray(diag), jnp.asarray(ok)
         )
 
     def physics_c(self, ctrl, taus) -> tuple[np.ndarray, ...]:

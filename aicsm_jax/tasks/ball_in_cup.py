@@ -55,7 +55,6 @@ from aicsm_jax.tasks.base import (
     check_inputs,
     rewards_from,
 )
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS
 
 WORLD_FILE = "ball_in_cup_world.xml"
 TOOL_FILE = "ball_in_cup_tool.xml"
@@ -450,14 +449,11 @@ class BallInCup(ArmTask):
 
     # --------------------------------------------------------- MuJoCo C path
 
-    def c_model(self, tau_cm: float) -> mujoco.MjModel:
-        """A MuJoCo C model with the string length tau (cm); cached."""
-        key = round(float(tau_cm), 4)
-        if key not in self._c_models:
-            m = copy.deepcopy(self.mj_model)
-            m.tendon_range[0, 1] = key / 100.0
-            self._c_models[key] = m
-        return self._c_models[key]
+    def _build_c_model(self, tau_cm: float) -> mujoco.MjModel:
+        """A MuJoCo C model with the string length tau (cm)."""
+        m = copy.deepcopy(self.mj_model)
+        m.tendon_range[0, 1] = tau_cm / 100.0
+        return m
 
     def _initial_qpos_np(self, tau_cm: float) -> np.ndarray:
         """``initial_qpos`` in numpy, float32 arithmetic as in JAX (no JAX call:
@@ -469,13 +465,8 @@ class BallInCup(ArmTask):
         ) / np.float32(100.0)
         return q
 
-    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
-        m = self.c_model(tau_cm)
-        d = mujoco.MjData(m)
-        d.qpos[:] = self._initial_qpos_np(tau_cm).astype(float)
-        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
-        mujoco.mj_getState(m, d, state, FULLPHYSICS)
-        return state
+    def _initial_qpos_qvel_c(self, tau_cm: float):
+        return self._initial_qpos_np(tau_cm).astype(float), None
 
     def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
         """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).

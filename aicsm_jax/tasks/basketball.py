@@ -68,7 +68,6 @@ from aicsm_jax.tasks.base import (
     RolloutResult,
     rewards_from,
 )
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS
 
 WORLD_FILE = "basketball_world.xml"
 TOOL_FILE = "basketball_tool.xml"
@@ -437,23 +436,14 @@ class Basketball(ArmTask):
 
     # --------------------------------------------------------- MuJoCo C path
 
-    def c_model(self, tau_cm: float) -> mujoco.MjModel:
-        """A MuJoCo C model with the hoop tau (cm) from the base; cached."""
-        key = round(float(tau_cm), 4)
-        if key not in self._c_models:
-            m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
-            m.body_pos[self._hoop_body] = (key / 100.0, 0.0, HOOP_HEIGHT)
-            self._c_models[key] = m
-        return self._c_models[key]
+    def _build_c_model(self, tau_cm: float) -> mujoco.MjModel:
+        """A MuJoCo C model with the hoop tau (cm) from the base."""
+        m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
+        m.body_pos[self._hoop_body] = (tau_cm / 100.0, 0.0, HOOP_HEIGHT)
+        return m
 
-    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
-        m = self.c_model(tau_cm)
-        d = mujoco.MjData(m)
-        d.qpos[:] = self._qpos0
-        d.qvel[:] = self._qvel0
-        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
-        mujoco.mj_getState(m, d, state, FULLPHYSICS)
-        return state
+    def _initial_qpos_qvel_c(self, tau_cm: float):
+        return self._qpos0, self._qvel0  # the same for every tau
 
     def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
         """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).

@@ -43,11 +43,6 @@ def cpu_cores() -> int:
     return max(1, n)
 
 
-def pool_threads() -> int:
-    """The size of the one pool a task keeps by default: one thread per core."""
-    return cpu_cores()
-
-
 class CRollout:
     """Cached thread pool, ``MjData`` and initial states for ``mujoco.rollout``.
 
@@ -125,7 +120,7 @@ class CRollout:
         state0 = np.stack([self.state0(k) for k in keys])
         # One pool per thread count asked for; by default one thread per core
         # (a pool copes with fewer worlds than threads), so a task keeps one.
-        n = n_threads or pool_threads()
+        n = n_threads or cpu_cores()
         sub = self.n_substeps
         with self._lock:
             pool, datas = self._pool(n, models[0])
