@@ -1666,7 +1666,7 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
         fig, out / f"{fig_no.replace('. ', '').lower()}_active_vs_random.png"
     )
 
-    outcomes = outcome_analysis(results, int(cfg.n_init_updates), task_name)
+    outcomes = outcome_analysis(results, int(cfg.n_init_updates))
     figs["outcomes"] = save_figure(
         outcome_figure(outcomes, task_name, S), out / "outcomes.png"
     )
@@ -1751,13 +1751,13 @@ def exp_active_vs_random(task_name: str, o: dict, out: Path) -> dict:
 STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
 
 
-def outcome_analysis(results: dict, n_init: int, task_name: str) -> dict:
+def outcome_analysis(results: dict, n_init: int) -> dict:
     """How the seeds end: the final success rate per seed, and what each group
     of seeds practised after the initial run (share of updates per tau)."""
     out: dict[str, Any] = {"stuck_below": STUCK, "high_from": HIGH}
     for k, r in results.items():
-        fin = np.asarray(r["success_rate"])[:, -1]
         sr = np.asarray(r["success_rate"])
+        fin = sr[:, -1]
         tasks = np.asarray(r["task"])[:, n_init:]
         grid = np.asarray(r["tau_values"], float)
         groups = {
