@@ -21,13 +21,11 @@ import json
 import os
 import platform
 import sys
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -36,6 +34,8 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from aicsm_jax import batching
+from aicsm_jax.io import write_json as _write_json
+from aicsm_jax.io import write_npz as _write_npz
 from aicsm_jax.learners import History, Learner, LearnerConfig
 from aicsm_jax.tasks import make_task
 
@@ -120,34 +120,6 @@ def device_info() -> dict:
         "devices": [str(d.device_kind) for d in devs],
         "n_devices": len(devs),
     }
-
-
-# -- atomic files ----------------------------------------------------------------
-def _atomic_write(path: Path, write: Callable[[Any], None], mode: str = "wb") -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp makes 0600 files; results are meant to be shared like any file.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    _atomic_write(path, lambda f: f.write(json.dumps(obj, indent=2, default=str)), "w")
-
-
-def _write_npz(path: Path, arrays: dict) -> None:
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
 # -- running ---------------------------------------------------------------------
