@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from aicsm_jax import acquisition, gp, learning_rate
+from aicsm_jax.io import write_json
 from aicsm_jax.learners import Learner, LearnerConfig
 from aicsm_jax.study import (
     StudySpec,
@@ -48,12 +49,41 @@ def _timed(fn, *args, repeat: int = 3):
 
 
 # -- 1. simulation throughput ---------------------------------------------------
-def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> dict:
+# Solver settings by name (``--physics``); docs/scenes.md gives their effect.
+PHYSICS = {
+    "default": {},
+    "fast": {"iterations": 1, "ls_iterations": 4, "jacobian": "dense"},
+}
+
+
+def _physics(spec: str) -> dict:
+    """A preset name or a JSON object of ``scene.PHYSICS_KEYS`` overrides."""
+    return dict(PHYSICS[spec]) if spec in PHYSICS else json.loads(spec)
+
+
+def _task_kwargs(horizon: float | None, physics: dict) -> dict:
     kw = {} if horizon is None else {"horizon": horizon}
-    task = make_task(task_name, **kw)
+    return {**kw, "physics": physics} if physics else kw
+
+
+def bench_sim(
+    task_name: str,
+    batches,
+    horizon: float | None,
+    repeat: int,
+    physics: dict | None = None,
+    c_path: bool = True,
+    on_row=None,
+) -> dict:
+    task = make_task(task_name, **_task_kwargs(horizon, physics or {}))
     n_steps = int(task.n_control * task.n_substeps)  # physics steps per rollout
     rng = np.random.default_rng(0)
-    out = {"task": task_name, "physics_steps_per_rollout": n_steps, "rows": []}
+    out = {
+        "task": task_name,
+        "physics": physics or {},
+        "physics_steps_per_rollout": n_steps,
+        "rows": [],
+    }
     threads = cpu_cores()
     for B in batches:
         taus = rng.choice(task.tau_values, size=B).astype(np.float32)
@@ -84,9 +114,11 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
         t0 = time.perf_counter()
         task._c_rollout().run(ctrl, taus, threads)
         c_time = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        task.simulate_c(thetas, taus, n_threads=threads)
-        c_path_time = time.perf_counter() - t0
+        c_path_time = float("nan")
+        if c_path:
+            t0 = time.perf_counter()
+            task.simulate_c(thetas, taus, n_threads=threads)
+            c_path_time = time.perf_counter() - t0
         c_sps = B * n_steps / c_time
         row = {
             "batch": B,
@@ -102,6 +134,8 @@ def bench_sim(task_name: str, batches, horizon: float | None, repeat: int) -> di
             "finite": bool(np.all(np.isfinite(np.asarray(res.reward_lin)))),
         }
         out["rows"].append(row)
+        if on_row is not None:
+            on_row(out)
         print(
             f"  sim {task_name} B={B:6d}: MJX {mjx_sps / 1e6:7.3f} M steps/s, "
             f"C({threads} thr) {c_sps / 1e6:6.3f} M steps/s, ratio {mjx_sps / c_sps:6.2f}",
@@ -118,20 +152,39 @@ def bench_study(
     horizon,
     learners=("active", "random"),
     out_root=None,
+    physics: dict | None = None,
+    chunk: int | None = None,
+    on_row=None,
 ):
+    """Times whole studies (compilation included), one per learner and size.
+
+    With ``chunk`` < ``updates`` the later chunks reuse the first chunk's
+    program, so ``first_chunk_s - later_chunk_s`` estimates the compile time.
+    """
     rows = []
+    kw = _task_kwargs(horizon, physics or {})
     for n in seeds_list:
         for lrn in learners:
-            if n > 256 and lrn != learners[0]:
-                continue  # the largest sizes once, to keep device time bounded
             cfg = LearnerConfig(learner=lrn, n_updates=updates)
-            kw = {} if horizon is None else {"horizon": horizon}
             spec = StudySpec(
-                task=task_name, learner=cfg, n_seeds=n, chunk=updates, task_kwargs=kw
+                task=task_name,
+                learner=cfg,
+                n_seeds=n,
+                chunk=chunk or updates,
+                task_kwargs=kw,
             )
-            t0 = time.perf_counter()
+            chunk_s = []
+            t_last = [0.0]
+
+            def tick(line, t_last=t_last, chunk_s=chunk_s):
+                print("   ", line, flush=True)
+                now = time.perf_counter()
+                chunk_s.append(now - t_last[0])
+                t_last[0] = now
+
+            t0 = t_last[0] = time.perf_counter()
             out = None if out_root is None else f"{out_root}/{task_name}_{lrn}_{n}"
-            hist = run_study(spec, out, progress=None)
+            hist = run_study(spec, out, progress=tick)
             wall = time.perf_counter() - t0
             rows.append(
                 {
@@ -144,8 +197,18 @@ def bench_study(
                     "final_sp_exp": float(hist["sp_exp"][:, -1].mean()),
                     "final_success": float(hist["success_rate"][:, -1].mean()),
                     "peak_bytes": peak_device_bytes(),
+                    "chunk": spec.chunk,
+                    "chunk_s": chunk_s,
+                    "physics": physics or {},
                 }
             )
+            full = chunk_s[1:-1] if updates % spec.chunk else chunk_s[1:]
+            if full:  # later full chunks run the first chunk's compiled program
+                later = float(np.median(full))
+                rows[-1]["later_chunk_s"] = later
+                rows[-1]["compile_s_est"] = chunk_s[0] - later
+            if on_row is not None:
+                on_row(rows)
             print(
                 f"  study {task_name}/{lrn} seeds={n:5d}: {wall:8.1f} s "
                 f"({wall / n * 1e3:8.1f} ms/seed), final SP {rows[-1]['final_sp_exp']:.3f}",
@@ -235,7 +298,11 @@ def bench_model(n_seeds: int, gp_steps: int, restarts: int) -> dict:
 
 # -- 4. where the time goes ------------------------------------------------------
 def bench_profile(
-    task_name: str, n_seeds: int, horizon: float | None, backend: str = "mjx"
+    task_name: str,
+    n_seeds: int,
+    horizon: float | None,
+    backend: str = "mjx",
+    physics: dict | None = None,
 ) -> dict:
     """Times a block of active-learner updates for n_seeds seeds, and its pieces.
 
@@ -245,8 +312,7 @@ def bench_profile(
     every update, and the reward-GP fit + EISP sweep of a block start (once per
     ``delta`` updates; per update it counts 1/delta).
     """
-    kw = {} if horizon is None else {"horizon": horizon}
-    task = make_task(task_name, backend=backend, **kw)
+    task = make_task(task_name, backend=backend, **_task_kwargs(horizon, physics or {}))
     cfg = LearnerConfig(learner="active", n_updates=16)
     lrn = Learner(task, cfg)
     K, N, P = lrn.n_tasks, cfg.n_rollouts, task.n_params
@@ -340,6 +406,29 @@ def main(argv=None) -> int:
     p.add_argument("--study-out", default=None, help="keep the studies' results here")
     p.add_argument("--study-learners", default="active,random")
     p.add_argument(
+        "--study-chunk",
+        type=int,
+        default=None,
+        help="updates per chunk of the studies (default: all in one); with "
+        "several chunks the compile time is estimated",
+    )
+    p.add_argument(
+        "--physics",
+        default="default",
+        help=f"solver settings of the scenes: {sorted(PHYSICS)} or a JSON object "
+        "of overrides (MJX and MuJoCo C alike)",
+    )
+    p.add_argument(
+        "--no-c-path",
+        action="store_true",
+        help="sim: time only the strict MuJoCo C baseline, not the task's C path",
+    )
+    p.add_argument(
+        "--compile-cache",
+        default=None,
+        help="folder of a persistent XLA compilation cache (default: none)",
+    )
+    p.add_argument(
         "--profile-backend",
         default="mjx",
         choices=("mjx", "c"),
@@ -353,6 +442,10 @@ def main(argv=None) -> int:
         "--profile-backend is not used)",
     )
     args = p.parse_args(argv)
+    physics = _physics(args.physics)
+    if args.compile_cache:
+        jax.config.update("jax_compilation_cache_dir", args.compile_cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     parts = set(args.parts.split(","))
     tasks = args.tasks.split(",")
     prof_task = study_task = None
@@ -375,33 +468,58 @@ def main(argv=None) -> int:
         "versions": versions(),
         "device": device_info(),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "physics": physics,
     }
     t_all = time.perf_counter()
+
+    def save(*_):
+        # After every row, so that a run cut short keeps what it measured.
+        report["total_s"] = time.perf_counter() - t_all
+        if args.out:
+            write_json(args.out, report)
+
     print(f"device: {report['device']}", flush=True)
     if "sim" in parts:
-        report["sim"] = [bench_sim(t, batches, horizon, repeat) for t in tasks]
+        report["sim"] = []
+        for t in tasks:
+            report["sim"].append({"task": t, "rows": []})
+
+            def on_row(res):
+                report["sim"][-1] = res
+                save()
+
+            bench_sim(t, batches, horizon, repeat, physics, not args.no_c_path, on_row)
     if "model" in parts:
         report["model"] = bench_model(model_seeds, gp_steps, restarts)
+        save()
     if "profile" in parts:
         report["profile"] = bench_profile(
             prof_task or tasks[0],
             prof_seeds,
             None if prof_task else horizon,
             "mjx" if prof_task else args.profile_backend,
+            {} if prof_task else physics,
         )
+        save()
     if "study" in parts:
-        report["study"] = bench_study(
+        report["study"] = []
+
+        def on_rows(rows):
+            report["study"] = rows
+            save()
+
+        bench_study(
             study_task or tasks[0],
             seeds,
             updates,
             None if study_task else horizon,
             tuple(args.study_learners.split(",")),
             args.study_out,
+            {} if study_task else physics,
+            args.study_chunk,
+            on_rows,
         )
-    report["total_s"] = time.perf_counter() - t_all
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(report, f, indent=2, default=str)
+    save()
     print(f"total {report['total_s']:.1f} s", flush=True)
     return 0
 

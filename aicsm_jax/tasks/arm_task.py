@@ -16,6 +16,8 @@ A subclass provides the physics of one world and its scoring:
 
 from __future__ import annotations
 
+import copy
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -47,11 +49,21 @@ class ArmTask:
         batch_mode: batching.BatchMode,
         map_batch_size: int | None,
         planar_joints: tuple[str, ...],
+        physics: dict | None = None,
     ) -> None:
-        """Checks the options and reads what both tasks need from the model."""
+        """Checks the options and reads what both tasks need from the model.
+
+        ``physics`` overrides solver options of the scene (``scene.PHYSICS_KEYS``)
+        for MJX and MuJoCo C alike; ``m`` is copied first when it is given.
+        """
         if not (np.isfinite(horizon) and horizon >= 2 * control_dt):
             raise ValueError(f"horizon must be >= {2 * control_dt} s, got {horizon}")
         batching.resolve(batch_mode)  # raises on a bad mode
+        self.physics = scene.check_physics(physics)
+        if self.physics:
+            m = copy.deepcopy(m)  # load_model's models are cached and shared
+            scene.apply_physics(m, self.physics)
+        self._scan_unroll = int(self.physics.get("scan_unroll", 1))
         self.horizon = float(horizon)
         self.batch_mode = batch_mode
         self.map_batch_size = map_batch_size

@@ -249,6 +249,9 @@ class BallInCup(ArmTask):
       map_batch_size: with ``lax.map``, worlds vmapped together per step.
       demo_via: via points (t s, dx m, dz m) of the demonstration (default
         ``DEMO_VIA``); the last one's time is the DMP's duration.
+      physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
+        ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
+        docs/scenes.md gives each one's measured effect.
     """
 
     name = "ball_in_cup"
@@ -267,10 +270,13 @@ class BallInCup(ArmTask):
         batch_mode: batching.BatchMode = "auto",
         map_batch_size: int | None = None,
         demo_via=DEMO_VIA,
+        physics: dict | None = None,
     ):
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
-        self._setup(m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS)
+        self._setup(
+            m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS, physics
+        )
         self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
         ball_j = ids(m, mujoco.mjtObj.mjOBJ_JOINT, ("ball_x", "ball_z"))
         self._ball_qadr = m.jnt_qposadr[ball_j]
@@ -413,7 +419,9 @@ class BallInCup(ArmTask):
         def control_step(carry, u):
             d, mon = carry
             d = d.replace(ctrl=u)
-            d, _ = jax.lax.scan(substep, d, None, length=self.n_substeps)
+            d, _ = jax.lax.scan(
+                substep, d, None, length=self.n_substeps, unroll=self._scan_unroll
+            )
             sens = d.sensordata
             mon = _monitor_step(mon, sens, d.qvel[arm_v], tau_m)
             out = (sens, d.qpos, d.qvel) if record else None

@@ -49,6 +49,7 @@ MJX parity test, and the source of ``qpos_trajectory`` for rendering.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import NamedTuple
 
@@ -240,6 +241,9 @@ class Basketball(ArmTask):
       batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
         ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
       map_batch_size: with ``lax.map``, worlds vmapped together per step.
+      physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
+        ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
+        docs/scenes.md gives each one's measured effect.
     """
 
     name = "basketball"
@@ -255,9 +259,12 @@ class Basketball(ArmTask):
         horizon: float = HORIZON,
         batch_mode: batching.BatchMode = "auto",
         map_batch_size: int | None = None,
+        physics: dict | None = None,
     ):
         m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
-        self._setup(m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS)
+        self._setup(
+            m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS, physics
+        )
         self.tau_values = np.arange(120.0, 241.0, 10.0, dtype=np.float32)
         plan_j = self._plan_joints
         ball_j = m.joint("ball")
@@ -411,7 +418,9 @@ class Basketball(ArmTask):
         def control_step(carry, u):
             d, mon = carry
             d = d.replace(ctrl=u)
-            d, _ = jax.lax.scan(substep, d, None, length=self.n_substeps)
+            d, _ = jax.lax.scan(
+                substep, d, None, length=self.n_substeps, unroll=self._scan_unroll
+            )
             mon = _monitor_step(
                 mon, d.qpos[b : b + 3], d.qvel[bv : bv + 3], d.qvel[arm_v], hoop
             )
@@ -438,7 +447,7 @@ class Basketball(ArmTask):
 
     def _build_c_model(self, tau_cm: float) -> mujoco.MjModel:
         """A MuJoCo C model with the hoop tau (cm) from the base."""
-        m = scene.compose(WORLD_FILE, TOOL_FILE, TOOL_BODY).compile()
+        m = copy.deepcopy(self.mj_model)  # the scene with this task's physics
         m.body_pos[self._hoop_body] = (tau_cm / 100.0, 0.0, HOOP_HEIGHT)
         return m
 

@@ -57,6 +57,48 @@ def _has_frame(spec: mujoco.MjSpec, name: str) -> bool:
         return False
 
 
+# Solver options a task may override (docs/scenes.md gives each one's measured
+# effect); ``scan_unroll`` is MJX's only: the unroll of the physics substep scan.
+PHYSICS_KEYS = ("iterations", "ls_iterations", "jacobian", "tolerance", "scan_unroll")
+_JACOBIAN = {
+    "dense": mujoco.mjtJacobian.mjJAC_DENSE,
+    "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
+    "auto": mujoco.mjtJacobian.mjJAC_AUTO,
+}
+
+
+def check_physics(physics: dict | None) -> dict:
+    """Returns the physics overrides as a plain dict; ValueError for bad ones."""
+    physics = dict(physics or {})
+    unknown = sorted(set(physics) - set(PHYSICS_KEYS))
+    if unknown:
+        raise ValueError(f"unknown physics settings {unknown}; known: {PHYSICS_KEYS}")
+    for k in ("iterations", "ls_iterations", "scan_unroll"):
+        if k in physics and (int(physics[k]) != physics[k] or physics[k] < 1):
+            raise ValueError(f"physics {k} must be an integer >= 1, got {physics[k]!r}")
+    if "jacobian" in physics and physics["jacobian"] not in _JACOBIAN:
+        raise ValueError(
+            f"physics jacobian must be one of {sorted(_JACOBIAN)}, "
+            f"got {physics['jacobian']!r}"
+        )
+    if "tolerance" in physics and not physics["tolerance"] >= 0:
+        raise ValueError(
+            f"physics tolerance must be >= 0, got {physics['tolerance']!r}"
+        )
+    return physics
+
+
+def apply_physics(m: mujoco.MjModel, physics: dict) -> None:
+    """Sets the solver overrides of ``check_physics(physics)`` on ``m.opt``."""
+    for k in ("iterations", "ls_iterations"):
+        if k in physics:
+            setattr(m.opt, k, int(physics[k]))
+    if "tolerance" in physics:
+        m.opt.tolerance = float(physics["tolerance"])
+    if "jacobian" in physics:
+        m.opt.jacobian = _JACOBIAN[physics["jacobian"]]
+
+
 @functools.lru_cache(maxsize=8)
 def load_model(world_file: str, tool_file: str, tool_body: str) -> mujoco.MjModel:
     """Returns the compiled MjModel of a composed scene (cached)."""
