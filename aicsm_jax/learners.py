@@ -24,6 +24,19 @@ the current policy of that task as its newest sample; when the task's block of
 updates ends the sample is committed to D. At the end of a block this is
 exactly the CSM of Algorithm 2.
 
+Physics calls: an update's PoWER rollouts depend only on the policy after the
+update before, so inside a task's block the CSM's evaluation after update u and
+the rollouts of update u + 1 run as one batched call of K + N worlds. A block of
+delta updates makes delta + 1 sequential physics calls instead of 2 delta (3
+instead of 4 for delta = 2; 7 instead of 12 for the initial run of 6), with the
+same keys and so the same run. On a GPU a small study's wall time follows its
+number of sequential calls (BENCHMARKS.md).
+
+Joint learners: ``Learner(task, cfg, joint=(cfg_b, ...))`` runs several configs
+that differ only in how the next task is chosen (``JOINT_FIELDS``: active and
+random order, eq. 38's variants) as one program over (config, seed) pairs, so
+a side-by-side study costs the sequential calls of one run.
+
 ``Learner.init`` / ``Learner.advance`` split a run into chunks of updates, so a
 study can show progress and checkpoint between chunks (``aicsm_jax.study``).
 """
@@ -167,19 +180,56 @@ class LearnerState(NamedTuple):
     obs_y: Array  # (C,) their eq. (44) rewards
     obs_mask: Array  # (C,) bool
     rollouts: Array  # () int32 cumulative rollouts
+    next_thetas: Array  # (N, P) PoWER rollouts of the next update, where it is in
+    next_reward: Array  # (N,)   the same block (run by this update's physics call)
+    learner_idx: Array  # () int32, which of a joint learner's configs this run uses
+
+
+# Settings in which the configs of a joint learner may differ: the ones that only
+# the choice of the next task reads (``Learner._choose``).
+JOINT_FIELDS = ("learner", "c_d", "eisp_variant")
 
 
 class Learner:
-    """A learner bound to one task: ``init(key)``, ``advance(state, n)``, ``run(key)``.
+    """A learner bound to one task: ``init(key)``, ``advance(state, n, u0)``, ``run(key)``.
 
     The methods are pure functions of their arguments; jit and vmap them (the
     study does) to run many seeds at once.
+
+    Args:
+      task: the task (``aicsm_jax.tasks``).
+      cfg: the learner's settings.
+      joint: further configs run by the same program (a *joint* learner):
+        ``init(key, i)`` starts a run of ``(cfg, *joint)[i]``. They may differ
+        from ``cfg`` only in ``JOINT_FIELDS`` and must keep its block schedule
+        (active and random, or eq. 38's variants), so that a batch of
+        (config, seed) pairs runs as one program with the sequential physics
+        calls of one run; each run equals the run of its config alone.
     """
 
-    def __init__(self, task: Task, cfg: LearnerConfig):
+    def __init__(self, task: Task, cfg: LearnerConfig, joint=()):
         cfg.validate()
         self.task = task
         self.cfg = cfg
+        self.configs = (cfg, *joint)
+        for c in joint:
+            c.validate()
+            diff = [
+                f.name
+                for f in dataclasses.fields(cfg)
+                if f.name not in JOINT_FIELDS
+                and getattr(c, f.name) != getattr(cfg, f.name)
+            ]
+            if (
+                diff
+                or c.block_updates != cfg.block_updates
+                or c.selection != (cfg.selection)
+            ):
+                raise ValueError(
+                    f"a joint learner's configs may differ only in {JOINT_FIELDS} "
+                    f"and keep one block schedule; {c.learner!r} differs from "
+                    f"{cfg.learner!r} in {diff or ['the block schedule']}"
+                )
         taus = np.asarray(task.tau_values, dtype=np.float32)
         self.tau_eval = jnp.asarray(taus)  # (K,)
         self.n_tasks = int(taus.shape[0])
@@ -230,6 +280,15 @@ class Learner:
         self.eisp_cfg = acquisition.EISPConfig(
             delta=cfg.delta, c_d=cfg.c_d, variant=cfg.eisp_variant
         )
+        choosers = {
+            "active": self._choose_active,
+            "random": self._choose_random,
+            "dasilva": self._choose_dasilva,
+        }
+        self._choose_own = choosers[cfg.learner]
+        self._choosers = [self._choose_own] + [
+            Learner(task, c)._choose_own for c in joint
+        ]
 
     # -- helpers ---------------------------------------------------------------
     def _scaled(self, tau: Array) -> Array:
@@ -237,26 +296,37 @@ class Learner:
         lo, hi = self.task.tau_low, self.task.tau_high
         return 2.0 * (tau - lo) / (hi - lo) - 1.0
 
-    def _evaluate_csm(self, key: Array, db: csm.Database):
+    def csm_thetas(self, key: Array, db: csm.Database) -> Array:
+        """(K, P) policies of the CSM fitted on ``db`` for every task of tau_eval."""
         model = csm.fit(key, self.csm_cfg, db)
-        thetas = jax.vmap(lambda t: csm.predict(self.csm_cfg, model, t[None]))(
+        return jax.vmap(lambda t: csm.predict(self.csm_cfg, model, t[None]))(
             self.tau_eval
         )
-        return self.task.evaluate(thetas, self.tau_eval)
+
+    def _block_end(self, u: Array) -> Array:
+        """The update index at which the block holding update ``u`` ends."""
+        n0, bu = self.cfg.n_init_updates, self.cfg.block_updates
+        return jnp.where(u < n0, n0, n0 + bu * ((u - n0) // bu + 1))
 
     # -- the run ---------------------------------------------------------------
-    def init(self, key: Array) -> LearnerState:
-        """Returns the state before the first policy update (PoWER on tau0 from the demo)."""
+    def init(self, key: Array, learner_idx: int | Array = 0) -> LearnerState:
+        """Returns the state before the first policy update (PoWER on tau0 from the demo).
+
+        Args:
+          key: the run's PRNG key.
+          learner_idx: with a joint learner, the index of the run's config.
+        """
         K = self.n_tasks
         cap = self.capacity
-        key, key_eval = jax.random.split(key)
+        N, P = self.cfg.n_rollouts, self.task.n_params
+        key, _ = jax.random.split(key)  # the second key is unused; kept so that
+        # every seed's run stays what it was
         res = self.task.evaluate(
             jnp.broadcast_to(self.theta_demo, (K, self.task.n_params)), self.tau_eval
         )
         init_rewards = (
             jnp.zeros(self.cfg.n_init_updates + 1).at[0].set(res.reward_lin[self.idx0])
         )
-        del key_eval
         return LearnerState(
             key=key,
             update=jnp.int32(0),
@@ -279,32 +349,45 @@ class Learner:
             obs_y=jnp.zeros(cap),
             obs_mask=jnp.zeros(cap, bool),
             rollouts=jnp.int32(K),
+            next_thetas=jnp.zeros((N, P)),
+            next_reward=jnp.zeros(N),
+            learner_idx=jnp.int32(learner_idx),
         )
 
+    # -- the choice of the next task: one chooser per learner --------------------
     def _choose(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
         """Returns (task index, EISP values (K,)) for the next block."""
-        cfg = self.cfg
+        if len(self._choosers) == 1:
+            return self._choose_own(key, s)
+        return jax.lax.switch(s.learner_idx, self._choosers, key, s)
+
+    def _choose_random(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+        """The thesis's baseline: a task drawn uniformly from tau_eval."""
         K = self.n_tasks
-        if cfg.learner == "random":
-            return jax.random.randint(key, (), 0, K), jnp.zeros(K)
-        if cfg.learner == "active":
-            x = self._scaled(self.tau_eval)[:, None]
-            y = (s.r_exp if self._model_reward == "reward_exp" else s.r_lin)[:, None]
-            mask = jnp.ones(K, bool)
-            params = gp.fit(key, self.reward_gp, x, y, mask)
-            post = gp.posterior(self.reward_gp, params, x, y, mask)
-            mu, _ = gp.predict_batch(self.reward_gp, post, x)
-            eisp = acquisition.eisp_learning_rate(
-                self.eisp_cfg,
-                self.lr_cfg,
-                s.lr,
-                self.tau_eval[:, None],
-                mu[:, 0],
-                self.task.tau_low,
-                self.task.tau_high,
-            )
-            return acquisition.select(eisp), eisp
-        # da Silva et al. 2014: spatio-temporal reward GP over (tau, time).
+        return jax.random.randint(key, (), 0, K), jnp.zeros(K)
+
+    def _choose_active(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+        """Algorithm 2, lines 7-13: reward GP R(tau), EISP (eqs. 36-39), eq. (40)."""
+        K = self.n_tasks
+        x = self._scaled(self.tau_eval)[:, None]
+        y = (s.r_exp if self._model_reward == "reward_exp" else s.r_lin)[:, None]
+        mask = jnp.ones(K, bool)
+        params = gp.fit(key, self.reward_gp, x, y, mask)
+        post = gp.posterior(self.reward_gp, params, x, y, mask)
+        mu, _ = gp.predict_batch(self.reward_gp, post, x)
+        eisp = acquisition.eisp_learning_rate(
+            self.eisp_cfg,
+            self.lr_cfg,
+            s.lr,
+            self.tau_eval[:, None],
+            mu[:, 0],
+            self.task.tau_low,
+            self.task.tau_high,
+        )
+        return acquisition.select(eisp), eisp
+
+    def _choose_dasilva(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+        """da Silva et al. 2014: spatio-temporal reward GP over (tau, time), eqs. 1-4."""
         params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
         x = self._scaled(self.tau_eval)[:, None]
         eisp = acquisition.eisp_dasilva(
@@ -335,57 +418,78 @@ class Learner:
         )
         return idx_new, eisp_new, power.init(self.power_cfg, theta_start, self.sigma0)
 
-    def _step(self, s: LearnerState, u_known) -> tuple[LearnerState, History]:
+    def _step(self, s: LearnerState, u: Array) -> tuple[LearnerState, History]:
+        """One policy update; ``u`` is its index, the same for every seed.
+
+        Because ``u`` is known outside the seed batch, the schedule (block
+        starts and ends) is too: the block-start fits and the two kinds of
+        physics call run under real, unbatched ``lax.cond``s.
+        """
         cfg = self.cfg
+        N, K = cfg.n_rollouts, self.n_tasks
+        n0, bu = cfg.n_init_updates, cfg.block_updates
         key, k_choose, k_sample, k_csm = jax.random.split(s.key, 4)
-        u = s.update
 
         # Lines 3 and 7-13 of Algorithm 2: at the start of a block, fit J(t) (once,
         # after the initial run) and choose the next task.
-        if u_known is None:
-            # The update count is part of the (batched) state: both branches
-            # are computed and one is selected.
-            first_block = u == cfg.n_init_updates
-            lr_new = self._fit_lr(s)
-            lr = jax.tree.map(lambda a, b: jnp.where(first_block, a, b), lr_new, s.lr)
-            s = s._replace(lr=lr)
-            start = (u >= cfg.n_init_updates) & (u == s.block_end)
-            idx_new, eisp_new, pw_new = self._start_block(k_choose, k_csm, s)
-            pw = jax.tree.map(lambda a, b: jnp.where(start, a, b), pw_new, s.power)
-            task_idx = jnp.where(start, idx_new, s.task_idx)
-            eisp = jnp.where(start, eisp_new, s.eisp)
-        else:
-            # The update count is known outside the seed batch (the scan's
-            # index): the schedule is the same for every seed, so the fits run
-            # only where they are needed, under a real (unbatched) cond.
-            n0 = cfg.n_init_updates
-            lr = jax.lax.cond(u_known == n0, self._fit_lr, lambda st: st.lr, s)
-            s = s._replace(lr=lr)
-            start = (u_known >= n0) & ((u_known - n0) % cfg.block_updates == 0)
-            task_idx, eisp, pw = jax.lax.cond(
-                start,
-                lambda st: self._start_block(k_choose, k_csm, st),
-                lambda st: (st.task_idx, st.eisp, st.power),
-                s,
-            )
-        block_end = jnp.where(start, u + cfg.block_updates, s.block_end)
+        lr = jax.lax.cond(u == n0, self._fit_lr, lambda st: st.lr, s)
+        s = s._replace(lr=lr)
+        start = (u >= n0) & ((u - n0) % bu == 0)
+        task_idx, eisp, pw = jax.lax.cond(
+            start,
+            lambda st: self._start_block(k_choose, k_csm, st),
+            lambda st: (st.task_idx, st.eisp, st.power),
+            s,
+        )
+        block_end = self._block_end(u)
         tau = self.tau_eval[task_idx]
 
         # Line 14 (and line 2 during the initial run): one PoWER update on tau.
-        thetas = power.sample(k_sample, self.power_cfg, pw)
-        res = self.task.evaluate(thetas, jnp.full((cfg.n_rollouts,), tau))
-        pw = power.update(self.power_cfg, pw, thetas, res.reward_exp)
+        # Its rollouts run here at a block's first update; later in the block the
+        # previous update's physics call ran them (they depend only on its policy).
+        def fresh(_):
+            thetas = power.sample(k_sample, self.power_cfg, pw)
+            res = self.task.evaluate(thetas, jnp.full((N,), tau))
+            return thetas, res.reward_exp
+
+        thetas, reward = jax.lax.cond(
+            start | (u == 0),
+            fresh,
+            lambda _: (s.next_thetas, s.next_reward),
+            None,
+        )
+        pw = power.update(self.power_cfg, pw, thetas, reward)
 
         # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
         # committed to D when the block ends.
         db_prov = csm.add(s.db, tau[None], pw.theta)
         end = u + 1 == block_end
         db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
-        ev = self._evaluate_csm(k_csm, db_prov)
+
+        # One physics call: the CSM on every task parameter and, unless the block
+        # ends here, the next update's PoWER rollouts (sampled with the key that
+        # update would use, so the run is the same as with two calls).
+        theta_csm = self.csm_thetas(k_csm, db_prov)
+        k_sample_next = jax.random.split(key, 4)[2]
+
+        def eval_only(_):
+            ev = self.task.evaluate(theta_csm, self.tau_eval)
+            return ev, jnp.zeros_like(s.next_thetas), jnp.zeros_like(s.next_reward)
+
+        def eval_and_next(_):
+            th_next = power.sample(k_sample_next, self.power_cfg, pw)
+            res = self.task.evaluate(
+                jnp.concatenate([theta_csm, th_next]),
+                jnp.concatenate([self.tau_eval, jnp.full((N,), tau)]),
+            )
+            ev = jax.tree.map(lambda x: x[:K], res)
+            return ev, th_next, res.reward_exp[K:]
+
+        ev, next_thetas, next_reward = jax.lax.cond(end, eval_only, eval_and_next, None)
 
         init_rewards = jnp.where(
-            u < cfg.n_init_updates,
-            s.init_rewards.at[jnp.minimum(u + 1, cfg.n_init_updates)].set(
+            u < n0,
+            s.init_rewards.at[jnp.minimum(u + 1, n0)].set(
                 getattr(ev, self._model_reward)[self.idx0]
             ),
             s.init_rewards,
@@ -399,8 +503,8 @@ class Learner:
         obs_mask = s.obs_mask.at[slot].set(True)
         new = LearnerState(
             key=key,
-            update=u + 1,
-            block_end=block_end,
+            update=s.update + 1,
+            block_end=jnp.broadcast_to(block_end, s.block_end.shape),
             task_idx=task_idx,
             n_blocks=jnp.where(end, s.n_blocks + 1, s.n_blocks),
             power=pw,
@@ -413,7 +517,10 @@ class Learner:
             obs_x=jnp.where(end, obs_x, s.obs_x),
             obs_y=jnp.where(end, obs_y, s.obs_y),
             obs_mask=jnp.where(end, obs_mask, s.obs_mask),
-            rollouts=s.rollouts + cfg.n_rollouts + self.n_tasks,
+            rollouts=s.rollouts + N + K,
+            next_thetas=next_thetas,
+            next_reward=next_reward,
+            learner_idx=s.learner_idx,
         )
         rec = History(
             sp_exp=jnp.mean(ev.reward_exp),  # eq. (32), uniform P(tau) on tau_eval
@@ -429,30 +536,24 @@ class Learner:
         return new, rec
 
     def advance(
-        self, state: LearnerState, n: int, first_update: int | Array | None = None
+        self, state: LearnerState, n: int, first_update: int | Array
     ) -> tuple[LearnerState, History]:
         """Runs ``n`` policy updates; returns the new state and their records.
 
         Args:
-          first_update: the number of updates ``state`` has done, if the caller
-            knows it (an int, or an unbatched traced scalar under ``vmap``). It
-            must equal ``state.update``. With it the reward GP, EISP, CSM and
-            learning-rate fits run only at block starts (a real ``lax.cond``
-            under ``vmap``); without it they run at every update and are
-            selected by ``jnp.where``. The results are the same up to
-            floating-point rounding (XLA fuses the two programs differently;
-            EISP values were seen to differ by ~1e-7, so a near-tie in its
-            argmax could choose another task). A wrong value shifts every
-            block start silently; ``study.run_study`` checks it per chunk.
+          state: the carried state (``init`` or an earlier ``advance``).
+          n: updates to run (static).
+          first_update: the number of updates ``state`` has done (an int, or an
+            unbatched traced scalar under ``vmap``: it is the same for every
+            seed). It must equal ``state.update``; a wrong value shifts every
+            block start silently (``study.run_study`` checks it per chunk).
         """
-        if first_update is None:
-            return jax.lax.scan(self._step, state, None, length=n)
         xs = jnp.asarray(first_update, jnp.int32) + jnp.arange(n, dtype=jnp.int32)
         return jax.lax.scan(self._step, state, xs)
 
-    def run(self, key: Array) -> History:
+    def run(self, key: Array, learner_idx: int | Array = 0) -> History:
         """Runs the whole budget of ``cfg.n_updates`` updates from a key."""
-        _, hist = self.advance(self.init(key), self.cfg.n_updates, 0)
+        _, hist = self.advance(self.init(key, learner_idx), self.cfg.n_updates, 0)
         return hist
 
 

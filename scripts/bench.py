@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import acquisition, gp, learning_rate
+from aicsm_jax import acquisition, batching, gp, learning_rate
 from aicsm_jax.io import write_json
 from aicsm_jax.learners import Learner, LearnerConfig
 from aicsm_jax.study import (
@@ -29,10 +29,12 @@ from aicsm_jax.study import (
     device_info,
     peak_device_bytes,
     run_study,
+    seed_keys,
     versions,
 )
 from aicsm_jax.tasks import make_task
 from aicsm_jax.tasks.c_rollout import cpu_cores
+from aicsm_jax.tasks.scene import PHYSICS_PRESETS, check_physics
 
 
 def _timed(fn, *args, repeat: int = 3):
@@ -49,16 +51,9 @@ def _timed(fn, *args, repeat: int = 3):
 
 
 # -- 1. simulation throughput ---------------------------------------------------
-# Solver settings by name (``--physics``); docs/scenes.md gives their effect.
-PHYSICS = {
-    "default": {},
-    "fast": {"iterations": 1, "ls_iterations": 4, "jacobian": "dense"},
-}
-
-
 def _physics(spec: str) -> dict:
     """A preset name or a JSON object of ``scene.PHYSICS_KEYS`` overrides."""
-    return dict(PHYSICS[spec]) if spec in PHYSICS else json.loads(spec)
+    return check_physics(spec if spec in PHYSICS_PRESETS else json.loads(spec))
 
 
 def _task_kwargs(horizon: float | None, physics: dict) -> dict:
@@ -217,6 +212,79 @@ def bench_study(
     return rows
 
 
+def bench_study_joint(
+    task_name, seeds_list, updates, horizon, physics=None, chunk=None, on_row=None
+):
+    """Active and random as one program over (learner, seed) pairs.
+
+    Each run equals its learner's run alone (tests/test_learners.py); the two
+    learners share every sequential physics call instead of making their own.
+    """
+    rows = []
+    task = make_task(task_name, **_task_kwargs(horizon, physics or {}))
+    act = LearnerConfig(learner="active", n_updates=updates)
+    lrn = Learner(task, act, joint=(act.replace(learner="random"),))
+    c = chunk or updates
+    for n in seeds_list:
+        t0 = time.perf_counter()
+        keys = seed_keys(0, n)
+        idx = jnp.repeat(jnp.arange(2, dtype=jnp.int32), n)
+        init = jax.jit(lambda k, i: batching.batch_map(lambda a: lrn.init(*a), (k, i)))
+        state = init(jnp.concatenate([keys, keys]), idx)
+        progs, hists, chunk_s = {}, [], []
+        done = 0
+        while done < updates:
+            m = min(c, updates - done)
+            if m not in progs:
+                progs[m] = jax.jit(
+                    lambda st, u0, m=m: batching.batch_map(
+                        lambda x: lrn.advance(x, m, u0), st
+                    )
+                )
+            tc = time.perf_counter()
+            state, h = progs[m](state, jnp.int32(done))
+            h = jax.tree.map(np.asarray, h)  # waits for the chunk
+            chunk_s.append(time.perf_counter() - tc)
+            hists.append(h)
+            done += m
+            print(
+                f"    joint seeds={n}: {done}/{updates} ({chunk_s[-1]:.1f} s)",
+                flush=True,
+            )
+        wall = time.perf_counter() - t0
+        sp = np.concatenate([h.sp_exp for h in hists], axis=1)
+        sr = np.concatenate([h.success_rate for h in hists], axis=1)
+        row = {
+            "task": task_name,
+            "learner": "active+random",
+            "joint": True,
+            "seeds": n,
+            "runs": 2 * n,
+            "updates": updates,
+            "wall_s_incl_compile": wall,
+            "s_per_seed": wall / (2 * n),
+            "chunk": c,
+            "chunk_s": chunk_s,
+            "physics": physics or {},
+            "peak_bytes": peak_device_bytes(),
+        }
+        for i, name in enumerate(("active", "random")):
+            row[f"final_sp_exp_{name}"] = float(sp[i * n : (i + 1) * n, -1].mean())
+            row[f"final_success_{name}"] = float(sr[i * n : (i + 1) * n, -1].mean())
+        full = chunk_s[1:-1] if updates % c else chunk_s[1:]
+        if full:
+            row["later_chunk_s"] = float(np.median(full))
+            row["compile_s_est"] = chunk_s[0] - row["later_chunk_s"]
+        rows.append(row)
+        print(
+            f"  joint study {task_name} active+random seeds={n:5d} each: {wall:8.1f} s",
+            flush=True,
+        )
+        if on_row is not None:
+            on_row(rows)
+    return rows
+
+
 # -- 3. model side ----------------------------------------------------------------
 def _synthetic_rewards(key, n_seeds, taus):
     k1, k2 = jax.random.split(key)
@@ -326,18 +394,21 @@ def bench_profile(
     block = jax.jit(jax.vmap(lambda s: lrn.advance(s, bu, n0)))
     _, rows["block_s"], _ = _timed(block, state)
     rows["whole_update_s"] = rows["block_s"] / bu
-    # The baseline in the same run: the update count taken from the batched
-    # state, so every update computes the block-start fits and selects them.
-    block_where = jax.jit(jax.vmap(lambda s: lrn.advance(s, bu)))
-    _, rows["block_where_s"], _ = _timed(block_where, state)
-    rows["speedup_cond_over_where"] = rows["block_where_s"] / rows["block_s"]
-
+    # The physics calls of one block, as the learner makes them: the first
+    # update's rollouts (N worlds a seed), delta - 1 fused calls (the CSM on the
+    # grid and the next update's rollouts, K + N), the last evaluation (K).
     ev = jax.jit(task.evaluate)
-    th_n = jnp.broadcast_to(lrn.theta_demo, (n_seeds * N, P))
-    th_k = jnp.broadcast_to(lrn.theta_demo, (n_seeds * K, P))
-    _, t_n, _ = _timed(ev, th_n, jnp.full((n_seeds * N,), task.tau0))
-    _, t_k, _ = _timed(ev, th_k, jnp.tile(lrn.tau_eval, n_seeds))
-    rows["rollouts_s"] = t_n + t_k
+
+    def physics(n_worlds, taus):
+        th = jnp.broadcast_to(lrn.theta_demo, (n_seeds * n_worlds, P))
+        return _timed(ev, th, jnp.tile(taus, n_seeds))[1]
+
+    tau_n = jnp.full((N,), task.tau0)
+    t_n = physics(N, tau_n)
+    t_k = physics(K, lrn.tau_eval)
+    t_kn = physics(K + N, jnp.concatenate([lrn.tau_eval, tau_n])) if bu > 1 else 0.0
+    rows["physics_calls_s"] = {"rollouts": t_n, "evaluation": t_k, "fused": t_kn}
+    rows["rollouts_s"] = (t_n + (bu - 1) * t_kn + t_k) / bu
 
     def choose(s):
         return lrn._choose(jax.random.PRNGKey(0), s)
@@ -374,8 +445,8 @@ def bench_profile(
     )
     print(
         "  profile {} ({}, {} seeds), per update: whole {:.3f} s, rollouts {:.3f} s, "
-        "GP+EISP {:.3f} s, CSM {:.3f} s, GP+EISP share {:.1f}%, model share {:.1f}%; "
-        "fits only at block starts {:.2f}x faster than selected fits".format(
+        "GP+EISP {:.3f} s, CSM {:.3f} s, GP+EISP share {:.1f}%, model share "
+        "{:.1f}%".format(
             task_name,
             backend,
             n_seeds,
@@ -385,7 +456,6 @@ def bench_profile(
             rows["csm_fit_predict_s"],
             100 * rows["gp_eisp_share"],
             100 * rows["model_share"],
-            rows["speedup_cond_over_where"],
         ),
         flush=True,
     )
@@ -413,9 +483,15 @@ def main(argv=None) -> int:
         "several chunks the compile time is estimated",
     )
     p.add_argument(
+        "--study-joint",
+        action="store_true",
+        help="run active and random as one program (over learner x seed pairs)",
+    )
+    p.add_argument(
         "--physics",
         default="default",
-        help=f"solver settings of the scenes: {sorted(PHYSICS)} or a JSON object "
+        help=f"solver settings of the scenes: {sorted(PHYSICS_PRESETS)} or a JSON "
+        "object "
         "of overrides (MJX and MuJoCo C alike)",
     )
     p.add_argument(
@@ -508,17 +584,28 @@ def main(argv=None) -> int:
             report["study"] = rows
             save()
 
-        bench_study(
-            study_task or tasks[0],
-            seeds,
-            updates,
-            None if study_task else horizon,
-            tuple(args.study_learners.split(",")),
-            args.study_out,
-            {} if study_task else physics,
-            args.study_chunk,
-            on_rows,
-        )
+        if args.study_joint:
+            bench_study_joint(
+                study_task or tasks[0],
+                seeds,
+                updates,
+                None if study_task else horizon,
+                {} if study_task else physics,
+                args.study_chunk,
+                on_rows,
+            )
+        else:
+            bench_study(
+                study_task or tasks[0],
+                seeds,
+                updates,
+                None if study_task else horizon,
+                tuple(args.study_learners.split(",")),
+                args.study_out,
+                {} if study_task else physics,
+                args.study_chunk,
+                on_rows,
+            )
     save()
     print(f"total {report['total_s']:.1f} s", flush=True)
     return 0

@@ -8,15 +8,17 @@
 # Steps (each under its own time limit, STEP_TIMEOUT seconds, default 240):
 #   info         GPU, versions, XLA flags                      -> info.json
 #   parity       tests/test_mjx_parity.py on this machine        -> parity.txt
-#   sim_default  MJX vs strict MuJoCo C, scene settings          -> sim_<task>_default.json
-#   sim_fast     the same with the fast solver settings and
-#                XLA_FLAGS=--xla_gpu_triton_gemm_any=true          -> sim_<task>_fast.json
+#   sim_P        MJX vs strict MuJoCo C with the physics preset P (default, fast,
+#                ...: aicsm_jax.tasks.scene.PHYSICS_PRESETS); any preset but
+#                default also sets XLA_FLAGS=--xla_gpu_triton_gemm_any=true
+#                                                               -> sim_<task>_<P>.json
 #   study_N      ball-in-a-cup active and random studies of N
-#                seeds each, 40 updates (e.g. study_32)           -> study_<N>.json
-#   profile_N    where one update's time goes at N seeds          -> profile_<N>.json
+#                seeds each, 40 updates (e.g. study_32)  -> study_<N>_<PHYSICS>.json
+#   profile_N    where one update's time goes at N seeds -> profile_<N>_<PHYSICS>.json
 # Settings by environment: TASK (ball_in_cup), BATCHES (1024,4096,16384,32768),
-# PHYSICS (fast: the settings of the studies and the profile), UPDATES (40),
-# CHUNK (10), JOINT (0: active and random one after the other; 1: as one program).
+# PHYSICS (default | fast: the solver settings of the studies and the profile;
+# fast also sets XLA_FLAGS=--xla_gpu_triton_gemm_any=true), UPDATES (40),
+# CHUNK (10), JOINT (1: active and random as one program; 0: one after the other).
 set -uo pipefail
 OUT=${OUT:-gpu_out}
 mkdir -p "$OUT"
@@ -24,10 +26,11 @@ export PYTHONUNBUFFERED=1
 PY=${PY:-python3}
 TASK=${TASK:-ball_in_cup}
 BATCHES=${BATCHES:-1024,4096,16384,32768}
-PHYSICS=${PHYSICS:-fast}
+PHYSICS=${PHYSICS:-default}
 UPDATES=${UPDATES:-40}
 CHUNK=${CHUNK:-10}
 FAST_XLA="--xla_gpu_triton_gemm_any=true"
+STUDY_XLA=$([ "$PHYSICS" = fast ] && echo "$FAST_XLA")
 CACHE=${CACHE:-/tmp/aicsm_xla_cache}
 log() { echo "=== $* ($(date -u +%H:%M:%S))" | tee -a "$OUT/log.txt"; }
 run() { timeout "${STEP_TIMEOUT:-240}" "$@" 2>&1 | tee -a "$OUT/log.txt"; }
@@ -41,23 +44,21 @@ json.dump({'versions': versions(), 'device': device_info(), \
 'xla_flags': os.environ.get('XLA_FLAGS', '')}, open('$OUT/info.json', 'w'), indent=2)" ;;
     parity)
       run $PY -m pytest -q -p no:cacheprovider tests/test_mjx_parity.py > "$OUT/parity.txt" ;;
-    sim_default)
-      run $PY scripts/bench.py --parts sim --tasks "$TASK" --batches "$BATCHES" \
-        --repeat 1 --no-c-path --out "$OUT/sim_${TASK}_default.json" ;;
-    sim_fast)
-      XLA_FLAGS="$FAST_XLA" run $PY scripts/bench.py --parts sim --tasks "$TASK" \
-        --batches "$BATCHES" --repeat 1 --no-c-path --physics fast \
-        --out "$OUT/sim_${TASK}_fast.json" ;;
+    sim_*)
+      p=${step#sim_}
+      run env XLA_FLAGS="$([ "$p" = default ] || echo "$FAST_XLA")" $PY scripts/bench.py \
+        --parts sim --tasks "$TASK" --batches "$BATCHES" --repeat 1 --no-c-path \
+        --physics "$p" --out "$OUT/sim_${TASK}_${p}.json" ;;
     study_*)
       n=${step#study_}
-      XLA_FLAGS="$FAST_XLA" run $PY scripts/bench.py --parts study --tasks "$TASK" \
+      run env XLA_FLAGS="$STUDY_XLA" $PY scripts/bench.py --parts study --tasks "$TASK" \
         --study-seeds "$n" --updates "$UPDATES" --study-chunk "$CHUNK" \
         --physics "$PHYSICS" --compile-cache "$CACHE" \
-        $([ "${JOINT:-0}" = 1 ] && echo --study-joint) --out "$OUT/study_${n}.json" ;;
+        $([ "${JOINT:-1}" = 1 ] && echo --study-joint) --out "$OUT/study_${n}_${PHYSICS}.json" ;;
     profile_*)
       n=${step#profile_}
-      XLA_FLAGS="$FAST_XLA" run $PY scripts/bench.py --parts profile --tasks "$TASK" \
-        --profile-seeds "$n" --physics "$PHYSICS" --out "$OUT/profile_${n}.json" ;;
+      run env XLA_FLAGS="$STUDY_XLA" $PY scripts/bench.py --parts profile --tasks "$TASK" \
+        --profile-seeds "$n" --physics "$PHYSICS" --out "$OUT/profile_${n}_${PHYSICS}.json" ;;
     *) echo "unknown step $step" | tee -a "$OUT/log.txt" ;;
   esac
 done

@@ -1,11 +1,15 @@
 """Learners on the analytic toy task: behaviour, determinism, transforms."""
 
+from pathlib import Path
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from aicsm_jax.learners import Learner, LearnerConfig, make_run, updates_to_success
+from aicsm_jax.tasks import make_task
 from aicsm_jax.tasks.toy import ToyTask
 
 TASK = ToyTask(n_params=6, tau_values=np.arange(29.0, 44.0, 2.0), tau0=35.0)
@@ -77,8 +81,8 @@ def test_advance_in_chunks_equals_one_run():
     whole = jax.jit(lrn.run)(key)
     adv = jax.jit(lrn.advance, static_argnums=1)
     s = jax.jit(lrn.init)(key)
-    s, h1 = adv(s, 4)
-    s, h2 = adv(s, 2)
+    s, h1 = adv(s, 4, 0)
+    s, h2 = adv(s, 2, 4)
     np.testing.assert_allclose(
         np.concatenate([h1.sp_exp, h2.sp_exp]), np.asarray(whole.sp_exp), rtol=1e-5
     )
@@ -114,21 +118,18 @@ def test_learning_rate_model_options():
 
 
 @pytest.mark.parametrize("name", ["active", "dasilva"])
-def test_known_update_count_gives_the_same_run_in_chunks(name):
-    """advance(state, n, first_update) (fits only at block starts, under a real
-    cond) gives the run of the where-selected path, in chunks and vmapped.
-    (The random learner's schedule is the active one's: delta per block.)"""
+def test_chunks_of_any_size_give_the_same_run(name):
+    """A chunk may end inside a block (the next update's rollouts are carried)."""
     cfg = SMALL.replace(learner=name, dasilva_task_updates=3, delta=2)
     lrn = Learner(TASK, cfg)
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    init = jax.vmap(lrn.init)(keys)
-    _, ref = jax.jit(jax.vmap(lambda s: lrn.advance(s, cfg.n_updates)))(init)
+    ref = jax.jit(jax.vmap(lrn.run))(keys)
 
     def chunk(s, n, u0):
         return jax.vmap(lambda x: lrn.advance(x, n, u0), in_axes=0)(s)
 
     run = jax.jit(chunk, static_argnums=1)
-    s, h1 = run(init, 3, jnp.int32(0))
+    s, h1 = run(jax.vmap(lrn.init)(keys), 3, jnp.int32(0))
     s, h2 = run(s, 7, jnp.int32(3))
     got = jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=1), h1, h2)
     for a, b, f in zip(got, ref, ref._fields):
@@ -139,3 +140,103 @@ def test_known_update_count_gives_the_same_run_in_chunks(name):
             atol=1e-6,
             err_msg=f"{name}: {f}",
         )
+
+
+REFERENCE_FILE = Path(__file__).parent / "data" / "learner_reference.npz"
+REF_SMALL = LearnerConfig(
+    n_updates=10, n_init_updates=4, n_rollouts=8, n_best=8, gp_steps=30, gp_restarts=1
+)
+REF_TINY = LearnerConfig(
+    n_updates=5,
+    n_init_updates=2,
+    delta=2,
+    dasilva_task_updates=2,
+    n_rollouts=3,
+    n_best=3,
+    gp_steps=10,
+    gp_restarts=1,
+)
+
+
+def _assert_matches_reference(prefix, hist):
+    with np.load(REFERENCE_FILE) as ref:
+        reference = dict(ref)
+    for f, v in hist._asdict().items():
+        np.testing.assert_allclose(
+            np.asarray(v, np.float64),
+            reference[f"{prefix}_{f}"].astype(np.float64),
+            rtol=1e-5,
+            atol=1e-6,
+            err_msg=f"{prefix}: {f}",
+        )
+
+
+@pytest.mark.parametrize("name", ["active", "random", "dasilva"])
+def test_fused_physics_calls_reproduce_the_two_call_loop_toy(name):
+    """The loop with one physics call per update (the CSM's evaluation fused
+    with the next update's rollouts) gives the histories that the loop with
+    separate calls recorded (tests/data/learner_reference.npz)."""
+    cfg = REF_SMALL.replace(learner=name, dasilva_task_updates=3, delta=2)
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+    hist = jax.jit(jax.vmap(Learner(make_task("toy"), cfg).run))(keys)
+    _assert_matches_reference(f"toy_{name}", hist)
+
+
+def test_fused_physics_calls_reproduce_the_two_call_loop_mjx():
+    task = make_task("ball_in_cup", horizon=0.3)
+    keys = jax.random.split(jax.random.PRNGKey(7), 2)
+    hist = jax.jit(jax.vmap(Learner(task, REF_TINY.replace(learner="active")).run))(
+        keys
+    )
+    _assert_matches_reference("bic_active", hist)
+
+
+class _CountingToy(ToyTask):
+    """Counts the physics calls that run and the worlds each one simulates."""
+
+    calls: ClassVar[list] = []
+
+    def evaluate(self, thetas, taus):
+        jax.debug.callback(lambda t: self.calls.append(t.shape[0]), taus)
+        return super().evaluate(thetas, taus)
+
+
+def test_one_physics_call_per_update_inside_a_block():
+    task = _CountingToy(n_params=6, tau_values=np.arange(29.0, 44.0, 2.0), tau0=35.0)
+    cfg = SMALL.replace(learner="active", n_init_updates=4, delta=2, n_updates=10)
+    task.calls.clear()
+    jax.block_until_ready(jax.jit(Learner(task, cfg).run)(jax.random.PRNGKey(0)))
+    jax.effects_barrier()
+    N, K = cfg.n_rollouts, task.tau_values.size
+    # demo on the grid; initial run: 1 + 3 fused + 1 (7 calls would be 10);
+    # each block of delta = 2: rollouts, fused, evaluation (3, not 4).
+    init = [K, N] + [K + N] * 3 + [K]
+    block = [N, K + N, K]
+    assert task.calls == init + block * 3
+
+
+def test_joint_learner_runs_equal_separate_runs():
+    act = SMALL.replace(learner="active")
+    rnd = SMALL.replace(learner="random")
+    keys = jax.random.split(jax.random.PRNGKey(5), 2)
+    joint = Learner(TASK, act, joint=(rnd,))
+    both = jax.jit(jax.vmap(joint.run))(
+        jnp.concatenate([keys, keys]), jnp.array([0, 0, 1, 1])
+    )
+    for i, cfg in enumerate((act, rnd)):
+        alone = jax.jit(jax.vmap(Learner(TASK, cfg).run))(keys)
+        for a, b, f in zip(both, alone, alone._fields):
+            np.testing.assert_allclose(
+                np.asarray(a[2 * i : 2 * i + 2], np.float64),
+                np.asarray(b, np.float64),
+                rtol=1e-5,
+                atol=1e-6,
+                err_msg=f"{cfg.learner}: {f}",
+            )
+
+
+def test_joint_learner_refuses_configs_that_differ_elsewhere():
+    with pytest.raises(ValueError, match="differ only"):
+        Learner(TASK, SMALL, joint=(SMALL.replace(learner="random", delta=3),))
+    with pytest.raises(ValueError, match="differ only"):
+        Learner(TASK, SMALL, joint=(SMALL.replace(learner="dasilva"),))

@@ -5,6 +5,10 @@ The same compiled MjModel goes to ``mujoco.mj_step`` (float64) and, through
 state, same control sequence (the demo's joint targets, held for each 10 ms
 control period). The ball and rim positions are compared at every control step.
 
+Both with the scene's own solver settings and with the "fast" preset (one
+Newton iteration, four line-search iterations, dense Jacobian), so that a
+speed setting is kept only where MJX still runs MuJoCo C's physics.
+
 Tolerance: 1 mm over the first 0.5 s (the ball swings on a taut string, no
 contact) and 5 mm over the whole 2.5 s episode (string slack and taut again,
 ball-cup contacts for 37 cm). The difference is float32 rounding (about 1e-7 m
@@ -25,9 +29,11 @@ from aicsm_jax.tasks.ball_in_cup import BallInCup
 TAUS = (35.0, 37.0)  # a near miss and a catch (ball-cup contacts)
 
 
-@pytest.fixture(scope="module")
-def task():
-    return BallInCup(batch_mode="map")
+@pytest.fixture(scope="module", params=["default", "fast"])
+def task(request):
+    """The scene with its own solver settings and with the fast preset
+    (``scene.PHYSICS_PRESETS``): a setting is kept only where parity holds."""
+    return BallInCup(batch_mode="map", physics=request.param)
 
 
 def _c_trajectory(task, theta, tau):
@@ -57,6 +63,8 @@ def test_options_are_identical(task):
         assert int(mx.opt.integrator) == opt.integrator
         assert int(mx.opt.solver) == opt.solver
         assert int(mx.opt.cone) == opt.cone
+        assert int(mx.opt.jacobian) == opt.jacobian
+        assert opt.iterations == task.mj_model.opt.iterations
         assert task.c_model(tau).tendon_range[0, 1] == pytest.approx(tau / 100)
 
 

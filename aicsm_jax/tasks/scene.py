@@ -67,8 +67,31 @@ _JACOBIAN = {
 }
 
 
-def check_physics(physics: dict | None) -> dict:
-    """Returns the physics overrides as a plain dict; ValueError for bad ones."""
+# Named settings: "default" is the scene files' own; "fast" halves the line
+# search and takes the dense Jacobian (MJX parity holds, tests/test_mjx_parity.py);
+# "it1" is one Newton iteration as well, which breaks the catches (kept only to
+# measure what the solver costs). docs/scenes.md gives each one's effect.
+PHYSICS_PRESETS = {
+    "default": {},
+    "fast": {"iterations": 4, "ls_iterations": 4, "jacobian": "dense"},
+    "it1": {"iterations": 1, "ls_iterations": 4, "jacobian": "dense"},
+}
+
+
+def check_physics(physics: dict | str | None) -> dict:
+    """Returns the physics overrides as a plain dict; ValueError for bad ones.
+
+    Args:
+      physics: a dict of ``PHYSICS_KEYS`` overrides, a ``PHYSICS_PRESETS`` name,
+        or None (the scene's own settings).
+    """
+    if isinstance(physics, str):
+        if physics not in PHYSICS_PRESETS:
+            raise ValueError(
+                f"physics preset must be one of {sorted(PHYSICS_PRESETS)}, "
+                f"got {physics!r}"
+            )
+        physics = PHYSICS_PRESETS[physics]
     physics = dict(physics or {})
     unknown = sorted(set(physics) - set(PHYSICS_KEYS))
     if unknown:
