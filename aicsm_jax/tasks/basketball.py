@@ -56,9 +56,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from aicsm_jax import batching, dmp
+from aicsm_jax._mjx import mjx
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.arm_task import ArmTask
