@@ -20,13 +20,13 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from aicsm_jax import batching
+from aicsm_jax._mjx import mjx
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout, LRUCache
 
 
 def ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
@@ -78,7 +78,7 @@ class ArmTask:
         kp = m.actuator_gainprm[act, 0]
         kv = -m.actuator_biasprm[act, 2]
         self._kv_over_kp = kv / kp
-        self._c_models: dict[float, mujoco.MjModel] = {}
+        self._c_models = LRUCache()
         self._c_sim: CRollout | None = None
 
     def _finish_setup(self) -> None:
@@ -103,8 +103,9 @@ class ArmTask:
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
         """Pure, jittable: (B, P) policies, (B,) task parameters -> result.
 
-        One compiled call for the whole batch; inputs are not checked (use
-        ``rollout``).
+        One compiled call for the whole batch. Inputs are not checked (use
+        ``rollout``): a tau outside the task's range (e.g. -10 cm) is simulated
+        and scored as given, and may report success.
         """
         return self.evaluate_info(thetas, taus).result
 
@@ -125,11 +126,8 @@ class ArmTask:
         return self._c_sim
 
     def c_model(self, tau_cm: float) -> mujoco.MjModel:
-        """A MuJoCo C model for tau (task units); cached per rounded tau."""
-        key = CRollout.key(tau_cm)
-        if key not in self._c_models:
-            self._c_models[key] = self._build_c_model(key)
-        return self._c_models[key]
+        """A MuJoCo C model for tau (task units); cached per rounded tau (LRU)."""
+        return self._c_models.get_or_make(CRollout.key(tau_cm), self._build_c_model)
 
     def _initial_state_c(self, tau_cm: float) -> np.ndarray:
         m = self.c_model(tau_cm)

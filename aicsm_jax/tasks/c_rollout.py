@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 import mujoco
@@ -19,6 +20,34 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+# Task parameters whose C model and initial state are kept (least recently used
+# dropped). Without a bound, 2,204 distinct task parameters through the API held
+# 3.85 GB (about 1.7 MB each); a study uses its K evaluation values (15-25).
+C_CACHE_SIZE = 256
+
+
+class LRUCache(OrderedDict):
+    """A dict that keeps its ``maxsize`` most recently used entries (thread-safe
+    lookups; two callers may both make a missing entry, and one is kept)."""
+
+    def __init__(self, maxsize: int = C_CACHE_SIZE):
+        super().__init__()
+        self.maxsize = int(maxsize)
+        self._lru_lock = threading.Lock()
+
+    def get_or_make(self, key, make: Callable):
+        """The entry for key, made by ``make(key)`` if missing."""
+        with self._lru_lock:
+            if key in self:
+                self.move_to_end(key)
+                return self[key]
+        value = make(key)
+        with self._lru_lock:
+            self[key] = value
+            while len(self) > self.maxsize:
+                self.popitem(last=False)
+        return value
 
 
 def cpu_cores() -> int:
@@ -62,7 +91,7 @@ class CRollout:
         self.n_substeps = int(n_substeps)
         self._model_of = model_of
         self._state0_of = state0_of
-        self._state0: dict[float, np.ndarray] = {}
+        self._state0 = LRUCache()
         self._pools: dict[int, tuple[mj_rollout.Rollout, list[mujoco.MjData]]] = {}
         # One pool's MjData must not be stepped by two callers at once (jax may
         # run the callbacks of several devices concurrently). The initial-state
@@ -76,12 +105,13 @@ class CRollout:
 
     def state0(self, tau: float) -> np.ndarray:
         """The initial state for tau, built once (read-only view)."""
-        k = self.key(tau)
-        if k not in self._state0:
+
+        def make(k):
             s = np.asarray(self._state0_of(k), float).copy()
             s.flags.writeable = False
-            self._state0[k] = s
-        return self._state0[k]
+            return s
+
+        return self._state0.get_or_make(self.key(tau), make)
 
     def close(self) -> None:
         """Stops the thread pools (a later ``run`` starts new ones)."""
