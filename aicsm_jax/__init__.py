@@ -6,12 +6,15 @@ The public API:
   :mod:`learning_rate`, :mod:`acquisition`;
 - tasks: :func:`make_task` (``ball_in_cup``, ``basketball``, ``toy``);
 - learners: :class:`LearnerConfig`, :class:`Learner`, :func:`make_run`;
-- studies: :class:`StudySpec`, :func:`run_study`, :func:`load_results`.
+- studies: :class:`StudySpec`, :func:`run_study`, :func:`load_results`,
+  :mod:`export` (tidy rows, the learned CSM's policy),
+  :func:`enable_compilation_cache`.
 """
 
 __version__ = "0.1.0"
 
-from aicsm_jax import acquisition, csm, dmp, gp, learning_rate, power
+from aicsm_jax import acquisition, csm, dmp, export, gp, learning_rate, power
+from aicsm_jax._cache import enable_compilation_cache
 from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
 from aicsm_jax.study import StudySpec, load_results, run_study
 from aicsm_jax.tasks import make_task
@@ -24,6 +27,8 @@ __all__ = [
     "acquisition",
     "csm",
     "dmp",
+    "enable_compilation_cache",
+    "export",
     "gp",
     "learning_rate",
     "load_results",

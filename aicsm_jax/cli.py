@@ -1,13 +1,159 @@
-"""The ``aicsm-jax`` console script: run, plot, rollout, render."""
+"""The ``aicsm-jax`` console script: run, plot, export, rollout, render.
+
+Stdout holds only each command's result (JSON, CSV, or the paths it wrote);
+progress, notices and errors go to stderr. Errors a user can fix are one line
+(``error: ...``, exit status 1), never a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import re
 import sys
+import typing
 from pathlib import Path
 
 import numpy as np
+
+TASKS = ["ball_in_cup", "basketball", "toy"]
+
+# LearnerConfig fields whose flags predate the generated ones: the old name is
+# kept (and shown first), the field's own name works too.
+_LEGACY_FLAGS = {
+    "n_updates": "--updates",
+    "n_init_updates": "--init-updates",
+    "n_rollouts": "--rollouts",
+    "csm_kernel": "--kernel",
+    "csm_selection": "--selection",
+}
+# Fields whose command-line default is derived from another setting.
+_DERIVED_DEFAULTS = {"n_best": ("min(n_rollouts, 10)", lambda a: min(a.n_rollouts, 10))}
+
+
+def _fail(msg: str, code: int = 1) -> typing.NoReturn:
+    print(f"error: {msg}", file=sys.stderr)
+    raise SystemExit(code)
+
+
+def _version() -> str:
+    import importlib.metadata as md
+
+    from aicsm_jax import __version__
+
+    def v(name):
+        try:
+            return md.version(name)
+        except md.PackageNotFoundError:
+            return "not installed"
+
+    return (
+        f"aicsm-jax {__version__} (jax {v('jax')}, jaxlib {v('jaxlib')}, "
+        f"mujoco {v('mujoco')}, mujoco-mjx {v('mujoco-mjx')})"
+    )
+
+
+# -- LearnerConfig on the command line ---------------------------------------------
+def docstring_attributes(cls) -> dict[str, str]:
+    """The ``Attributes:`` section of a Google-style docstring: name -> text."""
+    doc = cls.__doc__ or ""
+    lines = doc.splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes:")
+    except StopIteration:
+        return {}
+    out: dict[str, str] = {}
+    indent = None
+    name = None
+    for ln in lines[start + 1 :]:
+        if not ln.strip():
+            if out:
+                break
+            continue
+        lead = len(ln) - len(ln.lstrip())
+        if indent is None:
+            indent = lead
+        if lead < indent:
+            break
+        m = re.match(r"([\w, ]+):\s*(.*)", ln.strip())
+        if lead == indent and m:
+            names = [n.strip() for n in m.group(1).split(",")]
+            for n in names:
+                out[n] = m.group(2)
+            name = names
+        elif name is not None:
+            for n in name:
+                out[n] += " " + ln.strip()
+    return out
+
+
+def _plain(text: str) -> str:
+    return text.replace("``", "").replace("%", "%%")
+
+
+def add_dataclass_flags(parser, cls, legacy=None, derived=None) -> list[str]:
+    """Adds one flag per field of the dataclass ``cls``, typed from its
+    annotations, helped by its docstring, defaults shown; returns the fields.
+
+    ``--field-name`` for every field (``legacy`` maps a field to an older flag
+    that is kept as well); Literal types give choices, bools a
+    ``--x/--no-x`` pair. ``derived`` maps a field to (shown default, function
+    of the parsed args) for defaults that follow other flags.
+    """
+    legacy = legacy or {}
+    derived = derived or {}
+    hints = typing.get_type_hints(cls)
+    docs = docstring_attributes(cls)
+    group = parser.add_argument_group(f"{cls.__name__} (every field)")
+    names = []
+    for f in dataclasses.fields(cls):
+        t = hints[f.name]
+        flags = [f"--{f.name.replace('_', '-')}"]
+        if f.name in legacy:
+            flags.insert(0, legacy[f.name])
+        kw: dict = {"dest": f.name}
+        args = typing.get_args(t)
+        optional = type(None) in args
+        base = [a for a in args if a is not type(None)]
+        if typing.get_origin(t) is typing.Literal:
+            base = [t]
+        if len(base) == 1 and typing.get_origin(base[0]) is typing.Literal:
+            kw["choices"] = list(typing.get_args(base[0]))
+            kw["type"] = str
+        elif t is bool:
+            kw["action"] = argparse.BooleanOptionalAction
+        elif t in (int, float, str):
+            kw["type"] = t
+            kw["metavar"] = t.__name__.upper()
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: no flag for type {t}")
+        if f.name in derived:
+            shown = derived[f.name][0]
+            kw["default"] = None
+        else:
+            shown = f.default
+            kw["default"] = f.default
+            if optional and f.default is None:
+                shown = "None"
+        kw["help"] = f"{_plain(docs.get(f.name, f.name))} (default: {shown})"
+        if "choices" in kw and "metavar" not in kw:
+            kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
+        group.add_argument(*flags, **kw)
+        names.append(f.name)
+    return names
+
+
+def _learner_config(args):
+    from aicsm_jax.learners import LearnerConfig
+
+    kw = {}
+    for f in dataclasses.fields(LearnerConfig):
+        v = getattr(args, f.name)
+        if f.name in _DERIVED_DEFAULTS and v is None:
+            v = _DERIVED_DEFAULTS[f.name][1](args)
+        kw[f.name] = v
+    return LearnerConfig(**kw)
 
 
 def _task_kwargs(args) -> dict:
@@ -19,59 +165,88 @@ def _task_kwargs(args) -> dict:
     return kw
 
 
+def _make_task(name: str, kwargs: dict):
+    from aicsm_jax.tasks import make_task
+
+    try:
+        return make_task(name, **kwargs)
+    except (ValueError, TypeError) as e:
+        _fail(str(e))
+
+
 def _load_policy(task, spec: str) -> np.ndarray:
+    """A policy from 'demo' or a .npy file of shape (n_params,), real numbers."""
     if spec == "demo":
         return np.asarray(task.demo_theta(), np.float32)
     path = Path(spec)
+    expect = f"a .npy file of {task.n_params} real numbers (np.save)"
     if not path.is_file():
-        raise SystemExit(f"error: --policy must be 'demo' or a .npy file, got {spec!r}")
-    theta = np.load(path)
+        _fail(f"--policy must be 'demo' or {expect}, got {spec!r}")
+    try:
+        theta = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as e:
+        _fail(f"--policy {path} is not {expect}: {e}")
+    if not isinstance(theta, np.ndarray):  # an .npz archive
+        theta.close()
+        _fail(f"--policy {path} is an .npz archive; expected {expect}")
+    if np.iscomplexobj(theta):
+        _fail(f"--policy {path} holds complex numbers; expected {expect}")
+    if not (
+        np.issubdtype(theta.dtype, np.floating)
+        or np.issubdtype(theta.dtype, np.integer)
+    ):
+        _fail(f"--policy {path} holds {theta.dtype} values; expected {expect}")
     if theta.shape != (task.n_params,):
-        raise SystemExit(
-            f"error: policy in {path} has shape {theta.shape}, expected ({task.n_params},)"
-        )
+        _fail(f"policy in {path} has shape {theta.shape}, expected ({task.n_params},)")
     return theta.astype(np.float32)
 
 
+# -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from aicsm_jax.learners import LearnerConfig
-    from aicsm_jax.study import ResultsError, StudySpec, run_study
-
-    cfg = LearnerConfig(
-        learner=args.learner,
-        n_updates=args.updates,
-        n_init_updates=args.init_updates,
-        delta=args.delta,
-        n_rollouts=args.rollouts,
-        n_best=min(args.rollouts, 10),
-        csm_kernel=args.kernel,
-        csm_selection=args.selection,
-        eisp_variant=args.eisp_variant,
-        c_d=args.c_d,
-    )
-    try:
-        cfg.validate()
-    except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
-    spec = StudySpec(
-        task=args.task,
-        learner=cfg,
-        n_seeds=args.seeds,
-        seed=args.seed,
-        chunk=args.chunk,
-        task_kwargs=_task_kwargs(args),
-        batch_mode=args.batch_mode or ("vmap" if args.backend == "c" else "auto"),
-    )
-    try:
-        hist = run_study(spec, args.out, resume=args.resume)
-    except (ResultsError, FileExistsError, ValueError) as e:
-        raise SystemExit(f"error: {e}") from None
     from aicsm_jax.learners import updates_to_success
+    from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
+
+    try:
+        cfg = _learner_config(args)
+        spec = StudySpec(
+            task=args.task,
+            learner=cfg,
+            n_seeds=args.seeds,
+            seed=args.seed,
+            chunk=args.chunk,
+            task_kwargs=_task_kwargs(args),
+            batch_mode=args.batch_mode or ("vmap" if args.backend == "c" else "auto"),
+        )
+        spec.check()
+    except ValueError as e:
+        _fail(str(e))
+    if not args.no_compile_cache:
+        from aicsm_jax._cache import enable_compilation_cache
+
+        try:
+            enable_compilation_cache()
+        except OSError as e:
+            print(f"warning: no compilation cache ({e})", file=sys.stderr)
+    try:
+        hist = run_study(
+            spec,
+            args.out,
+            resume=args.resume,
+            force=args.force,
+            progress=None if args.quiet else "bar",
+        )
+    except (ResultsError, FileExistsError, ValueError) as e:
+        _fail(str(e))
+    except OSError as e:
+        _fail(f"cannot write the study into --out {args.out}: {e}")
+    except KeyboardInterrupt:
+        _interrupted(args.out)
 
     first = updates_to_success(hist["success_rate"])
     ok = np.isfinite(first)
     msg = {
         "out": str(args.out),
+        "fingerprint": fingerprint(spec),
         "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
         "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
         "seeds_all_success": int(ok.sum()),
@@ -83,6 +258,22 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _interrupted(out) -> typing.NoReturn:
+    from aicsm_jax.study import ResultsError, load_config
+
+    try:
+        meta = load_config(out)
+        done = f"{meta['updates_done']} of {meta['spec']['learner']['n_updates']}"
+        print(
+            f"interrupted: {out} keeps its finished chunks ({done} policy updates); "
+            "continue with the same command and --resume",
+            file=sys.stderr,
+        )
+    except ResultsError:
+        print(f"interrupted before the first chunk was saved in {out}", file=sys.stderr)
+    raise SystemExit(130)
+
+
 def cmd_plot(args) -> int:
     from aicsm_jax.plots import plot_studies
     from aicsm_jax.study import ResultsError, load_results
@@ -90,22 +281,43 @@ def cmd_plot(args) -> int:
     try:
         results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
     except ResultsError as e:
-        raise SystemExit(f"error: {e}") from None
+        _fail(str(e))
     out = args.out or args.dirs[0]
     for p in plot_studies(results, out, metric=args.metric):
         print(p)
     return 0
 
 
-def cmd_rollout(args) -> int:
-    from aicsm_jax.tasks import make_task
+def cmd_export(args) -> int:
+    from aicsm_jax import export
+    from aicsm_jax.study import ResultsError, load_results
 
-    task = make_task(args.task, **_task_kwargs(args))
+    try:
+        results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
+    except ResultsError as e:
+        _fail(str(e))
+    parts = [export.to_csv(r) for r in results]
+    text = parts[0] + "".join(p.split("\n", 1)[1] for p in parts[1:])
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    from aicsm_jax.io import write_text
+
+    try:
+        write_text(args.out, text)
+    except OSError as e:
+        _fail(f"cannot write --out {args.out}: {e}")
+    print(args.out)
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
         res = task.rollout(theta[None], np.array([args.tau], np.float32))
     except ValueError as e:
-        raise SystemExit(f"error: {e}") from None
+        _fail(str(e))
     out = {k: np.asarray(v)[0].item() for k, v in res._asdict().items()}
     out.update(task=args.task, tau=args.tau, policy=args.policy)
     print(json.dumps(out, indent=2))
@@ -113,52 +325,84 @@ def cmd_rollout(args) -> int:
 
 
 def cmd_render(args) -> int:
+    if args.frames < 1:
+        _fail(f"--frames must be >= 1, got {args.frames}")
+    if (args.study is None) == (args.task is None):
+        _fail("give --task (with --policy) or --study (with --seed)")
+    if args.study is not None:
+        task, theta = _study_policy(args)
+    else:
+        task = _make_task(args.task, _task_kwargs(args))
+        theta = _load_policy(task, args.policy)
     from aicsm_jax import render
-    from aicsm_jax.tasks import make_task
+    from aicsm_jax.tasks.base import check_inputs
 
-    task = make_task(args.task, **_task_kwargs(args))
-    theta = _load_policy(task, args.policy)
     try:
-        from aicsm_jax.tasks.base import check_inputs
-
         check_inputs(task, theta[None], np.array([args.tau], np.float32))
         paths = render.render_task(
             task, theta, args.tau, args.out, n_frames=args.frames
         )
     except (ValueError, RuntimeError) as e:
-        raise SystemExit(f"error: {e}") from None
+        _fail(str(e))
+    except OSError as e:
+        _fail(f"cannot write --out {args.out}: {e}")
     for p in paths:
         print(p)
     return 0
 
 
+def _study_policy(args):
+    """(task, theta) of the learned CSM of ``--study`` at ``--tau``."""
+    from aicsm_jax import export
+    from aicsm_jax.study import ResultsError, StudySpec, load_results
+
+    if args.policy != "demo":
+        _fail("--policy does not go with --study (the study's CSM gives the policy)")
+    try:
+        res = load_results(args.study, allow_incomplete=True)
+    except ResultsError as e:
+        _fail(str(e))
+    spec = StudySpec.from_json(res["meta"]["spec"])
+    if spec.task == "toy":
+        _fail("the study's task is 'toy', which has no scene to render")
+    kw = {k: v for k, v in spec.task_kwargs.items() if k != "backend"}
+    if args.horizon is not None:
+        kw["horizon"] = args.horizon
+    task = _make_task(spec.task, kw)
+    try:
+        theta = export.csm_policy(res, args.seed, args.tau, task=task)
+    except ValueError as e:
+        _fail(str(e))
+    return task, theta
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from aicsm_jax.learners import LearnerConfig
+
     p = argparse.ArgumentParser(
         prog="aicsm-jax",
         description="Active incremental learning of a contextual skill model (JAX + MJX).",
     )
+    p.add_argument("--version", action="version", version=_version())
     sub = p.add_subparsers(dest="cmd", required=True)
-    tasks = ["ball_in_cup", "basketball", "toy"]
 
-    r = sub.add_parser("run", help="run a study (many seeds of one learner)")
-    r.add_argument("--task", choices=tasks, default="ball_in_cup")
-    r.add_argument(
-        "--learner", choices=["active", "random", "dasilva"], default="active"
+    r = sub.add_parser(
+        "run",
+        help="run a study (many seeds of one learner)",
+        description="Runs a study; prints its JSON summary on stdout, progress on "
+        "stderr.",
     )
-    r.add_argument("--seeds", type=int, default=2)
-    r.add_argument("--seed", type=int, default=0, help="base seed")
-    r.add_argument("--updates", type=int, default=40, help="policy-update budget")
-    r.add_argument("--init-updates", type=int, default=6, help="PoWER updates on tau0")
-    r.add_argument("--delta", type=int, default=2)
-    r.add_argument("--rollouts", type=int, default=10, help="PoWER rollouts per update")
-    r.add_argument("--kernel", choices=["gpdmp", "rbf"], default="gpdmp")
-    r.add_argument("--selection", choices=["regions", "all"], default=None)
     r.add_argument(
-        "--eisp-variant", choices=["as_written", "candidate"], default="as_written"
+        "--task", choices=TASKS, default="ball_in_cup", help="(default: ball_in_cup)"
     )
-    r.add_argument("--c-d", type=float, default=-0.1)
+    r.add_argument("--seeds", type=int, default=2, help="independent runs (default: 2)")
+    r.add_argument(
+        "--seed", type=int, default=0, help="base seed, in [0, 2**32) (default: 0)"
+    )
     r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
-    r.add_argument("--chunk", type=int, default=5, help="updates per checkpoint")
+    r.add_argument(
+        "--chunk", type=int, default=5, help="updates per checkpoint (default: 5)"
+    )
     r.add_argument(
         "--batch-mode",
         choices=["auto", "vmap", "map"],
@@ -169,10 +413,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         choices=["mjx", "c"],
         default="mjx",
-        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)",
+        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx)",
     )
-    r.add_argument("--out", required=True)
-    r.add_argument("--resume", action="store_true")
+    r.add_argument("--out", required=True, help="the study's folder")
+    r.add_argument("--resume", action="store_true", help="continue the study in --out")
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="start from update 0 where --resume finds no checkpoint, or --out holds "
+        "results without a config.json (they are overwritten)",
+    )
+    r.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not keep compiled programs on disk (default: kept in "
+        "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
+    )
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_dataclass_flags(r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS)
     r.set_defaults(fn=cmd_run)
 
     pl = sub.add_parser("plot", help="plot one or more finished studies")
@@ -182,28 +440,53 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--partial", action="store_true", help="plot unfinished studies")
     pl.set_defaults(fn=cmd_plot)
 
+    ex = sub.add_parser(
+        "export",
+        help="tidy rows (seed x update x tau) of one or more studies",
+        description="One row per seed x policy update x task parameter: rewards of "
+        "the CSM, task practised, skill performance (columns: aicsm_jax.export).",
+    )
+    ex.add_argument("dirs", nargs="+")
+    ex.add_argument("--format", choices=["csv"], default="csv")
+    ex.add_argument("--out", default=None, help="file to write (default: stdout)")
+    ex.add_argument("--partial", action="store_true", help="export unfinished studies")
+    ex.set_defaults(fn=cmd_export)
+
     ro = sub.add_parser("rollout", help="evaluate one policy on one task parameter")
-    ro.add_argument("--task", choices=tasks, required=True)
+    ro.add_argument("--task", choices=TASKS, required=True)
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)
     ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
     ro.set_defaults(fn=cmd_rollout)
 
-    re = sub.add_parser("render", help="write a GIF and a PNG filmstrip of a rollout")
-    re.add_argument("--task", choices=["ball_in_cup", "basketball"], required=True)
-    re.add_argument("--tau", type=float, required=True)
-    re.add_argument("--policy", default="demo")
-    re.add_argument("--horizon", type=float, default=None)
-    re.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
-    re.add_argument("--out", required=True, help="output file (.gif); .png beside it")
-    re.set_defaults(fn=cmd_render)
+    re_ = sub.add_parser(
+        "render",
+        help="write a GIF and a PNG filmstrip of a rollout",
+        description="Renders the demo, a policy file, or the learned CSM of a study "
+        "(--study DIR --seed I) at --tau.",
+    )
+    re_.add_argument("--task", choices=["ball_in_cup", "basketball"], default=None)
+    re_.add_argument("--study", default=None, help="a study folder: render its CSM")
+    re_.add_argument(
+        "--seed", type=int, default=0, help="run index of --study (default: 0)"
+    )
+    re_.add_argument("--tau", type=float, required=True)
+    re_.add_argument("--policy", default="demo", help="'demo' or a .npy file")
+    re_.add_argument("--horizon", type=float, default=None)
+    re_.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
+    re_.add_argument("--out", required=True, help="output file; a .png beside it")
+    re_.set_defaults(fn=cmd_render)
     return p
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    return args.fn(args)
+    try:
+        return args.fn(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

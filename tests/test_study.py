@@ -19,11 +19,25 @@ CFG = LearnerConfig(
 SPEC = StudySpec(task="toy", learner=CFG, n_seeds=3, chunk=2)
 
 
+CALLS = []
+
+
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    hist = run_study(SPEC, out, progress=None)
+    hist = run_study(
+        SPEC, out, progress=None, callback=lambda u, m: CALLS.append((u, m))
+    )
     return out, hist
+
+
+def test_callback_gets_every_update_with_per_seed_means(finished):
+    _out, hist = finished
+    assert [u for u, _ in CALLS] == list(range(1, CFG.n_updates + 1))
+    for u, m in CALLS:
+        assert m["sp_exp"] == pytest.approx(hist["sp_exp"][:, u - 1].mean())
+        assert m["success_rate"] == pytest.approx(hist["success_rate"][:, u - 1].mean())
+        assert m["sp_exp_std"] == pytest.approx(hist["sp_exp"][:, u - 1].std())
 
 
 def test_writes_config_and_results(finished):
@@ -124,11 +138,13 @@ def test_run_cli_toy(tmp_path, capsys):
             "2",
             "--out",
             str(out),
+            "--no-compile-cache",
         ]
     )
     assert rc == 0
-    text = capsys.readouterr().out
-    summary = json.loads(text[text.index("{") :])
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)  # stdout holds the summary only
+    assert "compiling" in captured.err and "4/4" in captured.err  # the bar
     assert summary["out"] == str(out)
     assert 0.0 <= summary["final_success_rate_mean"] <= 1.0
     assert load_results(out)["sp_exp"].shape == (2, 4)
@@ -170,3 +186,69 @@ def test_runner_refuses_an_update_count_that_is_not_the_states():
         runner.advance(state, 2, 1)
     state, _ = runner.advance(state, 2, 0)
     assert np.all(np.asarray(jax.device_get(state.update)) == 2)
+
+
+def test_export_csv_has_one_row_per_seed_update_and_tau(finished, tmp_path, capsys):
+    import csv
+
+    out, hist = finished
+    assert cli.main(["export", str(out), "--format", "csv"]) == 0
+    rows = list(csv.DictReader(capsys.readouterr().out.splitlines()))
+    res = load_results(out)
+    S, U, K = res["reward_exp"].shape
+    assert len(rows) == S * U * K
+    r = rows[(2 * U + 4) * K + 7]  # seed 2, update 5, the 8th task parameter
+    assert (r["seed"], r["update"], r["task"], r["learner"]) == (
+        "2",
+        "5",
+        "toy",
+        "active",
+    )
+    assert float(r["tau"]) == res["tau_values"][7]
+    assert float(r["reward_exp"]) == float(res["reward_exp"][2, 4, 7])
+    assert float(r["reward_lin"]) == float(res["reward_lin"][2, 4, 7])
+    assert float(r["task_practised"]) == float(res["task"][2, 4])
+    assert float(r["sp_exp"]) == float(hist["sp_exp"][2, 4])
+    assert cli.main(["export", str(out), "--out", str(tmp_path / "r.csv")]) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "r.csv")
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == S * U * K + 1
+
+
+def test_load_results_as_frame(finished):
+    pd = pytest.importorskip("pandas")
+    out, _ = finished
+    df = load_results(out, as_frame=True)
+    assert isinstance(df, pd.DataFrame)
+    res = load_results(out)
+    means = df.groupby(["seed", "update"])["reward_exp"].mean().to_numpy()
+    np.testing.assert_allclose(means, res["sp_exp"].reshape(-1), rtol=1e-5)
+
+
+def test_as_frame_without_pandas_says_so(finished, monkeypatch):
+    out, _ = finished
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError, match="pip install pandas"):
+        load_results(out, as_frame=True)
+
+
+def test_saved_csm_gives_the_policies_of_the_last_update(finished):
+    """The CSM refitted from each seed's saved database reproduces the rewards
+    the history recorded at the last update (which ends mid-block here)."""
+    from aicsm_jax.export import csm_policy
+    from aicsm_jax.tasks import make_task
+
+    out, _ = finished
+    res = load_results(out)
+    task = make_task("toy")
+    for seed in range(SPEC.n_seeds):
+        thetas = np.stack(
+            [csm_policy(res, seed, float(t), task=task) for t in res["tau_values"]]
+        )
+        r = task.rollout(thetas, res["tau_values"])
+        np.testing.assert_allclose(
+            r.reward_exp, res["reward_exp"][seed, -1], rtol=1e-4, atol=1e-6
+        )
+    with pytest.raises(ValueError, match="seed must lie in"):
+        csm_policy(res, SPEC.n_seeds, 35.0, task=task)
+    with pytest.raises(ValueError, match="tau must lie in"):
+        csm_policy(res, 0, 50.0, task=task)

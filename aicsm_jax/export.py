@@ -1,0 +1,170 @@
+"""Results as tidy rows (CSV, pandas) and the learned CSM's policy of a study.
+
+``to_rows(results)`` turns ``study.load_results`` into columns with one row per
+seed x policy update x task parameter of the evaluation grid; ``aicsm-jax
+export DIR --format csv`` writes them, ``load_results(DIR, as_frame=True)``
+returns them as a pandas DataFrame.
+
+Columns: ``task``, ``learner``, ``base_seed``, ``seed`` (run index i; its key
+is ``fold_in(PRNGKey(base_seed), i)``), ``update`` (1-based policy update),
+``tau`` (task parameter, task units), ``reward_exp`` (eq. 41) and
+``reward_lin`` (eq. 44) of the CSM at ``tau`` after that update,
+``task_practised`` (the task parameter the update practised), ``sp_exp`` and
+``sp_lin`` (skill performance over the grid, eq. 32) and ``success_rate``
+(fraction of the grid where the CSM succeeds) after that update.
+
+Success is recorded per update over the whole grid, not per task parameter:
+the history keeps no per-tau success flag, and it cannot be derived from the
+rewards (eq. (41) mixes the miss distance with the arm's speed), so there is no
+per-row ``success`` column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = (
+    "task",
+    "learner",
+    "base_seed",
+    "seed",
+    "update",
+    "tau",
+    "reward_exp",
+    "reward_lin",
+    "task_practised",
+    "sp_exp",
+    "sp_lin",
+    "success_rate",
+)
+
+
+def to_rows(results: dict) -> dict[str, np.ndarray]:
+    """Tidy columns (see the module docstring) of a ``load_results`` dict.
+
+    Returns:
+      dict column -> (S * U * K,) array, rows ordered by seed, update, tau.
+    """
+    meta = results["meta"]
+    r_exp = np.asarray(results["reward_exp"])  # (S, U, K)
+    S, U, K = r_exp.shape
+    taus = np.asarray(results["tau_values"], np.float64)
+    if taus.shape != (K,):
+        raise ValueError(f"tau_values has shape {taus.shape}, expected ({K},)")
+    seed, update, tau_i = np.meshgrid(
+        np.arange(S), np.arange(1, U + 1), np.arange(K), indexing="ij"
+    )
+
+    def per_update(name):  # (S, U) -> one value per row
+        return np.repeat(np.asarray(results[name])[:, :U].reshape(-1), K)
+
+    n = S * U * K
+    return {
+        "task": np.full(n, meta["spec"]["task"]),
+        "learner": np.full(n, meta["spec"]["learner"]["learner"]),
+        "base_seed": np.full(n, int(meta["spec"]["seed"])),
+        "seed": seed.reshape(-1),
+        "update": update.reshape(-1),
+        "tau": taus[tau_i.reshape(-1)],
+        "reward_exp": r_exp.reshape(-1).astype(np.float64),
+        "reward_lin": np.asarray(results["reward_lin"]).reshape(-1).astype(np.float64),
+        "task_practised": per_update("task").astype(np.float64),
+        "sp_exp": per_update("sp_exp").astype(np.float64),
+        "sp_lin": per_update("sp_lin").astype(np.float64),
+        "success_rate": per_update("success_rate").astype(np.float64),
+    }
+
+
+def to_frame(results: dict):
+    """``to_rows`` as a pandas DataFrame (pandas is imported only here)."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError(
+            "as_frame=True needs pandas, which aicsm_jax does not install: "
+            "pip install pandas (or use aicsm_jax.export.to_rows, plain numpy)"
+        ) from None
+    return pd.DataFrame(to_rows(results), columns=list(COLUMNS))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float | np.floating):
+        return repr(float(v))  # shortest string that reads back to the same float
+    return str(v)
+
+
+def to_csv(results: dict) -> str:
+    """``to_rows`` as CSV text with a header line."""
+    cols = to_rows(results)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(COLUMNS)
+    for row in zip(*(cols[c] for c in COLUMNS)):
+        w.writerow([_fmt(v) for v in row])
+    return buf.getvalue()
+
+
+def write_csv(results: dict, path: str | os.PathLike) -> Path:
+    """Writes ``to_csv(results)`` to ``path`` atomically; returns the path."""
+    from aicsm_jax.io import write_text
+
+    write_text(path, to_csv(results))
+    return Path(path)
+
+
+def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
+    """The policy theta (P,) the learned CSM of run ``seed`` predicts at ``tau``.
+
+    The CSM is fitted on the saved database of that seed (``db_*`` of
+    ``results.npz``) as the learner fits it (``Learner._evaluate_csm``), so at
+    the grid's task parameters it gives the policies whose rewards the last
+    update of the history records. With ``fit_csm_hyper`` the refit draws its
+    restarts from ``PRNGKey(0)``, not the learner's key, and may differ.
+
+    Args:
+      results: ``study.load_results`` of a study.
+      seed: run index in [0, n_seeds).
+      tau: task parameter, in the task's range (task units).
+      task: the study's task, if already built.
+
+    Raises:
+      ValueError: no saved database (a study of an older version), a seed or
+        tau out of range.
+    """
+    import jax
+
+    from aicsm_jax import csm
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.study import DB_KEYS, StudySpec
+    from aicsm_jax.tasks import make_task
+
+    missing = [k for k in DB_KEYS.values() if k not in results]
+    if missing:
+        raise ValueError(
+            "this study's results.npz holds no CSM database (it was written by an "
+            "older aicsm_jax); run the study again to render its skill"
+        )
+    n_seeds = results["db_taus"].shape[0]
+    if not 0 <= seed < n_seeds:
+        raise ValueError(f"seed must lie in [0, {n_seeds - 1}], got {seed}")
+    spec = StudySpec.from_json(results["meta"]["spec"])
+    if task is None:
+        task = make_task(spec.task, **spec.task_kwargs)
+    learner = Learner(task, spec.learner)
+    if not (task.tau_low - 1e-6 <= tau <= task.tau_high + 1e-6):
+        raise ValueError(
+            f"tau must lie in [{task.tau_low:g}, {task.tau_high:g}] {task.units}, "
+            f"got {tau:g}"
+        )
+    db = csm.Database(
+        **{f: jax.numpy.asarray(results[k][seed]) for f, k in DB_KEYS.items()},
+        count=jax.numpy.asarray(np.int32(results["db_stamp"][seed].max() + 1)),
+    )
+    model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
+    theta = csm.predict(learner.csm_cfg, model, np.float32(tau)[None])
+    return np.asarray(theta, np.float32)

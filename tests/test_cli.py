@@ -1,0 +1,136 @@
+"""The console script: clean stdout, --version, every LearnerConfig field as a flag,
+and the persistent compilation cache."""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from aicsm_jax import cli
+from aicsm_jax.learners import LearnerConfig
+
+TINY_RUN = ["run", "--task", "toy", "--seeds", "1", "--updates", "2"]
+TINY_RUN += ["--init-updates", "2", "--rollouts", "2", "--chunk", "2"]
+TINY_RUN += ["--gp-steps", "5", "--gp-restarts", "1"]
+
+
+def _script(*args, env=None, timeout=600):
+    code = "import sys; from aicsm_jax.cli import main; sys.exit(main())"
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        check=False,
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        timeout=timeout,
+    )
+
+
+def test_importing_the_mjx_tasks_prints_nothing_on_stdout():
+    code = "import aicsm_jax.tasks.ball_in_cup, aicsm_jax.tasks.basketball"
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout == ""
+
+
+def test_rollout_prints_only_json():
+    p = _script("rollout", "--task", "toy", "--tau", "35")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)  # the whole of stdout is one JSON document
+    assert out["task"] == "toy" and 0.0 <= out["reward_exp"] <= 1.0
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("aicsm-jax 0.1.0") and "jax" in out and "mujoco" in out
+
+
+def test_every_learner_config_field_is_a_flag_with_help_and_default():
+    parser = cli.build_parser()
+    run = parser._subparsers._group_actions[0].choices["run"]
+    by_dest = {a.dest: a for a in run._actions}
+    docs = cli.docstring_attributes(LearnerConfig)
+    for f in dataclasses.fields(LearnerConfig):
+        action = by_dest[f.name]
+        assert f"--{f.name.replace('_', '-')}" in action.option_strings
+        assert action.help and "(default: " in action.help
+        assert docs[f.name].split()[0].strip('`"') in action.help.replace('"', "")
+    help_text = run.format_help()
+    assert "--gp-restarts" in help_text and "(default: 2)" in help_text
+
+
+def test_flags_map_onto_the_config_and_old_names_still_work():
+    parser = cli.build_parser()
+    args = parser.parse_args(
+        ["run", "--out", "x", "--updates", "12", "--kernel", "rbf", "--rollouts", "4"]
+        + ["--sigma-decay", "0.9", "--fit-csm-hyper", "--lr-model", "logistic"]
+        + ["--selection", "all", "--n-init-updates", "3"]
+    )
+    cfg = cli._learner_config(args)
+    want = LearnerConfig(
+        n_updates=12,
+        n_init_updates=3,
+        csm_kernel="rbf",
+        n_rollouts=4,
+        n_best=4,  # min(n_rollouts, 10), as before
+        sigma_decay=0.9,
+        fit_csm_hyper=True,
+        lr_model="logistic",
+        csm_selection="all",
+    )
+    assert cfg == want
+    defaults = cli._learner_config(parser.parse_args(["run", "--out", "x"]))
+    assert defaults == LearnerConfig()
+
+
+def test_run_keeps_compiled_programs_and_a_second_process_reads_them(tmp_path):
+    cache = tmp_path / "xla"
+    env = {"AICSM_JAX_CACHE_DIR": str(cache), "JAX_PLATFORMS": "cpu"}
+    p = _script(*TINY_RUN, "--out", str(tmp_path / "a"), env=env)
+    assert p.returncode == 0, p.stderr
+    first = {f.name for f in cache.iterdir()}
+    assert any(name.startswith("jit_local") for name in first), first
+    env["JAX_LOG_COMPILES"] = "1"  # logs cache hits
+    p = _script(*TINY_RUN, "--out", str(tmp_path / "b"), env=env)
+    assert p.returncode == 0, p.stderr
+    assert "Persistent compilation cache hit for 'jit_local" in p.stderr
+    json.loads(p.stdout)
+
+
+@pytest.mark.parametrize("opt_out", [False, True])
+def test_run_turns_the_cache_on_unless_opted_out(opt_out, tmp_path, monkeypatch):
+    from aicsm_jax import _cache, study
+
+    calls = []
+    monkeypatch.setattr(_cache, "enable_compilation_cache", lambda: calls.append(1))
+
+    def stop(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(study, "run_study", stop)
+    argv = [*TINY_RUN, "--out", str(tmp_path / "s")]
+    with pytest.raises(SystemExit):
+        cli.main(argv + (["--no-compile-cache"] if opt_out else []))
+    assert calls == ([] if opt_out else [1])
+
+
+def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    from aicsm_jax._cache import default_cache_dir
+
+    monkeypatch.setenv("AICSM_JAX_CACHE_DIR", str(tmp_path / "c"))
+    assert default_cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("AICSM_JAX_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
+    assert default_cache_dir() == tmp_path / "x" / "aicsm_jax" / "xla"
