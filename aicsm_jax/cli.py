@@ -32,9 +32,10 @@ _LEGACY_FLAGS = {
 _DERIVED_DEFAULTS = {"n_best": ("min(n_rollouts, 10)", lambda a: min(a.n_rollouts, 10))}
 
 
-def _fail(msg: str, code: int = 1) -> typing.NoReturn:
-    print(f"error: {msg}", file=sys.stderr)
-    raise SystemExit(code)
+def _fail(msg: str) -> typing.NoReturn:
+    """Exits with status 1 and ``error: msg`` on stderr (a SystemExit carrying
+    the message, so callers of ``main`` can read it)."""
+    raise SystemExit(f"error: {msg}")
 
 
 def _version() -> str:

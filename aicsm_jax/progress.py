@@ -4,8 +4,8 @@
 policy updates on stderr, after a "compiling ..." notice: the first chunk
 includes XLA's compilation of the study's programs (minutes on a CPU, tens of
 seconds on a GPU), so its ETA is only right from the second chunk on.
-``progress`` may also be a function of one line (called once per chunk, as
-``print``) or ``None`` (silent). ``callback(update, metrics)`` is called for
+``progress`` may also be a function of one line (called once per chunk, and
+with the "resuming" notice; e.g. ``print``) or ``None`` (silent). ``callback(update, metrics)`` is called for
 every policy update, once its chunk has finished, with the numbers of
 :func:`update_metrics`; log them to any tool (CSV, TensorBoard, W&B) without
 this package depending on it.
@@ -71,7 +71,7 @@ class StudyProgress:
 
     def start(self, done: int) -> None:
         """Before the first chunk (which compiles)."""
-        if done < self.total:
+        if self.mode == "bar" and done < self.total:
             self.note(
                 f"[{self.label}] compiling the study's programs (the first chunk "
                 "includes XLA compilation: minutes on a CPU) ..."

@@ -134,3 +134,46 @@ def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("AICSM_JAX_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
     assert default_cache_dir() == tmp_path / "x" / "aicsm_jax" / "xla"
+
+
+@pytest.mark.slow
+def test_render_study_renders_the_learned_csm(tmp_path, monkeypatch):
+    """A tiny ball-in-a-cup study (MuJoCo C physics), then render --study: the
+    policy handed to the renderer is the CSM's, and the GIF is written (skipped
+    where no OpenGL context can be made)."""
+    import numpy as np
+
+    from aicsm_jax import export, render
+    from aicsm_jax.study import StudySpec, load_results, run_study
+
+    cfg = LearnerConfig(
+        n_updates=3, n_init_updates=2, delta=1, n_rollouts=3, n_best=3, gp_steps=5
+    )
+    spec = StudySpec(
+        task="ball_in_cup",
+        learner=cfg,
+        n_seeds=1,
+        chunk=3,
+        task_kwargs={"horizon": 0.3, "backend": "c"},
+        batch_mode="vmap",
+    )
+    out = tmp_path / "bic"
+    run_study(spec, out, progress=None)
+    want = export.csm_policy(load_results(out), 0, 40.0)
+    seen = {}
+    real = render.render_task
+
+    def spy(task, theta, tau, path, **kw):
+        seen["theta"], seen["tau"] = np.asarray(theta), tau
+        try:
+            return real(task, theta, tau, path, **kw)
+        except RuntimeError as e:  # no GL context here
+            pytest.skip(f"no offscreen OpenGL context: {e}")
+
+    monkeypatch.setattr(render, "render_task", spy)
+    gif = tmp_path / "s.gif"
+    argv = ["render", "--study", str(out), "--seed", "0", "--tau", "40"]
+    assert cli.main([*argv, "--frames", "2", "--out", str(gif)]) == 0
+    np.testing.assert_array_equal(seen["theta"], want)
+    assert seen["tau"] == 40.0
+    assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")

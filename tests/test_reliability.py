@@ -117,11 +117,8 @@ def test_seed_outside_32_bits_is_refused(seed, tmp_path):
 
 
 def test_cli_seed_outside_32_bits_is_one_line(tmp_path, capsys):
-    with pytest.raises(SystemExit) as e:
-        cli.main(["run", *TOY, "--seed", str(2**32), "--out", str(tmp_path / "s")])
-    assert e.value.code == 1
-    err = capsys.readouterr().err
-    assert err.startswith("error: seed must lie in") and err.count("\n") == 1
+    argv = ["run", *TOY, "--seed", str(2**32), "--out", str(tmp_path / "s")]
+    _one_line_error(capsys, argv, "seed must lie in [0, 2**32 - 1]")
 
 
 # 5 ----------------------------------------------------------------------------------
@@ -169,12 +166,10 @@ def test_c_model_cache_is_bounded():
 def _one_line_error(capsys, argv, match):
     with pytest.raises(SystemExit) as e:
         cli.main(argv)
-    assert e.value.code == 1
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert lines and lines[-1].startswith("error: "), err
-    assert "Traceback" not in err, err
-    assert match in lines[-1], lines[-1]
+    msg = e.value.code  # printed on stderr, exit status 1, by the interpreter
+    assert isinstance(msg, str) and msg.startswith("error: "), msg
+    assert "\n" not in msg and match in msg, msg
+    assert "Traceback" not in capsys.readouterr().err
 
 
 @pytest.fixture()
@@ -285,3 +280,9 @@ def test_stray_tmp_files_are_cleaned_on_the_next_start(studies, tmp_path):
     run_study(SPEC, d, resume=True, progress=None)
     assert not any(p.exists() for p in stray)
     assert keep.exists()
+
+
+def test_render_study_errors_are_one_line(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    argv = ["render", "--study", str(out), "--tau", "35", "--out", str(tmp_path / "r")]
+    _one_line_error(capsys, argv, "no scene to render")
