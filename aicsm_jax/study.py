@@ -409,16 +409,21 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
                 "continue it or choose another folder"
             )
         if not has_config and not force and (resume or leftovers):
-            what = f" but holds {' and '.join(leftovers)}" if leftovers else ""
-            raise ResultsError(
-                f"cannot resume {out}: its config.json is missing{what}; "
-                + (
-                    "start a new study without resume (--resume) or "
-                    if resume and not leftovers
-                    else ""
+            held = " and ".join(leftovers)
+            if not resume:
+                raise ResultsError(
+                    f"{out} holds {held} but no config.json; pass force=True "
+                    "(--force) to start a new study there, overwriting them, or "
+                    "choose another folder"
                 )
-                + "pass force=True (--force) to start from update 0"
-                + (", overwriting them" if leftovers else "")
+            raise ResultsError(
+                f"cannot resume {out}: its config.json is missing"
+                + (
+                    f" but it holds {held}; pass"
+                    if leftovers
+                    else "; start a new study without resume (--resume), or pass"
+                )
+                + " force=True (--force) to start from update 0"
             )
     task = make_task(spec.task, **spec.task_kwargs)
     learner = Learner(task, spec.learner)

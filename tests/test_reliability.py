@@ -128,7 +128,7 @@ def test_resume_without_config_is_refused(studies, tmp_path):
         run_study(SPEC, tmp_path / "empty", resume=True, progress=None)
     d = _copy(out, tmp_path / "d")
     (d / "config.json").unlink()
-    with pytest.raises(ResultsError, match="config.json is missing but holds"):
+    with pytest.raises(ResultsError, match="config.json is missing but it holds"):
         run_study(SPEC, d, resume=True, progress=None)
     with pytest.raises(ResultsError, match="--force"):
         run_study(SPEC, d, progress=None)  # results without a config: not overwritten
