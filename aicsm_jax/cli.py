@@ -183,6 +183,11 @@ def _load_policy(task, spec: str) -> np.ndarray:
     expect = f"a .npy file of {task.n_params} real numbers (np.save)"
     if not path.is_file():
         _fail(f"--policy must be 'demo' or {expect}, got {spec!r}")
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    if magic[:2] != b"PK" and magic != b"\x93NUMPY":
+        what = "empty" if not magic else "not a NumPy file (no .npy header)"
+        _fail(f"--policy {path} is {what}; expected {expect}")
     try:
         theta = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as e:
@@ -300,7 +305,13 @@ def cmd_export(args) -> int:
     parts = [export.to_csv(r) for r in results]
     text = parts[0] + "".join(p.split("\n", 1)[1] for p in parts[1:])
     if args.out is None:
-        sys.stdout.write(text)
+        try:
+            sys.stdout.write(text)
+            sys.stdout.flush()
+        except BrokenPipeError:  # e.g. `| head`: the reader has all it wanted
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     from aicsm_jax.io import write_text
 
