@@ -233,9 +233,14 @@ def test_unwritable_out_is_one_line_before_the_study_is_built(tmp_path, capsys):
     [["--updates", "100000"], ["--seeds", "10000000"]],
     ids=["updates", "seeds"],
 )
-def test_sizes_that_cannot_fit_are_refused_with_the_number(flags, tmp_path, capsys):
+def test_sizes_that_cannot_fit_are_refused_with_the_number(
+    flags, tmp_path, capsys, monkeypatch
+):
+    from aicsm_jax import study
+
+    monkeypatch.setattr(study, "available_bytes", lambda: 16e9)  # any machine
     argv = ["run", *TOY, *flags, "--out", str(tmp_path / "s")]
-    _one_line_error(capsys, argv, "GB are available")
+    _one_line_error(capsys, argv, "16 GB are available")
 
 
 def test_render_zero_frames_is_one_line(tmp_path, capsys):
