@@ -199,6 +199,8 @@ class Learner:
     Args:
       task: the task (``aicsm_jax.tasks``).
       cfg: the learner's settings.
+      fuse_physics: run the CSM's evaluation and the next update's rollouts as
+        one physics call (False: two calls; the same run, for tests).
       joint: further configs run by the same program (a *joint* learner):
         ``init(key, i)`` starts a run of ``(cfg, *joint)[i]``. They may differ
         from ``cfg`` only in ``JOINT_FIELDS`` and must keep its block schedule
@@ -207,10 +209,13 @@ class Learner:
         calls of one run; each run equals the run of its config alone.
     """
 
-    def __init__(self, task: Task, cfg: LearnerConfig, joint=()):
+    def __init__(
+        self, task: Task, cfg: LearnerConfig, joint=(), fuse_physics: bool = True
+    ):
         cfg.validate()
         self.task = task
         self.cfg = cfg
+        self.fuse_physics = fuse_physics
         self.configs = (cfg, *joint)
         for c in joint:
             c.validate()
@@ -478,6 +483,10 @@ class Learner:
 
         def eval_and_next(_):
             th_next = power.sample(k_sample_next, self.power_cfg, pw)
+            if not self.fuse_physics:
+                ev = self.task.evaluate(theta_csm, self.tau_eval)
+                nxt = self.task.evaluate(th_next, jnp.full((N,), tau))
+                return ev, th_next, nxt.reward_exp
             res = self.task.evaluate(
                 jnp.concatenate([theta_csm, th_next]),
                 jnp.concatenate([self.tau_eval, jnp.full((N,), tau)]),

@@ -182,13 +182,22 @@ def test_fused_physics_calls_reproduce_the_two_call_loop_toy(name):
     _assert_matches_reference(f"toy_{name}", hist)
 
 
-def test_fused_physics_calls_reproduce_the_two_call_loop_mjx():
+def test_fused_physics_call_gives_the_same_mjx_run_as_two_calls():
+    """On the real scene, simulating the CSM's grid and the next rollouts as one
+    batch of worlds gives what two separate calls give."""
     task = make_task("ball_in_cup", horizon=0.3)
     keys = jax.random.split(jax.random.PRNGKey(7), 2)
-    hist = jax.jit(jax.vmap(Learner(task, REF_TINY.replace(learner="active")).run))(
-        keys
-    )
-    _assert_matches_reference("bic_active", hist)
+    cfg = REF_TINY.replace(learner="active")
+    fused = jax.jit(jax.vmap(Learner(task, cfg).run))(keys)
+    two = jax.jit(jax.vmap(Learner(task, cfg, fuse_physics=False).run))(keys)
+    for a, b, f in zip(fused, two, fused._fields):
+        np.testing.assert_allclose(
+            np.asarray(a, np.float64),
+            np.asarray(b, np.float64),
+            rtol=1e-5,
+            atol=1e-6,
+            err_msg=f,
+        )
 
 
 class _CountingToy(ToyTask):
