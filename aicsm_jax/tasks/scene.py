@@ -6,12 +6,26 @@ free objects, tendons, the hoop...). The arm is ``scenes/lwr4.xml``, never
 copied. The world may hold a ``<frame name="arm_mount">`` where the arm's base
 goes; without one it stands at the origin. References from the world to the
 tool (a tendon site on the cup) are resolved when the composed spec compiles.
+
+The parts are attached with an empty prefix, so the composed model keeps the
+names of the MJCF files (joints "A1".."A7", the world's references to tool
+sites). MjSpec warns about every such attach ("may prevent the model from being
+saved correctly") through ``mju_warning``, which prints and appends to
+``MUJOCO_LOG.TXT`` in the current folder, and again as a Python ``UserWarning``
+when the spec compiles. The composed spec is compiled, never saved, and the
+compiler refuses a repeated name ("repeated name 'cup' in body"), so
+``compose`` drops exactly that message while it attaches (any other MuJoCo
+warning is passed on as a Python warning) and returns a copy of the spec,
+which carries no pending warning.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.resources
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -41,13 +55,39 @@ def compose(world_file: str, tool_file: str, tool_body: str) -> mujoco.MjSpec:
     """
     arm = mujoco.MjSpec.from_file(str(scene_path("lwr4.xml")))
     tool = mujoco.MjSpec.from_file(str(scene_path(tool_file)))
-    # An empty prefix keeps the names of the MJCF files (joints "A1".."A7").
-    arm.site("flange").attach_body(tool.body(tool_body), "", "")
     world = mujoco.MjSpec.from_file(str(scene_path(world_file)))
-    mount = world.frame("arm_mount") if _has_frame(world, "arm_mount") else None
-    target = mount if mount is not None else world.worldbody.add_frame()
-    target.attach_body(arm.body("lwr_base"), "", "")
-    return world
+    with _quiet_empty_prefix():
+        # An empty prefix keeps the names of the MJCF files (joints "A1".."A7").
+        arm.site("flange").attach_body(tool.body(tool_body), "", "")
+        mount = world.frame("arm_mount") if _has_frame(world, "arm_mount") else None
+        target = mount if mount is not None else world.worldbody.add_frame()
+        target.attach_body(arm.body("lwr_base"), "", "")
+    # The copy drops the attach warnings the spec would repeat when it compiles.
+    return world.copy()
+
+
+_EMPTY_PREFIX = "Attaching a spec with an empty prefix"
+
+
+@contextlib.contextmanager
+def _quiet_empty_prefix() -> Iterator[None]:
+    """Drops MjSpec's empty-prefix warning; other MuJoCo warnings become warnings.
+
+    MuJoCo's default warning handler prints and writes ``MUJOCO_LOG.TXT`` into
+    the current folder; a user handler replaces both. The previous handler is
+    restored on exit.
+    """
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(msg: str) -> None:
+        if not msg.startswith(_EMPTY_PREFIX):
+            warnings.warn(f"MuJoCo: {msg}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _has_frame(spec: mujoco.MjSpec, name: str) -> bool:
