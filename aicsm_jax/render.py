@@ -1,9 +1,10 @@
-"""Offscreen rendering of a MuJoCo qpos trajectory: an animated GIF and a filmstrip.
+"""Offscreen rendering of a MuJoCo qpos trajectory: a GIF or MP4 and a filmstrip.
 
 Generic: any MjModel and a (T, nq) sequence of qpos (e.g. from MuJoCo C for one
 policy and task parameter), rendered with ``mujoco.Renderer`` from a named
-camera or a free camera. GIFs are written with Pillow, filmstrips with
-matplotlib (both installed with matplotlib).
+camera or a free camera. GIFs are written with Pillow, MP4 (H.264) with imageio
+and the ffmpeg that imageio-ffmpeg ships (the optional extra
+``pip install "aicsm-jax[video]"``), filmstrips with matplotlib.
 
 Offscreen OpenGL: headless machines need ``MUJOCO_GL=egl`` (GPU drivers or
 Mesa's EGL; it worked on the project's CPU machine without installing anything)
@@ -117,15 +118,17 @@ def render_frames(
     return frames
 
 
+VIDEO_FORMATS = (".gif", ".mp4")
+
+
 def write_gif(frames: np.ndarray, path: str | Path, fps: float) -> Path:
     """Writes frames (T, H, W, 3) uint8 as a looping animated GIF; returns the path."""
     from PIL import Image
 
-    if fps <= 0:
-        raise ValueError(f"fps must be > 0, got {fps}")
+    frames = _check_frames(frames, fps)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    images = [Image.fromarray(f) for f in np.asarray(frames, np.uint8)]
+    images = [Image.fromarray(f) for f in frames]
     images[0].save(
         path,
         save_all=True,
@@ -136,14 +139,78 @@ def write_gif(frames: np.ndarray, path: str | Path, fps: float) -> Path:
     return path
 
 
-def write_filmstrip(
+def write_mp4(frames: np.ndarray, path: str | Path, fps: float) -> Path:
+    """Writes frames (T, H, W, 3) uint8 as an H.264 MP4 at ``fps``; returns the path.
+
+    Odd widths or heights are padded by one edge pixel (H.264 with yuv420p, the
+    pixel format every player reads, needs even sizes).
+
+    Raises:
+      ImportError: imageio or imageio-ffmpeg is missing (the ``video`` extra).
+    """
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401 - the ffmpeg binary imageio calls
+    except ImportError as err:
+        raise ImportError(
+            "writing MP4 needs imageio and imageio-ffmpeg: "
+            'pip install "aicsm-jax[video]" (or write a .gif)'
+        ) from err
+    frames = _check_frames(frames, fps)
+    h, w = frames.shape[1:3]
+    frames = np.pad(frames, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with imageio.get_writer(
+        path,
+        format="FFMPEG",
+        mode="I",
+        fps=fps,
+        codec="libx264",
+        pixelformat="yuv420p",
+        macro_block_size=1,
+        ffmpeg_log_level="error",
+    ) as writer:
+        for f in frames:
+            writer.append_data(f)
+    return path
+
+
+def write_video(frames: np.ndarray, path: str | Path, fps: float) -> Path:
+    """Writes frames as a GIF or an MP4, by the suffix of ``path``; returns it."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".gif":
+        return write_gif(frames, path, fps)
+    if suffix == ".mp4":
+        return write_mp4(frames, path, fps)
+    raise ValueError(f"video suffix must be one of {VIDEO_FORMATS}, got {str(path)!r}")
+
+
+def _check_frames(frames: np.ndarray, fps: float) -> np.ndarray:
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or len(frames) == 0:
+        raise ValueError(f"frames must be (T >= 1, H, W, 3), got {frames.shape}")
+    if frames.dtype != np.uint8:
+        raise ValueError(f"frames must be uint8, got {frames.dtype}")
+    return frames
+
+
+def filmstrip_figure(
     frames: np.ndarray,
     times: np.ndarray,
-    path: str | Path,
     title: str | None = None,
     n_cols: int | None = None,
-) -> Path:
-    """Writes frames (N, H, W, 3) as a grid of panels labelled with times (N,) s."""
+):
+    """Returns a matplotlib figure of frames (N, H, W, 3) labelled with times (N,) s.
+
+    The layout is matplotlib's constrained layout, which places the panel titles
+    and the figure title without overlap; a title wider than the figure is
+    wrapped onto several lines.
+    """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -151,17 +218,21 @@ def write_filmstrip(
 
     frames = np.asarray(frames)
     n = len(frames)
+    if n == 0:
+        raise ValueError("need at least one frame")
     if len(times) != n:
         raise ValueError(f"need one time per frame, got {len(times)} for {n}")
     if n_cols is None:
         n_cols = n if n <= 6 else (-(-n // 2) if n <= 12 else 6)
     n_rows = -(-n // n_cols)
     h, w = frames.shape[1:3]
+    panel_w = 3.2
     fig, axes = plt.subplots(
         n_rows,
         n_cols,
-        figsize=(2.6 * n_cols, n_rows * (2.6 * h / w + 0.35)),
+        figsize=(panel_w * n_cols, n_rows * (panel_w * h / w + 0.35) + 0.5),
         squeeze=False,
+        layout="constrained",
     )
     for ax in axes.ravel():
         ax.axis("off")
@@ -169,11 +240,29 @@ def write_filmstrip(
         ax.imshow(f)
         ax.set_title(f"t = {t:.2f} s", fontsize=9)
     if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+        # About 0.6 em per character at 10 pt: 1 inch holds about 12 of them.
+        width = max(20, int(12 * panel_w * n_cols))
+        fig.suptitle(textwrap.fill(title, width), fontsize=10)
+    return fig
+
+
+def write_filmstrip(
+    frames: np.ndarray,
+    times: np.ndarray,
+    path: str | Path,
+    title: str | None = None,
+    n_cols: int | None = None,
+) -> Path:
+    """Writes frames (N, H, W, 3) as a grid of panels labelled with times (N,) s.
+
+    The format follows the suffix of ``path`` (.png, .pdf, .svg).
+    """
+    import matplotlib.pyplot as plt
+
+    fig = filmstrip_figure(frames, times, title=title, n_cols=n_cols)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
     return path
 
@@ -185,6 +274,7 @@ def render_trajectory(
     *,
     gif_path: str | Path | None = None,
     png_path: str | Path | None = None,
+    video_path: str | Path | None = None,
     n_strip: int = 12,
     strip_times: np.ndarray | None = None,
     fps: float = 25.0,
@@ -193,32 +283,41 @@ def render_trajectory(
     height: int = 360,
     title: str | None = None,
 ) -> dict[str, Path]:
-    """Renders a qpos trajectory sampled every dt seconds to a GIF and/or a filmstrip.
+    """Renders a qpos trajectory sampled every dt seconds to a video and a filmstrip.
 
     Args:
       model: the compiled model.
       qpos: (T, nq) poses at t = k * dt.
       dt: their sampling period, s.
-      gif_path: where to write the animation (real time at ``fps``), or None.
-      png_path: where to write ``n_strip`` evenly spaced frames, or None.
+      gif_path: where to write a GIF animation (real time at ``fps``), or None.
+      png_path: where to write ``n_strip`` evenly spaced frames, or None (.png,
+        .pdf or .svg).
+      video_path: where to write the animation as .gif or .mp4, or None.
       n_strip: frames in the filmstrip, evenly spaced over the trajectory.
       strip_times: instead, the times (s) of the filmstrip's frames.
-      fps: GIF frame rate; poses are subsampled to it.
+      fps: animation frame rate; poses are subsampled to it.
       camera, width, height: see :func:`render_frames`.
       title: filmstrip title.
 
     Returns:
-      {"gif": path, "png": path} for what was written.
+      {"gif": path, "video": path, "png": path} for what was written.
     """
     qpos = np.asarray(qpos, float)
+    if fps <= 0 or dt <= 0:
+        raise ValueError(f"fps and dt must be > 0, got fps={fps}, dt={dt}")
+    if video_path is not None and Path(video_path).suffix.lower() not in VIDEO_FORMATS:
+        raise ValueError(f"video_path must end in one of {VIDEO_FORMATS}: {video_path}")
     out: dict[str, Path] = {}
-    if gif_path is not None:
+    if gif_path is not None or video_path is not None:
         step = max(1, round(1.0 / (fps * dt)))
         idx = np.arange(0, len(qpos), step)
         frames = render_frames(
             model, qpos[idx], camera=camera, width=width, height=height
         )
-        out["gif"] = write_gif(frames, gif_path, 1.0 / (step * dt))
+        if gif_path is not None:
+            out["gif"] = write_gif(frames, gif_path, 1.0 / (step * dt))
+        if video_path is not None:
+            out["video"] = write_video(frames, video_path, 1.0 / (step * dt))
     if png_path is not None:
         if strip_times is None:
             idx = np.linspace(0, len(qpos) - 1, n_strip)
@@ -239,41 +338,49 @@ def render_task(
     out: str | Path,
     n_frames: int = 8,
     fps: float = 25.0,
-    width: int = 480,
+    width: int = 640,
     height: int = 360,
 ) -> list[Path]:
-    """Renders one rollout of a MuJoCo task to ``out`` (.gif) and a .png beside it.
+    """Renders one rollout of a MuJoCo task to ``out`` and a .png filmstrip beside it.
 
-    The task provides ``qpos_trajectory(theta, tau) -> (T, nq)`` (MuJoCo C) and
-    ``c_model(tau)`` or ``mj_model``; optional attributes ``qpos_dt`` (s between
-    poses, default 0.01), ``render_camera`` (a camera name, default the free
-    camera) and ``rollout_c`` (for the filmstrip's title).
+    ``out`` ending in .mp4 gives an MP4 (the ``video`` extra), anything else a
+    GIF (.gif is added where another suffix stands). The task provides
+    ``qpos_trajectory(theta, tau) -> (T, nq)`` (MuJoCo C) and ``c_model(tau)``
+    or ``mj_model``; optional attributes ``qpos_dt`` (s between poses, default
+    0.01), ``render_camera`` (a camera name; default the model's first camera,
+    else the free camera) and ``rollout_c`` (for the filmstrip's title). The
+    size is clipped to the model's offscreen buffer.
 
     Returns:
-      [gif path, png path].
+      [video path, png path].
     """
-    gif = Path(out)
-    if gif.suffix.lower() != ".gif":
-        gif = gif.with_suffix(".gif")
+    video = Path(out)
+    if video.suffix.lower() not in VIDEO_FORMATS:
+        video = video.with_suffix(".gif")
+    if n_frames < 1:
+        raise ValueError(f"n_frames must be >= 1, got {n_frames}")
     model = task.c_model(tau) if hasattr(task, "c_model") else task.mj_model
     qpos = task.qpos_trajectory(theta, tau)
     dt = float(getattr(task, "qpos_dt", 0.01))
     camera = getattr(task, "render_camera", None)
+    if camera is None and model.ncam > 0:
+        camera = 0  # the world file's camera (both scenes have a "side" view)
     width = min(width, model.vis.global_.offwidth)
     height = min(height, model.vis.global_.offheight)
-    title = f"{task.name}, tau = {tau:g} {getattr(task, 'units', '')}"
+    title = f"{task.name}, \u03c4 = {tau:g} {getattr(task, 'units', '')}".rstrip()
     if hasattr(task, "rollout_c"):
         r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))
         title += (
             f": d = {100 * float(r.distance[0]):.1f} cm, "
-            f"R = {float(r.reward_exp[0]):.2f}, success = {bool(r.success[0])}"
+            f"R = {float(r.reward_exp[0]):.2f}, "
+            + ("success" if bool(r.success[0]) else "no success")
         )
     paths = render_trajectory(
         model,
         qpos,
         dt,
-        gif_path=gif,
-        png_path=gif.with_suffix(".png"),
+        video_path=video,
+        png_path=video.with_suffix(".png"),
         n_strip=n_frames,
         fps=fps,
         camera=camera,
@@ -281,4 +388,4 @@ def render_task(
         height=height,
         title=title,
     )
-    return [paths["gif"], paths["png"]]
+    return [paths["video"], paths["png"]]

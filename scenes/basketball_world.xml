@@ -45,8 +45,11 @@
   </default>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <!-- Side view of the throwing plane (x-z) for aicsm_jax.render. -->
-    <camera name="side" pos="1.0 -3.4 0.95" xyaxes="1 0 0 0 0 1" fovy="45"/>
+    <!-- Side view of the throwing plane (x-z) for aicsm_jax.render: at 16:9
+         (aicsm_jax.render.render_task renders 640x360) it sees x from -0.7 to
+         2.8 m (the arm's back swing to the pole of the farthest hoop) and z
+         from -0.1 to 1.9 m (the ball's highest point is about 1.6 m). -->
+    <camera name="side" pos="1.05 -2.45 0.9" xyaxes="1 0 0 0 0 1" fovy="45"/>
     <geom name="floor" type="plane" size="4 4 0.05" contype="1" conaffinity="0"
           condim="3" friction="0.8 0.005 0.0001" rgba="0.8 0.8 0.8 1"/>
     <body name="hoop" pos="1.8 0 1.35">

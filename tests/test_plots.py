@@ -1,0 +1,125 @@
+"""Study figures: every format written, integer update ticks, bands clipped, units."""
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from aicsm_jax import plots
+
+TAUS = np.array([120.0, 150.0, 180.0, 210.0, 240.0])
+
+
+def _results(learner: str, n_seeds: int = 3, n_updates: int = 7, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    # Success rates near 1 with a wide spread: an unclipped +-1 std band leaves [0, 1].
+    success = np.clip(0.9 + 0.3 * rng.standard_normal((n_seeds, n_updates)), 0, 1)
+    return {
+        "sp_exp": np.clip(0.95 + 0.2 * rng.standard_normal((n_seeds, n_updates)), 0, 1),
+        "sp_lin": -5 + rng.standard_normal((n_seeds, n_updates)),
+        "success_rate": success,
+        "task": rng.choice(TAUS, (n_seeds, n_updates)),
+        "tau_values": TAUS,
+        "meta": {
+            "spec": {
+                "task": "basketball",
+                "n_seeds": n_seeds,
+                "learner": {"learner": learner},
+            }
+        },
+    }
+
+
+@pytest.fixture
+def results():
+    return [_results("active"), _results("random", seed=1)]
+
+
+def test_plot_studies_writes_every_format(results, tmp_path):
+    paths = plots.plot_studies(results, tmp_path, formats=("png", "pdf", "svg"))
+    names = {"skill_performance", "success_rate", "tasks_practised"}
+    assert {p.stem for p in paths} == names
+    assert sorted(p.suffix for p in paths) == sorted([".png", ".pdf", ".svg"] * 3)
+    magic = {".png": b"\x89PNG", ".pdf": b"%PDF", ".svg": b"<?xml"}
+    for p in paths:
+        assert p.read_bytes().startswith(magic[p.suffix]), p
+    assert b"<svg" in (tmp_path / "success_rate.svg").read_bytes()
+
+
+def test_plot_studies_default_is_png_and_refuses_unknown_formats(results, tmp_path):
+    paths = plots.plot_studies(results, tmp_path)
+    assert [p.suffix for p in paths] == [".png"] * 3
+    with pytest.raises(ValueError, match="formats"):
+        plots.plot_studies(results, tmp_path, formats=("png", "jpeg"))
+    with pytest.raises(ValueError, match="band"):
+        plots.plot_studies(results, tmp_path, band="iqr")
+
+
+def _band_limits(ax):
+    (band,) = ax.collections
+    y = np.concatenate([p.vertices[:, 1] for p in band.get_paths()])
+    return y.min(), y.max()
+
+
+@pytest.mark.parametrize("band", ["std", "ci95"])
+def test_bands_stay_in_the_range_of_the_quantity(results, band):
+    one = results[:1]
+    fig = plots.success_rate_figure(one, band=band)
+    lo, hi = _band_limits(fig.axes[0])
+    assert 0.0 <= lo and hi <= 100.0
+    plt.close(fig)
+    fig = plots.skill_performance_figure(one, "sp_exp", band=band)
+    lo, hi = _band_limits(fig.axes[0])
+    assert 0.0 <= lo and hi <= 1.0
+    plt.close(fig)
+    # The unclipped band does leave [0, 1]: the clip above did something.
+    y = one[0]["success_rate"]
+    assert (y.mean(0) + y.std(0)).max() > 1.0
+
+
+def test_ci95_band_is_narrower_than_std():
+    y = np.random.default_rng(0).normal(size=(50, 4))
+    widths = {}
+    for band in ("std", "ci95"):
+        fig, ax = plt.subplots()
+        plots.mean_band(ax, y, "x", "k", band=band)
+        lo, hi = _band_limits(ax)
+        widths[band] = hi - lo
+        plt.close(fig)
+    assert widths["ci95"] < 0.5 * widths["std"]
+
+
+def test_update_axes_have_integer_ticks_and_tau_has_units(results):
+    figs = [
+        plots.skill_performance_figure(results),
+        plots.success_rate_figure(results),
+        plots.tasks_practised_figure(results),
+    ]
+    for fig in figs:
+        fig.canvas.draw()
+        for ax in fig.axes:
+            if ax.get_xlabel() != "policy updates":
+                continue
+            ticks = ax.get_xticks()
+            assert len(ticks) >= 2
+            np.testing.assert_array_equal(ticks, np.round(ticks))
+    practised = figs[2]
+    assert practised.axes[0].get_ylabel() == r"basket distance $\tau$ (cm)"
+    for fig in figs:
+        texts = [t.get_text() for ax in fig.axes for t in (ax.title, ax.yaxis.label)]
+        assert not any("+-" in t or "tau_eval" in t for t in texts), texts
+        plt.close(fig)
+
+
+def test_tasks_practised_has_a_colour_bar_on_one_scale(results):
+    fig = plots.tasks_practised_figure(results)
+    panels = [ax for ax in fig.axes if ax.images]
+    assert len(panels) == 2
+    (cbar_ax,) = [ax for ax in fig.axes if ax not in panels]
+    assert cbar_ax.get_ylabel() == "seeds practising it"
+    limits = {im.get_clim() for ax in panels for im in ax.images}
+    assert len(limits) == 1  # both panels share one colour scale
+    counts = panels[0].images[0].get_array()
+    assert counts.shape == (len(TAUS), 7)
+    # Every seed practises exactly one task parameter per update.
+    np.testing.assert_array_equal(np.asarray(counts).sum(axis=0), 3)
+    plt.close(fig)
