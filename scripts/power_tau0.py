@@ -15,7 +15,7 @@ algorithm with MuJoCo C rollouts from Python (fast on a CPU).
 
 Tiny CPU run:
   python scripts/power_tau0.py --seeds 2 --updates 2 --rollouts 4 --horizon 0.3 \
-      --out /tmp/power_tau0.json
+      --out runs/power_tau0.json
 """
 
 from __future__ import annotations
