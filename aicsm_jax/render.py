@@ -18,6 +18,7 @@ first context is made; if that fails too, a ``RuntimeError`` says what to set.
 from __future__ import annotations
 
 import os
+import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -161,18 +162,24 @@ def write_mp4(frames: np.ndarray, path: str | Path, fps: float) -> Path:
     frames = np.pad(frames, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with imageio.get_writer(
-        path,
-        format="FFMPEG",
-        mode="I",
-        fps=fps,
-        codec="libx264",
-        pixelformat="yuv420p",
-        macro_block_size=1,
-        ffmpeg_log_level="error",
-    ) as writer:
-        for f in frames:
-            writer.append_data(f)
+    with warnings.catch_warnings():
+        # imageio starts ffmpeg with subprocess (fork, then exec at once), which
+        # JAX's at-fork hook warns about; nothing runs in the child before exec.
+        warnings.filterwarnings(
+            "ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning
+        )
+        with imageio.get_writer(
+            path,
+            format="FFMPEG",
+            mode="I",
+            fps=fps,
+            codec="libx264",
+            pixelformat="yuv420p",
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+        ) as writer:
+            for f in frames:
+                writer.append_data(f)
     return path
 
 

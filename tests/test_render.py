@@ -38,6 +38,7 @@ def test_gif_writer_round_trip(tmp_path):
     np.testing.assert_allclose(got, frames[3], atol=8)
 
 
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # the reader's ffmpeg
 def test_mp4_writer_round_trip(tmp_path):
     iio = pytest.importorskip("imageio.v3")
     pytest.importorskip("imageio_ffmpeg")
