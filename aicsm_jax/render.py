@@ -38,7 +38,10 @@ def _select_headless_backend() -> str:
     unable to start another backend, so the switch happens before any attempt.
     Returns the backend in use.
     """
-    from mujoco.rendering.classic import gl_context
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # mujoco before the rendering package (3.3 and older)
+        from mujoco import gl_context
 
     current = getattr(gl_context, "GLContext", None)
     module = getattr(current, "__module__", "") or ""
