@@ -2,9 +2,38 @@
 
 from __future__ import annotations
 
+import os
+from importlib import metadata
+
 from aicsm_jax.tasks.base import RolloutResult, Task, check_inputs
 
 TASK_NAMES = ("ball_in_cup", "basketball", "toy")
+
+
+def _check_mujoco_pair() -> None:
+    """Raises ImportError unless mujoco and mujoco-mjx are the same release.
+
+    mujoco-mjx reads MuJoCo's model structures and is released in step with
+    mujoco, but its requirement (``mujoco>=X``) lets pip pair it with a newer
+    mujoco. Reads package metadata only (no import of MJX). Setting
+    ``AICSM_JAX_ALLOW_MUJOCO_MISMATCH=1`` skips the check.
+    """
+    try:
+        mj, mjx = metadata.version("mujoco"), metadata.version("mujoco-mjx")
+    except metadata.PackageNotFoundError:
+        return  # a missing package fails at its own import, with its own message
+    if mj.split("+")[0] == mjx.split("+")[0]:
+        return
+    if os.environ.get("AICSM_JAX_ALLOW_MUJOCO_MISMATCH") == "1":
+        return
+    raise ImportError(
+        f"mujoco {mj} and mujoco-mjx {mjx} are not the same release; aicsm_jax "
+        f'needs a matching pair: pip install "mujoco=={mjx}" "mujoco-mjx=={mjx}" '
+        "(or set AICSM_JAX_ALLOW_MUJOCO_MISMATCH=1 to try this pair anyway)"
+    )
+
+
+_check_mujoco_pair()
 
 
 def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
