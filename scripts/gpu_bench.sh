@@ -31,7 +31,7 @@ UPDATES=${UPDATES:-40}
 CHUNK=${CHUNK:-10}
 FAST_XLA="--xla_gpu_triton_gemm_any=true"
 STUDY_XLA=$([ "$PHYSICS" = fast ] && echo "$FAST_XLA")
-CACHE=${CACHE:-/tmp/aicsm_xla_cache}
+CACHE=${CACHE:-.xla_cache}  # relative to the repository root
 log() { echo "=== $* ($(date -u +%H:%M:%S))" | tee -a "$OUT/log.txt"; }
 run() { timeout "${STEP_TIMEOUT:-240}" "$@" 2>&1 | tee -a "$OUT/log.txt"; }
 for step in "$@"; do
