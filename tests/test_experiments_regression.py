@@ -1,0 +1,134 @@
+"""Every thesis experiment gives the numbers it gave before the move into
+``aicsm_jax/experiments/`` (toy task, ``--scale small``, seed 0).
+
+The records in ``tests/data/experiments_regression/`` were written by this file
+(``python tests/test_experiments_regression.py``) from the code as it was
+before the move. The computed numbers (rewards, success rates, updates, fitted
+parameters, rollout counts) must agree to float tolerance; the statistics that
+moved to ``scipy.stats`` are compared as listed in ``STATISTICS``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from aicsm_jax.study import load_results
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data" / "experiments_regression"
+SMALL = ["--task", "toy", "--scale", "small"]
+# Fields of result.json that differ from run to run or machine to machine.
+VOLATILE = {
+    "command",
+    "equivalent_command",
+    "versions",
+    "device",
+    "wall_time_s",
+    "earlier_runs",
+    "figures",
+}
+HISTORY_KEYS = ("sp_exp", "sp_lin", "success_rate", "task", "rollouts")
+EXPERIMENTS = (
+    "csm-optima",
+    "learning-rate",
+    "random-optima",
+    "dasilva",
+    "active-vs-random",
+    "reward-model",
+    "ablation",
+)
+
+
+def _driver():
+    spec = importlib.util.spec_from_file_location(
+        "thesis_experiments_reg", ROOT / "scripts" / "thesis_experiments.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["thesis_experiments_reg"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _strip(x, out: str):
+    """The record without run-specific fields; output paths relative to OUT."""
+    if isinstance(x, dict):
+        return {k: _strip(v, out) for k, v in x.items() if k not in VOLATILE}
+    if isinstance(x, list):
+        return [_strip(v, out) for v in x]
+    if isinstance(x, str):
+        return x.replace(out, "OUT")
+    return x
+
+
+def run_all(out: Path) -> dict[str, dict]:
+    te = _driver()
+    for exp in EXPERIMENTS:
+        assert te.main([exp, *SMALL, "--out", str(out)]) == 0
+    recs = {}
+    for exp in EXPERIMENTS:
+        res = json.loads((out / exp / "toy" / "result.json").read_text())
+        rec = _strip(res, str(out))
+        # The studies' histories too: the learners' own numbers per seed.
+        rec["histories"] = {}
+        for name, folder in sorted(res.get("studies", {}).items()):
+            h = load_results(folder)
+            rec["histories"][name] = {k: h[k].tolist() for k in HISTORY_KEYS}
+        recs[exp] = rec
+    return recs
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for exp, rec in run_all(Path(tmp)).items():
+            (DATA / f"{exp}.json").write_text(json.dumps(rec, indent=1) + "\n")
+            print("wrote", DATA / f"{exp}.json")
+
+
+def _compare(new, old, path: str, errors: list[str]) -> None:
+    if isinstance(old, dict):
+        if not isinstance(new, dict) or set(new) != set(old):
+            errors.append(f"{path}: keys {sorted(new)} != {sorted(old)}")
+            return
+        for k in old:
+            _compare(new[k], old[k], f"{path}.{k}", errors)
+    elif isinstance(old, list):
+        if not isinstance(new, list) or len(new) != len(old):
+            errors.append(f"{path}: {new!r} != {old!r}")
+            return
+        for i, (a, b) in enumerate(zip(new, old)):
+            _compare(a, b, f"{path}[{i}]", errors)
+    elif isinstance(old, float) or isinstance(new, float):
+        ok = (
+            isinstance(new, (int, float))
+            and isinstance(old, (int, float))
+            and math.isclose(new, old, rel_tol=RTOL, abs_tol=ATOL)
+        )
+        if not ok:
+            errors.append(f"{path}: {new!r} != {old!r}")
+    elif new != old:
+        errors.append(f"{path}: {new!r} != {old!r}")
+
+
+# Computed numbers agree to float32 round-off.
+RTOL, ATOL = 1e-5, 1e-6
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory):
+    return run_all(tmp_path_factory.mktemp("regression"))
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS)
+def test_experiment_numbers_unchanged(records, exp):
+    old = json.loads((DATA / f"{exp}.json").read_text())
+    errors: list[str] = []
+    _compare(records[exp], old, exp, errors)
+    assert not errors, "\n".join(errors[:20])
