@@ -57,7 +57,6 @@ import shlex
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -73,6 +72,7 @@ import numpy as np
 from aicsm_jax import acquisition, csm, gp, learning_rate, plots, power
 from aicsm_jax import study as study_mod
 from aicsm_jax._types import Array
+from aicsm_jax.experiments.stats import bootstrap_ci, mann_whitney_u, permutation_test
 from aicsm_jax.learners import Learner, LearnerConfig, updates_to_success
 from aicsm_jax.tasks import TASK_NAMES, make_task
 
@@ -314,111 +314,6 @@ OPTIONS = {
     ],
 }
 COMMON = ["seed", "horizon", "batch_mode", "backend", "toy_params"]
-
-
-# ----------------------------------------------------------------- statistics
-def bootstrap_ci(
-    x: np.ndarray,
-    stat: Callable[[np.ndarray], float] = np.median,
-    n_boot: int = 2000,
-    level: float = 0.95,
-    seed: int = 0,
-) -> tuple[float, float]:
-    """Percentile bootstrap interval of ``stat`` over the samples x (n,).
-
-    Returns (low, high); a single sample gives (stat, stat).
-    """
-    x = np.asarray(x, float)
-    if x.ndim != 1 or x.size == 0:
-        raise ValueError(f"expected x of shape (n,) with n >= 1, got {x.shape}")
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level must lie in (0, 1), got {level}")
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, x.size, size=(n_boot, x.size))
-    stats = np.array([stat(x[i]) for i in idx])
-    alpha = (1.0 - level) / 2.0
-    return float(np.quantile(stats, alpha)), float(np.quantile(stats, 1.0 - alpha))
-
-
-def _ranks(z: np.ndarray) -> np.ndarray:
-    """Average ranks (1-based), ties share the mean of their ranks."""
-    order = np.argsort(z, kind="mergesort")
-    ranks = np.empty(z.size, float)
-    zs = z[order]
-    i = 0
-    while i < z.size:
-        j = i
-        while j + 1 < z.size and zs[j + 1] == zs[i]:
-            j += 1
-        ranks[order[i : j + 1]] = 0.5 * (i + j) + 1.0
-        i = j + 1
-    return ranks
-
-
-def mann_whitney_u(x: np.ndarray, y: np.ndarray) -> dict:
-    """Two-sided Mann-Whitney U test of x (n,) against y (m,), numpy only.
-
-    U counts the pairs with x > y (ties count one half). The p-value is the
-    normal approximation with tie and continuity corrections (scipy's
-    ``mannwhitneyu(..., method="asymptotic")``). Infinite values are ranked
-    (e.g. "never succeeded" above every finite count).
-
-    Returns:
-      dict with ``u`` (for x), ``z``, ``p`` and the common-language effect
-      ``p_x_greater`` = U / (n m).
-    """
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if x.ndim != 1 or y.ndim != 1 or x.size < 1 or y.size < 1:
-        raise ValueError(f"expected two 1-D samples, got {x.shape} and {y.shape}")
-    n, m = x.size, y.size
-    z = np.concatenate([x, y])
-    ranks = _ranks(z)
-    u = float(ranks[:n].sum() - n * (n + 1) / 2.0)
-    mu = n * m / 2.0
-    _, counts = np.unique(z, return_counts=True)
-    tie = float(np.sum(counts**3 - counts))
-    N = n + m
-    var = n * m / 12.0 * ((N + 1) - tie / (N * (N - 1))) if N > 1 else 0.0
-    if var <= 0:
-        return {"u": u, "z": 0.0, "p": 1.0, "p_x_greater": u / (n * m)}
-    zstat = (abs(u - mu) - 0.5) / math.sqrt(var)
-    zstat = max(zstat, 0.0)
-    p = min(1.0, math.erfc(zstat / math.sqrt(2.0)))
-    return {
-        "u": u,
-        "z": float(np.sign(u - mu) * zstat),
-        "p": p,
-        "p_x_greater": u / (n * m),
-    }
-
-
-def permutation_test(
-    x: np.ndarray,
-    y: np.ndarray,
-    stat: Callable[[np.ndarray, np.ndarray], float] | None = None,
-    n_perm: int = 5000,
-    seed: int = 0,
-) -> dict:
-    """Two-sided Monte Carlo permutation test of stat(x, y) (default: mean gap).
-
-    Returns dict with the observed statistic and p = (k + 1) / (n_perm + 1),
-    k the permutations with |stat| >= |observed|.
-    """
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if stat is None:
-
-        def stat(a, b):
-            return float(np.mean(a) - np.mean(b))
-
-    obs = stat(x, y)
-    z = np.concatenate([x, y])
-    rng = np.random.default_rng(seed)
-    k = 0
-    for _ in range(n_perm):
-        p = rng.permutation(z)
-        if abs(stat(p[: x.size], p[x.size :])) >= abs(obs) - 1e-12:
-            k += 1
-    return {"stat": float(obs), "p": (k + 1) / (n_perm + 1)}
 
 
 def first_reaching(curve: np.ndarray, frac: float = 0.95) -> np.ndarray:

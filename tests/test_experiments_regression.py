@@ -5,7 +5,12 @@ The records in ``tests/data/experiments_regression/`` were written by this file
 (``python tests/test_experiments_regression.py``) from the code as it was
 before the move. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
-moved to ``scipy.stats`` are compared as listed in ``STATISTICS``.
+moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
+intervals and the Mann-Whitney p-values came out the same (scipy resamples with
+the same generator and uses the same normal approximation); the permutation
+p-values were a Monte Carlo estimate of 5000 permutations and are now the exact
+test where the samples have fewer splits than that, so they may move by the
+Monte Carlo error (3 standard errors at p = 0.5: 0.02).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -109,12 +115,29 @@ def _compare(new, old, path: str, errors: list[str]) -> None:
         ok = (
             isinstance(new, (int, float))
             and isinstance(old, (int, float))
-            and math.isclose(new, old, rel_tol=RTOL, abs_tol=ATOL)
+            and math.isclose(new, old, rel_tol=RTOL, abs_tol=_tolerance(path))
         )
         if not ok:
             errors.append(f"{path}: {new!r} != {old!r}")
+    elif isinstance(old, str) and isinstance(new, str):
+        if _mask(new) != _mask(old):
+            errors.append(f"{path}: {new!r} != {old!r}")
     elif new != old:
         errors.append(f"{path}: {new!r} != {old!r}")
+
+
+PERMUTATION_P = 0.02  # Monte Carlo (5000) -> exact: 3 standard errors at p = 0.5
+
+
+def _tolerance(path: str) -> float:
+    if "permutation" in path and path.endswith(".p"):
+        return PERMUTATION_P
+    return ATOL
+
+
+def _mask(text: str) -> str:
+    """Text with the printed permutation p-values masked (see the docstring)."""
+    return re.sub(r"permutation p = [0-9.e+-]+", "permutation p = *", text)
 
 
 # Computed numbers agree to float32 round-off.
