@@ -1,4 +1,4 @@
-"""The ``aicsm-jax`` console script: run, plot, rollout, render."""
+"""The ``aicsm-jax`` console script: run, plot, rollout, render, experiment."""
 
 from __future__ import annotations
 
@@ -198,6 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
     re.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
     re.add_argument("--out", required=True, help="output file (.gif); .png beside it")
     re.set_defaults(fn=cmd_render)
+
+    from aicsm_jax.experiments import cli as experiments_cli
+
+    experiments_cli.add_parser(sub)  # aicsm-jax experiment NAME ...
     return p
 
 

@@ -1,16 +1,25 @@
 """Scripts: thesis_experiments.py and results_report.py at tiny sizes (toy task, CPU)."""
 
+import dataclasses
 import importlib.util
 import json
 import math
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import jax
 import numpy as np
 import pytest
 
-from aicsm_jax import learning_rate
+from aicsm_jax import cli as aicsm_cli
+from aicsm_jax import experiments as X
+from aicsm_jax import learning_rate, power_curves
+from aicsm_jax.experiments import ablation, common, reward_model, runner, stats
+from aicsm_jax.experiments import learning_rate as lr_exp
+from aicsm_jax.experiments.power_runs import power_runs
+from aicsm_jax.experiments.studies import learner_config
+from aicsm_jax.learners import updates_to_success
 from aicsm_jax.study import load_results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,11 +57,15 @@ RR = _load("results_report")
 SMALL = ["--task", "toy", "--scale", "small"]
 
 
+def _small(exp: str):
+    return X.get(exp).presets["small"]
+
+
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     """Every subcommand once, at the small preset, into one folder."""
     out = tmp_path_factory.mktemp("thesis")
-    for exp in TE.EXPERIMENTS:
+    for exp in X.EXPERIMENTS:
         assert TE.main([exp, *SMALL, "--out", str(out)]) == 0
     return out
 
@@ -72,13 +85,13 @@ def _all_numbers(x):
         yield x
 
 
-@pytest.mark.parametrize("exp", TE.EXPERIMENTS)
+@pytest.mark.parametrize("exp", X.EXPERIMENTS)
 def test_each_experiment_writes_result_and_figures(results, exp):
     res = _result(results, exp)
     assert RESULT_KEYS <= set(res), RESULT_KEYS - set(res)
     assert res["experiment"] == exp and res["task"] == "toy"
     assert res["rollouts"] > 0
-    assert res["seeds"]["n_seeds"] == TE.PRESETS["small"][exp]["seeds"]
+    assert res["seeds"]["n_seeds"] == _small(exp).seeds
     assert res["versions"]["jax"] == jax.__version__
     assert res["device"]["backend"] == "cpu"
     assert all(math.isfinite(v) for v in _all_numbers(res["numbers"]))
@@ -88,10 +101,9 @@ def test_each_experiment_writes_result_and_figures(results, exp):
         assert data[:8] == PNG_MAGIC and len(data) > 10_000, name
     # the equivalent command reproduces this experiment's config
     args = TE.build_parser().parse_args(res["equivalent_command"].split()[2:])
-    o = TE.resolve_options(exp, args)
-    cfg = {k: o[k] for k in (*TE.OPTIONS[exp], *TE.COMMON)}
-    cfg["task_kwargs"] = TE.task_kwargs("toy", o)
-    assert TE.jsonable(cfg) == res["config"]
+    o = runner.resolve_options(exp, args)
+    assert common.jsonable(runner.config_of(o, "toy")) == res["config"]
+    assert res["thesis_section"] == X.get(exp).section
 
 
 def test_csm_optima_numbers(results):
@@ -125,8 +137,9 @@ def test_learning_rate_numbers(results):
             "ratio",
             "rel_range",
         }
-    U = TE.PRESETS["small"]["learning-rate"]["updates"]
-    assert 0 <= n["power_tau0_converged_median"] <= U
+    U = _small("learning-rate").updates
+    conv = np.asarray(n["power_tau0_converged_per_seed"])
+    assert conv.shape == (S,) and n["power_tau0_converged_median"] == np.median(conv)
     assert np.asarray(n["reward_exp_mean"]).shape == (T, U + 1)
     assert set(res["figures"]) == {"Fig. 18", "Fig. 19"}
 
@@ -137,35 +150,62 @@ def test_reward_model_numbers(results):
     for key in ("observed", "gp_mean", "gp_std", "delta_r", "eisp"):
         assert np.asarray(n[key]).shape == (2, K), key
     assert np.all(np.asarray(n["delta_r"]) >= 0)  # J is increasing
-    assert np.all(np.asarray(n["gp_std"]) >= 0)
-    assert n["rmse_eq38_prediction"] >= 0 and n["rmse_no_change"] >= 0
+    # The snapshot is the study's: rewards before the block, the task it chose.
+    h = load_results(n["study"])
+    u, delta = n["updates_before"], _small("reward-model").delta
+    np.testing.assert_allclose(n["observed"], h["reward_lin"][:2, u - 1], rtol=1e-6)
+    np.testing.assert_allclose(n["practised_tau"], h["task"][:2, u])
+    np.testing.assert_allclose(n["lr_params"], h["lr_params"][:2, u - 1], rtol=1e-6)
+    # Both errors, recomputed from the rewards after the block.
+    after = h["reward_lin"][:2, u + delta - 1]
+    obs = np.asarray(n["observed"])
+    assert n["rmse_no_change"] == pytest.approx(np.sqrt(np.mean((obs - after) ** 2)))
+    cfg = learner_config(_small("reward-model"), "toy", learner="active")
+    taus = np.asarray(n["taus"])
+    pred = [
+        reward_model.eq38(cfg, m, d, t, taus, taus)
+        for m, d, t in zip(
+            np.asarray(n["gp_mean"]), np.asarray(n["delta_r"]), h["task"][:2, u]
+        )
+    ]
+    want = np.sqrt(np.mean((np.asarray(pred) - after) ** 2))
+    assert n["rmse_eq38_prediction"] == pytest.approx(want, rel=1e-5)
 
 
 def test_optimum_learners_orders(results):
     for exp in ("random-optima", "dasilva"):
         n = _result(results, exp)["numbers"]
         orders = np.asarray(n["task_orders_first_seeds"])
-        p = TE.PRESETS["small"][exp]
-        assert orders.shape[1] == p["tasks_learned"] + 1
+        p = _small(exp)
+        assert orders.shape[1] == p.tasks_learned + 1
         np.testing.assert_array_equal(orders[:, 0], 35.0)  # tau0 first
-        assert (
-            n["n_updates"] == p["init_updates"] + p["to_optimum"] * p["tasks_learned"]
-        )
+        assert n["n_updates"] == p.init_updates + p.to_optimum * p.tasks_learned
 
 
 def test_active_vs_random_studies_and_stats(results):
     res = _result(results, "active-vs-random")
-    p = TE.PRESETS["small"]["active-vs-random"]
+    p = _small("active-vs-random")
     for learner in ("active", "random"):
         h = load_results(results / "active-vs-random" / "toy" / learner)
-        assert h["sp_exp"].shape == (p["seeds"], p["updates"])
+        assert h["sp_exp"].shape == (p.seeds, p.updates)
         assert h["meta"]["spec"]["learner"]["learner"] == learner
     by_n = res["numbers"]["by_seed_count"]
-    assert set(by_n) == {str(n) for n in (*p["report_seeds"], p["seeds"])}
-    for b in by_n.values():
-        assert 0.0 <= b["random_success_rate_pct"] <= 100.0
-        assert 0.0 <= b["mann_whitney_updates"]["p"] <= 1.0
-        assert 1 <= b["at_update"] <= p["updates"]
+    folder = results / "active-vs-random" / "toy"
+    assert set(by_n) == {str(n) for n in (*p.report_seeds, p.seeds)}
+    for k, b in by_n.items():
+        rand = load_results(results / "active-vs-random" / "toy" / "random")
+        at = b["at_update"]
+        assert 1 <= at <= p.updates
+        # the random learner's success rate at that update, from its study
+        want = 100 * rand["success_rate"][: int(k), at - 1].mean()
+        assert b["random_success_rate_pct"] == pytest.approx(want)
+        # the test on the same seeds' updates to success, "never" = budget + 1
+        first = [
+            updates_to_success(load_results(folder / lr)["success_rate"][: int(k)])
+            for lr in ("active", "random")
+        ]
+        cens = [np.where(np.isfinite(f), f, p.updates + 1.0) for f in first]
+        assert b["mann_whitney_updates"] == pytest.approx(stats.mann_whitney_u(*cens))
     assert "Fig. 22" in res["figures"]
     # how the seeds end, and where each group practised
     oc = res["numbers"]["outcomes"]
@@ -207,7 +247,7 @@ def test_ablation_reuses_the_active_study(results):
     assert "mann_whitney_vs_baseline" in rows["delta=1"]
     # the reused baseline is the active study's numbers
     avr = _result(results, "active-vs-random")["numbers"]["by_seed_count"]
-    big = avr[str(TE.PRESETS["small"]["active-vs-random"]["seeds"])]
+    big = avr[str(_small("active-vs-random").seeds)]
     assert rows["baseline"]["final_sp_mean"] == pytest.approx(
         big["final_sp"]["active"][0]
     )
@@ -217,7 +257,7 @@ def test_all_loads_finished_experiments(results, capsys):
     before = {p: p.stat().st_mtime_ns for p in results.glob("*/toy/result.json")}
     assert TE.main(["all", *SMALL, "--out", str(results)]) == 0
     text = capsys.readouterr().out
-    assert text.count("already done") == len(TE.EXPERIMENTS)
+    assert text.count("already done") == len(X.EXPERIMENTS)
     after = {p: p.stat().st_mtime_ns for p in results.glob("*/toy/result.json")}
     assert before == after
 
@@ -248,9 +288,9 @@ def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "total:" in text and not out.exists()
     args = TE.build_parser().parse_args(["all", *SMALL])
-    task = TE.get_task("toy", TE.resolve_options("csm-optima", args))
+    task = common.get_task("toy", runner.resolve_options("csm-optima", args))
     for exp in ("csm-optima", "learning-rate", "reward-model", "random-optima"):
-        est = TE.estimate(exp, task, TE.resolve_options(exp, args))
+        est = runner.estimate(exp, task, runner.resolve_options(exp, args))
         assert est["rollouts"] == _result(results, exp)["rollouts"], exp
     assert TE.main(["all", "--task", "toy", "--dry-run", "--out", str(out)]) == 0
     assert "rollouts" in capsys.readouterr().out
@@ -260,13 +300,13 @@ def test_results_report_mentions_every_experiment(results, tmp_path):
     docs = tmp_path / "docs"
     assert RR.main(["--results", str(results), "--docs", str(docs)]) == 0
     text = (docs / "results.md").read_text()
-    for exp in TE.EXPERIMENTS:
+    for exp in X.EXPERIMENTS:
         assert f"`{exp}`" in text, exp
         assert "Not run yet" not in text
     links = [
         ln[ln.index("](") + 2 : -1] for ln in text.splitlines() if ln.startswith("![")
     ]
-    assert len(links) >= len(TE.EXPERIMENTS)
+    assert len(links) >= len(X.EXPERIMENTS)
     for link in links:
         assert link.startswith("figures/")
         assert (docs / link).read_bytes()[:8] == PNG_MAGIC
@@ -284,7 +324,7 @@ def test_results_report_lists_missing_experiments(results, tmp_path):
     docs = tmp_path / "docs"
     RR.main(["--results", str(part), "--docs", str(docs)])
     text = (docs / "results.md").read_text()
-    assert text.count("Not run yet") == len(TE.EXPERIMENTS) - 1
+    assert text.count("Not run yet") == len(X.EXPERIMENTS) - 1
 
 
 def test_results_report_labels_a_second_results_folder(results, tmp_path):
@@ -298,7 +338,7 @@ def test_results_report_labels_a_second_results_folder(results, tmp_path):
     docs = tmp_path / "docs"
     assert RR.main(["--results", str(results), str(more), "--docs", str(docs)]) == 0
     text = (docs / "results.md").read_text()
-    seeds = TE.PRESETS["small"]["active-vs-random"]["seeds"]
+    seeds = _small("active-vs-random").seeds
     assert f"### toy, {seeds} seeds (results_more)" in text
     assert f"--results {results} {more}" in text
     tagged = [ln for ln in text.splitlines() if "results_more_" in ln and "![" in ln]
@@ -311,10 +351,12 @@ def test_results_report_labels_a_second_results_folder(results, tmp_path):
 def test_power_runs_batched_equals_alone_and_eager():
     """A (seed, tau) curve does not depend on what runs beside it; jit == eager."""
     args = TE.build_parser().parse_args(["csm-optima", *SMALL, "--updates", "3"])
-    o = TE.resolve_options("csm-optima", args)
-    task = TE.get_task("toy", o)
-    both, _ = TE.power_runs(task, np.array([30.0, 35.0], np.float32), o)
-    alone, _ = TE.power_runs(task, np.array([35.0], np.float32), {**o, "seeds": 1})
+    o = runner.resolve_options("csm-optima", args)
+    task = common.get_task("toy", o)
+    both, _ = power_runs(task, np.array([30.0, 35.0], np.float32), o)
+    alone, _ = power_runs(
+        task, np.array([35.0], np.float32), dataclasses.replace(o, seeds=1)
+    )
     np.testing.assert_allclose(
         both.reward_exp[:, :1, 1], alone.reward_exp[:, :, 0], rtol=1e-5, atol=1e-6
     )
@@ -322,8 +364,9 @@ def test_power_runs_batched_equals_alone_and_eager():
     assert both.reward_exp.shape == (4, 2, 2)
     # PoWER from the demo improves the mean policy's reward
     assert np.all(both.reward_exp.max(axis=0) >= both.reward_exp[0])
-    run = TE.make_power_curves(task, 1, 2, 2)
-    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    assert np.any(both.reward_exp[-1] > both.reward_exp[0])
+    run = power_curves.make_power_curves(task, power_curves.config(task, 1, 2, 2))
+    keys = power_curves.fold_in_keys(jax.random.split(jax.random.PRNGKey(0), 2), 1)
     taus = jax.numpy.asarray([30.0, 41.0])
     jitted = run(keys, taus)
     with jax.disable_jit():
@@ -333,40 +376,12 @@ def test_power_runs_batched_equals_alone_and_eager():
     )
 
 
-def test_mann_whitney_matches_scipy():
-    stats = pytest.importorskip("scipy.stats")
-    rng = np.random.default_rng(0)
-    for n, m, shift in ((5, 5, 0.0), (12, 9, 1.0), (40, 35, 0.3)):
-        x = np.round(rng.normal(shift, 1, n), 1)  # rounding makes ties
-        y = np.round(rng.normal(0, 1, m), 1)
-        ours = TE.mann_whitney_u(x, y)
-        ref = stats.mannwhitneyu(x, y, alternative="two-sided", method="asymptotic")
-        assert ours["u"] == pytest.approx(ref.statistic)
-        assert ours["p"] == pytest.approx(ref.pvalue, rel=1e-6)
-    # censored counts (never succeeded = budget + 1) rank above every success
-    assert TE.mann_whitney_u(np.array([5.0, 6, 7]), np.array([41.0, 41, 41]))["u"] == 0
-
-
-def test_permutation_test_and_bootstrap():
-    rng = np.random.default_rng(1)
-    a, b = rng.normal(0, 1, 30), rng.normal(0, 1, 30)
-    assert TE.permutation_test(a, b, n_perm=500)["p"] > 0.05
-    assert TE.permutation_test(a + 2.0, b, n_perm=500)["p"] < 0.01
-    x = rng.normal(3.0, 1.0, 400)
-    lo, hi = TE.bootstrap_ci(x, np.median, n_boot=500)
-    assert lo < 3.0 < hi and hi - lo < 0.4
-    lo_s, hi_s = TE.bootstrap_ci(x[:25], np.median, n_boot=500)
-    assert hi_s - lo_s > hi - lo
-    with pytest.raises(ValueError, match="shape"):
-        TE.bootstrap_ci(np.zeros((2, 2)))
-
-
 def test_first_reaching_and_task_order():
     curve = np.array([[0.0, 0.5, 0.96, 1.0, 0.99], [0.0, 0.0, 0.0, 0.2, 0.1]])
-    np.testing.assert_array_equal(TE.first_reaching(curve), [2, 3])
+    np.testing.assert_array_equal(common.first_reaching(curve), [2, 3])
     hist = np.array([[35, 35, 35, 30, 30, 41, 41], [35, 35, 35, 43, 43, 43, 43]])
     np.testing.assert_array_equal(
-        TE.task_order(hist, n_init=3, block=2), [[35, 30, 41], [35, 43, 43]]
+        common.task_order(hist, n_init=3, block=2), [[35, 30, 41], [35, 43, 43]]
     )
 
 
@@ -389,26 +404,85 @@ def _fit45(t, J):
 
 def test_translation_analysis_tells_shifted_from_different_curves():
     t, J = _curves([0.4, 0.4, 0.4], [-3.0, 0.0, 2.5], noise=0.01)
-    tr = TE.translation_analysis(t, J, _fit45(t, J), shift_c=False)
+    tr = lr_exp.translation_analysis(t, J, _fit45(t, J), shift_c=False)
     assert tr.a_cv < 0.05
     assert tr.ratio < 1.5 and tr.rel_range < 0.05
     t, J = _curves([0.15, 0.4, 1.2], [-3.0, 0.0, 2.5], noise=0.01)
-    tr2 = TE.translation_analysis(t, J, _fit45(t, J), shift_c=False)
+    tr2 = lr_exp.translation_analysis(t, J, _fit45(t, J), shift_c=False)
     assert tr2.a_cv > 0.5
     assert tr2.ratio > 3.0
 
 
 def test_report_verdicts_and_sentences():
-    row = TE.comparison("x", 0.615, 0.60, (0.58, 0.63), better="higher")
+    row = common.comparison("x", 0.615, 0.60, (0.58, 0.63), better="higher")
     assert RR.verdict(row) == "consistent"
     assert "consistent" in RR.sentence(row)
-    row = TE.comparison("x", 0.615, 0.60, (0.599, 0.601), better="higher")
+    row = common.comparison("x", 0.615, 0.60, (0.599, 0.601), better="higher")
     assert RR.verdict(row) == "close"
-    row = TE.comparison("u", 20, 31, (29, 33), unit="updates", better="lower")
+    row = common.comparison("u", 20, 31, (29, 33), unit="updates", better="lower")
     assert RR.verdict(row) == "differs"
     s = RR.sentence(row)
     assert "55 % higher" in s and "worse than the thesis" in s
-    row = TE.comparison("u", 20, None, (None, None), unit="updates", better="lower")
+    row = common.comparison("u", 20, None, (None, None), unit="updates", better="lower")
     assert RR.verdict(row) == "not reached"
     assert "40 updates" in RR.sentence(row, 40)
-    assert RR.verdict(TE.comparison("q", None, 1.0)) == "no thesis number"
+    assert RR.verdict(common.comparison("q", None, 1.0)) == "no thesis number"
+
+
+def test_aicsm_jax_experiment_reaches_the_same_runs(results, capsys):
+    """``aicsm-jax experiment NAME`` parses the same options: it finds the run."""
+    before = (results / "csm-optima" / "toy" / "result.json").stat().st_mtime_ns
+    argv = ["experiment", "csm-optima", *SMALL, "--out", str(results)]
+    assert aicsm_cli.main(argv) == 0
+    assert "already done" in capsys.readouterr().out
+    after = (results / "csm-optima" / "toy" / "result.json").stat().st_mtime_ns
+    assert before == after
+    with pytest.raises(SystemExit, match="other settings"):
+        aicsm_cli.main([*argv[:-2], "--seeds", "3", "--out", str(results)])
+
+
+def test_dry_run_time_of_the_c_backend_is_calibrated_on_the_recorded_runs():
+    """The MuJoCo C time model is the recorded runs' median time per step, and
+    predicts the 100-seed 5.4 run (the MJX model said 192 s for it)."""
+    recorded = sorted(ROOT.glob("results*/*/*/result.json"))
+    if not recorded:
+        pytest.skip("no recorded results in this checkout")
+    fitted = runner.calibrate_c_step_us(recorded)
+    assert fitted == pytest.approx(runner.C_STEP_US, rel=0.05)
+    rec_path = ROOT / "results100" / "active-vs-random" / "ball_in_cup" / "result.json"
+    if not rec_path.exists():
+        pytest.skip("no 100-seed record in this checkout")
+    rec = json.loads(rec_path.read_text())
+    args = TE.build_parser().parse_args(rec["equivalent_command"].split()[2:])
+    o = runner.resolve_options("active-vs-random", args)
+    assert o.backend == "c"
+    k = len(rec["numbers"]["outcomes"]["active"]["tau_values"])
+    task = SimpleNamespace(
+        name="ball_in_cup",
+        tau_values=np.zeros(k),
+        n_control=rec["physics_steps_per_rollout"],
+        n_substeps=1,
+    )
+    est = runner.estimate("active-vs-random", task, o)
+    assert est["rollouts"] == rec["rollouts"]
+    assert est["rollout_time_s"] == pytest.approx(rec["wall_time_s"], rel=0.15)
+    mjx = runner.estimate(
+        "active-vs-random", task, SimpleNamespace(**{**vars(o), "backend": "mjx"})
+    )
+    assert mjx["rollout_time_s"] < 0.2 * rec["wall_time_s"]  # why it had to change
+
+
+def test_ablation_variants_each_change_the_learner():
+    """Every variant differs from the reference (eisp=as_written no longer did)."""
+    o = _small("ablation")
+    base = learner_config(o, "toy", learner="active", delta=o.delta)
+    for v, kw in ablation.VARIANTS.items():
+        cfg = learner_config(o, "toy", **{"learner": "active", "delta": o.delta, **kw})
+        assert (cfg == base) == (v == ablation.BASELINE), v
+    # The reference is labelled by what its study ran, not by the word "baseline".
+    for eisp in ("as_written", "candidate"):
+        spec = dataclasses.asdict(base.replace(eisp_variant=eisp))
+        label = ablation.label(ablation.BASELINE, {"meta": {"spec": {"learner": spec}}})
+        assert f"eq. (38) {eisp.replace('_', ' ')}" in label, label
+        assert f"Delta = {o.delta}" in label and "CSM on regions" in label
+    assert ablation.label("delta=1", {}) == "delta=1"

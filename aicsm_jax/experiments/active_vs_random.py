@@ -1,0 +1,356 @@
+"""5.4: Algorithm 2 (active) vs random task order (Figs. 22-23).
+
+Two learner studies on the same seeds; updates to success on every task
+parameter, the random learner's success rate where the active one succeeds,
+bootstrap intervals, a Mann-Whitney test on the updates and a permutation test
+on the skill performance, and how the seeds end (where each group practised).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aicsm_jax.experiments import stats
+from aicsm_jax.experiments.common import (
+    MIN_SEEDS_FOR_TESTS,
+    Experiment,
+    TaskOptions,
+    claim,
+    comparison,
+    fig_name,
+    plots,
+    plt,
+    save_figure,
+)
+from aicsm_jax.experiments.studies import (
+    censor,
+    init_updates,
+    learner_config,
+    make_spec,
+    rollouts_of,
+    run_or_load,
+    study_plan,
+    success_stats,
+)
+from aicsm_jax.learners import updates_to_success
+
+NAME, SECTION = "active-vs-random", "5.4"
+THESIS = {
+    # active learning succeeds on every task parameter after 20 / 23 updates;
+    # random order reaches 75 % / 80 % success at that point.
+    "active_updates": {"ball_in_cup": 20, "basketball": 23},
+    "random_success_pct": {"ball_in_cup": 75.0, "basketball": 80.0},
+}
+LEARNERS = ("active", "random")
+STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Options(TaskOptions):
+    seeds: int = 128  # seeds per learner
+    updates: int = 40  # policy-update budget
+    init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
+    delta: int = 2  # PoWER updates per selected task (Delta)
+    rollouts: int = 10  # PoWER rollouts per update
+    gp_steps: int = 100  # Adam steps per reward-GP fit
+    gp_restarts: int = 2  # restarts per reward-GP fit
+    chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
+    report_seeds: tuple[int, ...] = (5,)  # also report the first n seeds (thesis: 5)
+
+
+PRESETS = {
+    "small": Options(
+        seeds=3,
+        updates=7,
+        init_updates=3,
+        delta=2,
+        rollouts=4,
+        gp_steps=10,
+        report_seeds=(2,),
+    ),
+    "budget": Options(seeds=128, updates=30, delta=2, rollouts=10),
+    "full": Options(seeds=128, updates=40, delta=2, rollouts=10),
+}
+
+
+def plan(task, o: Options) -> list:
+    """Sequential batches of the two studies, one after the other."""
+    one = study_plan(
+        int(o.seeds), len(task.tau_values), int(o.rollouts), int(o.updates)
+    )
+    return 2 * one
+
+
+# ---------------------------------------------------------------- computation
+def compute(task, o: Options, out: Path) -> dict:
+    """The two studies (run, resumed or loaded), keyed by learner."""
+    results = {}
+    for name in LEARNERS:
+        cfg = learner_config(
+            o, task.name, learner=name, delta=int(o.delta), n_updates=int(o.updates)
+        )
+        results[name] = run_or_load(make_spec(task.name, cfg, o), out / name)
+    return results
+
+
+# ------------------------------------------------------------------- analysis
+def compare(results: dict, n: int, U: int) -> dict:
+    """The statistics of 5.4 over the first n seeds of both studies."""
+    fa = updates_to_success(results["active"]["success_rate"][:n])
+    fr = updates_to_success(results["random"]["success_rate"][:n])
+    sa, sr_ = success_stats(fa, U), success_stats(fr, U)
+    m = sa["median"]
+    at = math.ceil(m) if m is not None else U
+    sr_rand = 100 * np.asarray(results["random"]["success_rate"][:n, at - 1])
+    sr_act = 100 * np.asarray(results["active"]["success_rate"][:n, at - 1])
+    full_rand = 100 * (fr <= at)
+    sp_a = np.asarray(results["active"]["sp_exp"][:n, at - 1])
+    sp_r = np.asarray(results["random"]["sp_exp"][:n, at - 1])
+    return {
+        "active": sa,
+        "random": sr_,
+        "at_update": at,
+        "at_update_is_active_median": m is not None,
+        "random_success_rate_pct": float(sr_rand.mean()),
+        "random_success_rate_ci": stats.bootstrap_ci(sr_rand, np.mean),
+        "active_success_rate_pct": float(sr_act.mean()),
+        "random_all_success_pct": float(full_rand.mean()),
+        "random_all_success_ci": stats.bootstrap_ci(full_rand.astype(float), np.mean),
+        "mann_whitney_updates": stats.mann_whitney_u(censor(fa, U), censor(fr, U)),
+        "permutation_sp_at_update": stats.permutation_test(sp_a, sp_r),
+        "sp_std_over_seeds_mean": {
+            k: float(np.asarray(results[k]["sp_exp"][:n]).std(0).mean())
+            for k in LEARNERS
+        },
+        "final_sp": {
+            k: [
+                float(np.asarray(results[k]["sp_exp"][:n, -1]).mean()),
+                float(np.asarray(results[k]["sp_exp"][:n, -1]).std()),
+            ]
+            for k in results
+        },
+    }
+
+
+def outcome_analysis(results: dict, n_init: int) -> dict:
+    """How the seeds end: the final success rate per seed, and what each group
+    of seeds practised after the initial run (share of updates per tau)."""
+    out: dict[str, Any] = {"stuck_below": STUCK, "high_from": HIGH}
+    for k, r in results.items():
+        sr = np.asarray(r["success_rate"])
+        fin = sr[:, -1]
+        tasks = np.asarray(r["task"])[:, n_init:]
+        grid = np.asarray(r["tau_values"], float)
+        groups = {
+            "all": np.ones(fin.shape, bool),
+            "stuck": fin < STUCK,
+            "high": fin >= HIGH,
+        }
+        practised = {}
+        for g, m in groups.items():
+            t = tasks[m].reshape(-1)
+            share = [float(np.mean(np.isclose(t, v))) if t.size else 0.0 for v in grid]
+            practised[g] = share
+        out[k] = {
+            "final_success_quantiles": {
+                str(q): float(np.quantile(fin, q)) for q in (0.1, 0.25, 0.5, 0.75, 0.9)
+            },
+            "final_success_per_seed": fin.tolist(),
+            "stuck_pct": 100 * float(np.mean(groups["stuck"])),
+            "high_pct": 100 * float(np.mean(groups["high"])),
+            "stuck_best_success_mean": float(sr[groups["stuck"]].max(1).mean())
+            if groups["stuck"].any()
+            else None,
+            "practised_share": practised,
+            "tau_values": grid.tolist(),
+        }
+    return out
+
+
+def analyse(task, o: Options, results: dict) -> dict:
+    """The statistics for every reported seed count, and the outcomes."""
+    S, U = int(o.seeds), int(o.updates)
+    subsets = sorted({int(n) for n in o.report_seeds if 1 <= int(n) < S} | {S})
+    n_init = init_updates(o, task.name)
+    return {
+        "by_seed_count": {str(n): compare(results, n, U) for n in subsets},
+        "n_updates": U,
+        "outcomes": outcome_analysis(results, int(n_init)),
+    }
+
+
+# -------------------------------------------------------------------- figures
+def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
+    """Left: final success rate per seed; right: where each group practised."""
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    bins = np.linspace(0, 1, 11)
+    colors = {"active": "tab:blue", "random": "tab:grey"}
+    for k in LEARNERS:
+        if k not in outcomes:
+            continue
+        ax1.hist(
+            outcomes[k]["final_success_per_seed"],
+            bins=bins,
+            alpha=0.6,
+            color=colors[k],
+            label=f"{k}: {outcomes[k]['stuck_pct']:.0f} % below {STUCK:.0%}, "
+            f"{outcomes[k]['high_pct']:.0f} % from {HIGH:.0%}",
+        )
+    ax1.set_xlabel("success rate over tau after the last update")
+    ax1.set_ylabel("seeds")
+    ax1.set_title(f"{task_name}: how the {n_seeds} seeds end")
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3)
+    styles = [
+        ("active", "high", "tab:blue", "-", f"active, ended >= {HIGH:.0%}"),
+        ("active", "stuck", "tab:red", "-", f"active, ended < {STUCK:.0%}"),
+        ("random", "all", "tab:grey", "--", "random, all seeds"),
+    ]
+    for k, g, c, ls, lab in styles:
+        if k in outcomes and any(outcomes[k]["practised_share"][g]):
+            oc = outcomes[k]
+            ax2.plot(
+                oc["tau_values"],
+                100 * np.asarray(oc["practised_share"][g]),
+                marker="o",
+                color=c,
+                ls=ls,
+                label=lab,
+            )
+    ax2.set_xlabel("task parameter practised (after the initial run)")
+    ax2.set_ylabel("share of policy updates (%)")
+    ax2.set_title("where the practice went")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
+    """Fig. 22 or 23 (skill performance and success rate) and the outcomes."""
+    S = int(o.seeds)
+    fig_no = "Fig. 23" if task.name == "basketball" else "Fig. 22"
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for k, color in (("active", "tab:blue"), ("random", "0.45")):
+        plots.mean_band(
+            ax1, np.asarray(results[k]["sp_exp"]), f"{k} ({S} seeds)", color
+        )
+        plots.mean_band(ax2, 100 * np.asarray(results[k]["success_rate"]), k, color)
+    big = n["by_seed_count"][str(S)]
+    if big["at_update_is_active_median"]:
+        for ax in (ax1, ax2):
+            ax.axvline(big["at_update"], color="tab:blue", ls="--", lw=1)
+    ax1.set_xlabel("policy updates")
+    ax1.set_ylabel("skill performance, eq. (32) with eq. (41)")
+    ax1.set_title(f"{fig_no}: {task.name}, active (blue) vs random (grey), +-1 std")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.set_xlabel("policy updates")
+    ax2.set_ylabel("task parameters with success (%)")
+    ax2.set_ylim(-5, 105)
+    ax2.grid(alpha=0.3)
+    return {
+        fig_no: save_figure(fig, out / fig_name(fig_no, "active_vs_random")),
+        "outcomes": save_figure(
+            outcome_figure(n["outcomes"], task.name, S), out / "outcomes.png"
+        ),
+    }
+
+
+# --------------------------------------------------------------------- claims
+def claims(task, o: Options, n: dict) -> tuple[list, list, str]:
+    """The thesis's numbers per seed count; faster, and with less variance?"""
+    S = int(o.seeds)
+    th_u = THESIS["active_updates"].get(task.name)
+    th_r = THESIS["random_success_pct"].get(task.name)
+    comps = []
+    for k, b in n["by_seed_count"].items():
+        comps += [
+            comparison(
+                f"active: median updates to success on every tau ({k} seeds)",
+                th_u,
+                b["active"]["median"],
+                b["active"]["median_ci"],
+                "updates",
+                "lower",
+            ),
+            comparison(
+                f"random: success rate over tau at update {b['at_update']} ({k} seeds)"
+                + (
+                    ""
+                    if b["at_update_is_active_median"]
+                    else "; active never succeeded, so this is the last update"
+                ),
+                th_r,
+                b["random_success_rate_pct"],
+                b["random_success_rate_ci"],
+                "%",
+                "neutral",
+            ),
+        ]
+    big = n["by_seed_count"][str(S)]
+    mw, perm = big["mann_whitney_updates"], big["permutation_sp_at_update"]
+    faster = mw["p"] < 0.05 and mw["p_x_greater"] < 0.5  # fewer updates to success
+    sp_worse = perm["p"] < 0.05 and perm["stat"] < 0  # lower SP at that update
+    std = big["sp_std_over_seeds_mean"]
+    cls = [
+        claim(
+            "active learning learns faster on average (5.4)",
+            # Mixed evidence (significantly faster to full success, but
+            # significantly lower skill performance) is undecided, not support.
+            None if S < MIN_SEEDS_FOR_TESTS or (faster and sp_worse) else bool(faster),
+            f"Mann-Whitney on updates to success, {S} seeds per learner: "
+            f"P(active > random) = {mw['p_x_greater']:.2f}, "
+            f"p = {mw['p']:.3g}; SP at update "
+            f"{big['at_update']}: active - random = "
+            f"{perm['stat']:.3f} "
+            f"(permutation p = {perm['p']:.3g})",
+        ),
+        claim(
+            "active learning has smaller variance over runs (5.4)",
+            None if S < MIN_SEEDS_FOR_TESTS else bool(std["active"] < std["random"]),
+            f"std of SP over seeds, averaged over updates: active "
+            f"{std['active']:.3f}, random {std['random']:.3f}",
+        ),
+    ]
+    summary = (
+        f"active: median {big['active']['median']} updates to success on every tau "
+        f"(thesis {th_u}), {big['active']['succeeded_pct']:.0f} % of seeds; random at "
+        f"update {big['at_update']}: {big['random_success_rate_pct']:.0f} % of tau "
+        f"(thesis {th_r}); Mann-Whitney p = {mw['p']:.3g}"
+    )
+    return comps, cls, summary
+
+
+def run(task, o: Options, out: Path) -> dict:
+    """5.4 on ``task``: the record of result.json (numbers, figures, claims)."""
+    results = compute(task, o, out)
+    n = analyse(task, o, results)
+    figs = figures(task, o, results, n, out)
+    comps, cls, summary = claims(task, o, n)
+    return {
+        "numbers": n,
+        "comparisons": comps,
+        "claims": cls,
+        "figures": figs,
+        "rollouts": sum(rollouts_of(r) for r in results.values()),
+        "summary": summary,
+        "studies": {k: str(out / k) for k in results},
+    }
+
+
+EXPERIMENT = Experiment(
+    name=NAME,
+    section=SECTION,
+    options=Options,
+    presets=PRESETS,
+    thesis=THESIS,
+    plan=plan,
+    run=run,
+    reanalysable=("report_seeds",),
+)

@@ -1,0 +1,182 @@
+"""The command line of the experiments: one subcommand per experiment, and ``all``.
+
+``scripts/thesis_experiments.py NAME ...`` and ``aicsm-jax experiment NAME ...``
+parse the same flags and reach the same runs. Each experiment's flags are the
+fields of its options dataclass; a flag not given keeps the ``--scale`` preset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+import jax
+
+from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
+from aicsm_jax.experiments.common import COMMON
+from aicsm_jax.tasks import TASK_NAMES
+
+HELPS = {
+    "seeds": "independent runs",
+    "updates": "policy updates (PoWER iterations) per run",
+    "rollouts": "PoWER rollouts per update",
+    "n_best": "PoWER importance sampler: best n rollouts",
+    "init_updates": "PoWER updates on tau0 first (default 6 / 5 per task)",
+    "delta": "PoWER updates per selected task (Delta)",
+    "gp_steps": "Adam steps per reward-GP fit",
+    "gp_restarts": "restarts per reward-GP fit",
+    "chunk": "updates per checkpoint (default: a divisor in 5..10)",
+    "n_taus": "task parameters spread over the range",
+    "blocks": "task blocks of Algorithm 2 before the snapshot",
+    "to_optimum": "PoWER updates per task ('to the optimum')",
+    "tasks_learned": "tasks learned after the initial one",
+    "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
+    "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
+    "variants": f"subset of {list(ablation.VARIANTS)}",
+}
+
+
+def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
+    p.add_argument(
+        "--task",
+        nargs="+",
+        choices=TASK_NAMES,
+        default=["ball_in_cup"],
+        help="one or more tasks (each gets OUT/<experiment>/<task>/)",
+    )
+    p.add_argument(
+        "--scale",
+        choices=SCALES,
+        default="full",
+        help="size preset: small = tiny CPU sizes; full = the brief's GPU sizes; "
+        "budget = full cut to about 8 minutes of GPU rollouts (see --dry-run)",
+    )
+    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
+    p.add_argument("--horizon", type=float, default=None, help="episode length, s")
+    p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None)
+    p.add_argument(
+        "--backend",
+        choices=["mjx", "c"],
+        default=None,
+        help="physics: MJX (GPU) or MuJoCo C through a callback (CPU)",
+    )
+    p.add_argument(
+        "--toy-params", type=int, default=None, help="policy size of the toy task"
+    )
+    p.add_argument("--force", action="store_true", help="recompute finished results")
+    p.add_argument(
+        "--reanalyse",
+        action="store_true",
+        help="analyse finished studies again (new analysis code), reusing them",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan (commands, rollouts, time) without running",
+    )
+    p.add_argument(
+        "--cache-dir", default=None, help="JAX persistent compilation cache folder"
+    )
+    p.add_argument(
+        "--step-ms",
+        type=float,
+        default=runner.STEP_MS,
+        help="--dry-run time model of MJX: ms per physics step of a small batch",
+    )
+    p.add_argument(
+        "--world-us",
+        type=float,
+        default=runner.WORLD_US,
+        help="--dry-run time model of MJX: extra us per step per world in a batch",
+    )
+    p.add_argument(
+        "--c-step-us",
+        type=float,
+        default=runner.C_STEP_US,
+        help="--dry-run time model of --backend c: us per physics step and world",
+    )
+    if name is None:
+        p.add_argument(
+            "--every-task",
+            action="store_true",
+            help="run the ball-in-a-cup-only experiments on every task too",
+        )
+        return
+    p.add_argument("--seeds", type=int, default=None, help=HELPS["seeds"])
+    for f in dataclasses.fields(REGISTRY[name].options):
+        if f.name in COMMON or f.name == "seeds":
+            continue
+        flag, h = "--" + f.name.replace("_", "-"), HELPS.get(f.name)
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action="store_true", help=h)
+        elif f.name == "variants":
+            p.add_argument(flag, nargs="+", default=None, help=h)
+        elif f.name == "report_seeds":
+            p.add_argument(flag, type=int, nargs="+", default=None, help=h)
+        else:
+            p.add_argument(flag, type=int, default=None, help=h)
+
+
+def populate(sub) -> None:
+    """Adds one subparser per experiment, and ``all``, to ``sub``."""
+    for name in EXPERIMENTS:
+        s = sub.add_parser(name, help=f"thesis section {REGISTRY[name].section}")
+        _add_common(s, name)
+    a = sub.add_parser("all", help="every experiment in sequence (sizes from --scale)")
+    _add_common(a, None)
+
+
+def build_parser(prog: str = "thesis_experiments.py") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog, description="Regenerate the experiments of the thesis's chapter 5."
+    )
+    populate(p.add_subparsers(dest="exp", required=True))
+    return p
+
+
+def add_parser(subparsers) -> None:
+    """``aicsm-jax experiment NAME ...``: the same subcommands as the script."""
+    p = subparsers.add_parser(
+        "experiment", help="regenerate an experiment of the thesis's chapter 5"
+    )
+    populate(p.add_subparsers(dest="exp", required=True))
+    p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
+
+
+def main(args: argparse.Namespace) -> int:
+    """Runs (or with --dry-run plans) the experiments ``args`` name."""
+    if not hasattr(args, "argv"):
+        args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
+    if args.cache_dir:
+        jax.config.update("jax_compilation_cache_dir", args.cache_dir)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    if args.exp == "all":
+        plan = []
+        for name in EXPERIMENTS:
+            first_only = REGISTRY[name].first_task_only and not args.every_task
+            plan += [(name, t) for t in (args.task[:1] if first_only else args.task)]
+    else:
+        plan = [(args.exp, t) for t in args.task]
+    if args.dry_run:
+        keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
+        total = dict.fromkeys((*keys, "rollout_time_s"), 0)
+        for name, t in plan:
+            est = runner.plan_experiment(name, t, args)
+            for k in total:
+                total[k] += est[k]
+        print(
+            f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
+            f"physics steps, {total['sequential_rollouts']} sequential batches, "
+            f"~{total['rollout_time_s']:.0f} s of rollouts by the time model "
+            f"(MJX: --step-ms {args.step_ms}, --world-us {args.world_us}; "
+            f"MuJoCo C: --c-step-us {args.c_step_us}), "
+            f"{total['programs']} programs to compile (not included)"
+        )
+        return 0
+    for t in dict.fromkeys(args.task):
+        runner.run_shared_power(t, args)
+    for name, t in plan:
+        runner.run_experiment(name, t, args)
+    return 0

@@ -1,0 +1,233 @@
+"""What every experiment of chapter 5 shares: options, tasks, grids, records.
+
+An experiment is declared once, by an ``Experiment`` in its own module: its
+thesis section, its options (a frozen dataclass whose presets are instances),
+the thesis's numbers it compares with, its rollout plan for ``--dry-run`` and
+``run(task, options, out) -> record``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from aicsm_jax import io as aio
+from aicsm_jax import plots
+from aicsm_jax.tasks import make_task
+
+plt = plots.plt  # plots sets the Agg backend before pyplot is imported
+
+# Fewer seeds than this leave a statistical claim undecided.
+MIN_SEEDS_FOR_TESTS = 5
+# PoWER updates on tau0 before the loop, per task (5.4: converged after 6 / 5).
+INIT_UPDATES = {"ball_in_cup": 6, "basketball": 5}
+BIC_RANGE = (29.0, 43.0)  # ball-in-a-cup's string lengths, cm
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TaskOptions:
+    """Options of every experiment: the task and how its physics runs."""
+
+    seed: int = 0  # base seed; seed i's key is fold_in(PRNGKey(seed), i)
+    horizon: float | None = None  # episode length, s (task default if None)
+    batch_mode: str = "auto"  # worlds per device: vmap, map or auto
+    backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
+    toy_params: int = 4  # policy size of the analytic toy task
+
+
+COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
+
+
+def own_fields(o) -> tuple[str, ...]:
+    """The options an experiment reads beyond ``TaskOptions``, in their order."""
+    return tuple(f.name for f in dataclasses.fields(o) if f.name not in COMMON)
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One experiment of chapter 5, declared in one place (its module)."""
+
+    name: str  # the subcommand, e.g. "csm-optima"
+    section: str  # the thesis's section, e.g. "5.1.1"
+    options: type  # frozen dataclass, a subclass of TaskOptions
+    presets: dict  # --scale -> options instance
+    thesis: dict  # the thesis's numbers it compares with
+    plan: Callable  # (task, options) -> [(count, worlds)] of sequential batches
+    run: Callable  # (task, options, out) -> record (numbers, figures, claims, ...)
+    first_task_only: bool = False  # ``all`` runs it on the first --task only
+    reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
+
+
+def task_kwargs(name: str, o: TaskOptions) -> dict:
+    """The ``make_task`` keyword arguments of the task options ``o``.
+
+    The toy task sits on ball-in-a-cup's grid 29..43 cm with tau0 = 35 cm and
+    has no horizon or physics backend.
+    """
+    if name == "toy":
+        return {"n_params": int(o.toy_params), "tau0": 35.0}
+    kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+    if o.backend != "mjx":
+        kw["backend"] = o.backend
+    return kw
+
+
+_TASKS: dict[tuple, Any] = {}
+
+
+def get_task(name: str, o: TaskOptions):
+    """The task of these options, made once per process."""
+    kw = task_kwargs(name, o)
+    key = (name, tuple(sorted(kw.items())))
+    if key not in _TASKS:
+        _TASKS[key] = make_task(name, **kw)
+    return _TASKS[key]
+
+
+def steps_per_rollout(task) -> int:
+    """Physics steps of one rollout (0 for the analytic toy task)."""
+    n_c, n_s = getattr(task, "n_control", None), getattr(task, "n_substeps", None)
+    return int(n_c * n_s) if n_c and n_s else 0
+
+
+# ---------------------------------------------------------------- the grid
+def snap(task, values) -> np.ndarray:
+    """Task parameters of the grid nearest to ``values`` (task units)."""
+    grid = np.asarray(task.tau_values, float)
+    return np.array([grid[np.argmin(np.abs(grid - v))] for v in values], np.float32)
+
+
+def scaled_taus(task, bic_values) -> np.ndarray:
+    """Maps ball-in-a-cup task parameters (29..43 cm) to this task's grid."""
+    lo, hi = BIC_RANGE
+    f = (np.asarray(bic_values, float) - lo) / (hi - lo)
+    return snap(task, task.tau_low + f * (task.tau_high - task.tau_low))
+
+
+def spread_taus(task, n: int) -> np.ndarray:
+    """n grid points spread over the range, tau0 among them (5.2)."""
+    taus = list(snap(task, np.linspace(task.tau_low, task.tau_high, n)))
+    taus[int(np.argmin(np.abs(np.asarray(taus) - task.tau0)))] = task.tau0
+    out = np.unique(np.asarray(taus, np.float32))
+    if out.size != n:
+        raise ValueError(f"need {n} distinct task parameters of {task.tau_values}")
+    return out
+
+
+def grid_index(task, taus) -> np.ndarray:
+    """Index of each of ``taus`` in the task's grid (nearest point)."""
+    grid = np.asarray(task.tau_values, float)
+    return np.array([int(np.argmin(np.abs(grid - t))) for t in taus])
+
+
+# ------------------------------------------------------- analysis helpers
+def first_reaching(curve: np.ndarray, frac: float = 0.95) -> np.ndarray:
+    """First update at which a learning curve has made ``frac`` of its gain.
+
+    "Converged after t updates" (5.4): the first t with
+    curve[t] - curve[0] >= frac * (max curve - curve[0]). Works for both reward
+    forms (eq. 41 in [0, 1], eq. 44 <= 0); a curve that never improves gives 0.
+
+    Args:
+      curve: (..., T+1) rewards after 0..T policy updates.
+
+    Returns:
+      (...) int array of policy updates.
+    """
+    c = np.asarray(curve, float)
+    gain = c - c[..., :1]
+    top = gain.max(axis=-1, keepdims=True)
+    return np.argmax(gain >= frac * top - 1e-12, axis=-1)
+
+
+def task_order(task_hist: np.ndarray, n_init: int, block: int) -> np.ndarray:
+    """Task parameters practised per block (the initial one first).
+
+    Args:
+      task_hist: (S, U) task practised in each policy update.
+      n_init: updates of the initial block.
+      block: updates per later block.
+
+    Returns:
+      (S, n_blocks) task parameters, one per block started within the budget.
+    """
+    t = np.asarray(task_hist)
+    starts = [0, *range(n_init, t.shape[1], block)]
+    return t[:, starts]
+
+
+# ----------------------------------------------------------------- records
+def jsonable(obj: Any) -> Any:
+    """Plain JSON types; NaN and inf become None (standard JSON has neither)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, (np.ndarray, jax.Array)):
+        return jsonable(np.asarray(obj).tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(dataclasses.asdict(obj))
+    return obj
+
+
+def write_json(path: Path, obj: dict) -> None:
+    """Writes ``obj`` as JSON (through ``jsonable``), atomically."""
+    aio.write_json(path, jsonable(obj))
+
+
+def save_figure(fig, path: Path) -> str:
+    """Writes a figure atomically as PNG; returns its file name."""
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    aio.atomic_write(path, lambda f: f.write(buf.getvalue()))
+    return path.name
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def comparison(
+    quantity: str,
+    thesis: float | None,
+    ours: float | None,
+    ci: tuple[float | None, float | None] | None = None,
+    unit: str = "",
+    better: str = "neutral",
+) -> dict:
+    """One row of the thesis-vs-ours table (results_report.py phrases it)."""
+    return {
+        "quantity": quantity,
+        "thesis": thesis,
+        "ours": None if ours is None else _num(ours),
+        "ci": None if ci is None else [None if v is None else _num(v) for v in ci],
+        "unit": unit,
+        "better": better,
+    }
+
+
+def claim(text: str, holds: bool | None, evidence: str) -> dict:
+    """A qualitative statement of the thesis and whether our numbers support it."""
+    return {"claim": text, "holds": holds, "evidence": evidence}
+
+
+def fig_name(fig_no: str, suffix: str) -> str:
+    """``"Fig. 14"``, ``"skill"`` -> ``"fig14_skill.png"``."""
+    return f"{fig_no.replace('. ', '').lower()}_{suffix}.png"

@@ -1,0 +1,74 @@
+"""The PoWER runs of 5.1.1 and 5.2: every (seed, tau) from the demo, one batch."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from aicsm_jax import power_curves
+from aicsm_jax.experiments.common import grid_index, task_kwargs
+from aicsm_jax.study import seed_keys
+
+_CACHE: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
+
+
+def power_key(task, o) -> tuple:
+    """What fixes a batch of runs: the task, the seeds and PoWER's sizes."""
+    kw = tuple(sorted(task_kwargs(task.name, o).items()))
+    return (
+        task.name,
+        kw,
+        int(o.seeds),
+        int(o.seed),
+        int(o.updates),
+        int(o.rollouts),
+        int(o.n_best),
+    )
+
+
+def power_rollouts(n_seeds: int, n_taus: int, n_updates: int, n_rollouts: int):
+    """Rollouts of ``power_runs``: the demo, then per update N + the mean policy."""
+    return n_seeds * n_taus * (1 + n_updates * (n_rollouts + 1))
+
+
+def power_runs(task, taus: np.ndarray, o) -> tuple[power_curves.PowerCurves, int]:
+    """PoWER on every (seed, tau): curves with leaves (U+1, S, T, ...).
+
+    The key of (seed s, tau) is fold_in(seed key s, grid index of tau), so a
+    curve does not depend on which other seeds or taus run beside it; runs are
+    kept in memory and a later call for a subset of their taus (same sizes)
+    takes them from there (``all`` runs csm-optima's and learning-rate's taus
+    of one task as one batch).
+
+    Returns:
+      (curves, the rollouts they rest on).
+    """
+    S, T = int(o.seeds), len(taus)
+    U, N = int(o.updates), int(o.rollouts)
+    if not 1 <= int(o.n_best) <= U * N:
+        raise ValueError(
+            f"n_best must lie in [1, updates * rollouts], got {int(o.n_best)}"
+        )
+    cfg = power_curves.config(task, U, N, int(o.n_best))
+    rollouts = power_rollouts(S, T, U, N)
+    key = power_key(task, o)
+    hit = _CACHE.get(key)
+    want = [float(t) for t in taus]
+    if hit is not None and set(want) <= set(hit[0]):
+        idx = np.array([hit[0].index(t) for t in want])
+        return jax.tree.map(lambda x: x[:, :, idx], hit[1]), rollouts
+    keys = seed_keys(int(o.seed), S)
+    gidx = jnp.asarray(grid_index(task, taus))
+    item_keys = jax.vmap(lambda k: jax.vmap(lambda i: jax.random.fold_in(k, i))(gidx))(
+        keys
+    ).reshape(S * T, -1)
+    item_taus = jnp.tile(jnp.asarray(taus, jnp.float32), S)
+    run = power_curves.make_power_curves(task, cfg)
+    cur = run(power_curves.fold_in_keys(item_keys, U), item_taus)
+    cur = jax.block_until_ready(cur)
+    cur = jax.tree.map(
+        lambda x: np.asarray(x).reshape(x.shape[0], S, T, *x.shape[2:]), cur
+    )
+    _CACHE[key] = (want, cur)
+    return cur, rollouts

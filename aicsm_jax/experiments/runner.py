@@ -1,0 +1,321 @@
+"""Runs an experiment of the registry into its folder, or plans it (--dry-run).
+
+Every experiment writes ``OUT/<experiment>/<task>/``: PNG figures, then
+``result.json`` (config, seeds, versions, device, command, numbers, the
+thesis's numbers and the comparisons ``scripts/results_report.py`` turns into
+``docs/results.md``). ``result.json`` is written last, so its presence means the
+experiment finished; running it again with the same config loads it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shlex
+import shutil
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from aicsm_jax import study as study_mod
+from aicsm_jax.experiments import REGISTRY, csm_optima, learning_rate
+from aicsm_jax.experiments.common import (
+    COMMON,
+    get_task,
+    jsonable,
+    own_fields,
+    steps_per_rollout,
+    task_kwargs,
+    write_json,
+)
+from aicsm_jax.experiments.power_runs import power_key, power_runs
+from aicsm_jax.experiments.studies import init_updates
+
+SCRIPT = ("python", "scripts/thesis_experiments.py")
+# --dry-run time model of MJX: one physics step of a batch of B worlds takes
+# STEP_MS + B * WORLD_US / 1000 ms (one H100, 7-joint arm scene: latency-bound
+# below a few thousand worlds).
+STEP_MS, WORLD_US = 0.8, 0.12
+# --dry-run time model of MuJoCo C (--backend c): microseconds per physics step
+# and world, the median over the 13 finished results*/*/*/result.json made with
+# it on a 2-core CPU (``calibrate_c_step_us``: 7.71 over results/ and
+# results100/, 8.15 over results/ alone); C runs worlds one after another on
+# the CPU's threads, so the time grows with the rollouts, not with the batches.
+C_STEP_US = 7.7
+
+
+def resolve_options(name: str, args):
+    """The preset of ``--scale``, overridden by the flags given."""
+    o = REGISTRY[name].presets[args.scale]
+    given = {}
+    for f in dataclasses.fields(o):
+        v = getattr(args, f.name, None)
+        if v is not None and v is not False:
+            given[f.name] = tuple(v) if isinstance(v, list) else v
+    o = dataclasses.replace(o, **given)
+    if hasattr(o, "n_best") and o.n_best is None:
+        o = dataclasses.replace(o, n_best=min(int(o.rollouts), 10))  # as the learners
+    return o
+
+
+def config_of(o, task_name: str) -> dict:
+    """The options as result.json records them (and compares them on reruns)."""
+    cfg = {k: getattr(o, k) for k in (*own_fields(o), *COMMON)}
+    cfg["task_kwargs"] = task_kwargs(task_name, o)
+    return cfg
+
+
+def equivalent_command(name: str, task: str, o, out: str, scale: str) -> str:
+    """The single-experiment command line that reproduces ``name`` on ``task``."""
+    parts = [*SCRIPT, name, "--task", task, "--scale", scale]
+    for k in (*own_fields(o), *COMMON):
+        v = getattr(o, k)
+        if v is None or v is False or (k == "toy_params" and task != "toy"):
+            continue
+        flag = "--" + k.replace("_", "-")
+        if v is True:
+            parts.append(flag)
+        elif isinstance(v, (list, tuple)):
+            parts += [flag, *map(str, v)]
+        else:
+            parts += [flag, str(v)]
+    return shlex.join([*parts, "--out", out])
+
+
+# -------------------------------------------------------------- the dry run
+def calibrate_c_step_us(paths) -> float | None:
+    """Median wall time per physics step (us) of finished MuJoCo C results.
+
+    Records whose studies all came from other experiments (reward-model
+    reading active-vs-random's) are left out: their wall time is not theirs.
+    """
+    per_step = []
+    for p in paths:
+        r = json.loads(Path(p).read_text())
+        steps = r.get("physics_steps_per_rollout", 0) * r.get("rollouts", 0)
+        if r.get("config", {}).get("backend") != "c" or not steps:
+            continue
+        own = (r.get("experiment"), r.get("task"))  # OUT/<experiment>/<task>/<study>
+        studies = list(r.get("studies", {}).values())
+        if studies and not any(Path(s).parent.parts[-2:] == own for s in studies):
+            continue
+        per_step.append(1e6 * float(r["wall_time_s"]) / steps)
+    return statistics.median(per_step) if per_step else None
+
+
+def estimate(
+    name: str,
+    task,
+    o,
+    step_ms: float = STEP_MS,
+    world_us: float = WORLD_US,
+    skip: tuple[str, ...] = (),
+    n_taus: int | None = None,
+    c_step_us: float = C_STEP_US,
+) -> dict:
+    """Rollouts, physics steps, programs and a rollout-time estimate (s).
+
+    The batches of the experiment's ``plan`` run one after another; with MJX
+    each costs ``step_ms + worlds * world_us / 1000`` ms per physics step, with
+    MuJoCo C (``o.backend == "c"``) ``c_step_us`` per physics step and world.
+    Compilation is not included.
+
+    Args:
+      skip: parts served by another experiment's results: ``"baseline"``
+        (ablation's baseline, reward-model's study) or ``"power"`` (PoWER runs
+        shared with csm-optima).
+    """
+    e = REGISTRY[name]
+    if name in (csm_optima.NAME, learning_rate.NAME):
+        seq = e.plan(task, o, n_taus)
+    else:
+        seq = e.plan(task, o)
+    programs = {"active-vs-random": 2, "ablation": len(seq) // 3}.get(name, 1)
+    if "baseline" in skip and name in ("reward-model", "ablation"):
+        seq, programs = seq[3:], programs - 1
+    if "power" in skip:
+        seq, programs = [], 0
+    r = sum(c * b for c, b in seq)
+    n_steps = steps_per_rollout(task)
+    if o.backend == "c":
+        t = r * n_steps * c_step_us / 1e6
+    else:
+        t = sum(c * n_steps * (step_ms + b * world_us / 1e3) / 1e3 for c, b in seq)
+    return {
+        "rollouts": int(r),
+        "physics_steps": int(r * n_steps),
+        "sequential_rollouts": int(sum(c for c, _ in seq)),
+        "programs": int(programs),
+        "rollout_time_s": float(t) if n_steps else 0.0,
+    }
+
+
+def _learner_fields(o) -> tuple:
+    keys = ("init_updates", "delta", "rollouts", "gp_steps", "gp_restarts", *COMMON)
+    return tuple(getattr(o, k, None) for k in keys)
+
+
+def reuses_active_study(name: str, task_name: str, args) -> bool:
+    """Whether reward-model / ablation will reuse active-vs-random's active study."""
+    if name not in ("reward-model", "ablation"):
+        return False
+    o, a = resolve_options(name, args), resolve_options("active-vs-random", args)
+    path = Path(args.out) / "active-vs-random" / task_name / "result.json"
+    if args.exp != "all" and not path.exists():
+        return False
+    if _learner_fields(o) != _learner_fields(a) or int(a.seeds) < int(o.seeds):
+        return False
+    if name == "ablation":
+        return int(o.updates) == int(a.updates)
+    need = init_updates(o, task_name) + int(o.delta) * (int(o.blocks) + 1)
+    return int(a.updates) >= need
+
+
+def shared_power_taus(task_name: str, args) -> np.ndarray | None:
+    """With ``all``: csm-optima's and learning-rate's taus of a task, if they can share."""
+    if args.exp != "all" or task_name != args.task[0]:
+        return None
+    oc = resolve_options(csm_optima.NAME, args)
+    ol = resolve_options(learning_rate.NAME, args)
+    task = get_task(task_name, oc)
+    if power_key(task, oc) != power_key(task, ol):
+        return None
+    both = np.concatenate(
+        [csm_optima.power_taus(task, oc), learning_rate.power_taus(task, ol)]
+    )
+    return np.unique(both)
+
+
+def run_shared_power(task_name: str, args) -> None:
+    """Runs csm-optima's and learning-rate's PoWER of a task as one batch."""
+    shared = shared_power_taus(task_name, args)
+    done = all(
+        (Path(args.out) / e / task_name / "result.json").exists()
+        for e in (csm_optima.NAME, learning_rate.NAME)
+    )
+    if shared is not None and not done:
+        o = resolve_options(csm_optima.NAME, args)
+        print(f"[power/{task_name}] PoWER from the demo on tau = {shared.tolist()}")
+        power_runs(get_task(task_name, o), shared, o)
+
+
+def plan_experiment(name: str, task_name: str, args) -> dict:
+    """Prints and returns the --dry-run estimate of one experiment on one task."""
+    o = resolve_options(name, args)
+    task = get_task(task_name, o)
+    skip, n_taus = [], None
+    if reuses_active_study(name, task_name, args):
+        skip.append("baseline")
+    shared = shared_power_taus(task_name, args)
+    if shared is not None and name == csm_optima.NAME:
+        n_taus = len(shared)
+    if shared is not None and name == learning_rate.NAME:
+        skip.append("power")
+    est = estimate(
+        name,
+        task,
+        o,
+        args.step_ms,
+        args.world_us,
+        tuple(skip),
+        n_taus,
+        args.c_step_us,
+    )
+    note = f"  (reuses {', '.join(skip)})" if skip else ""
+    print(
+        f"{name:17s} {task_name:12s} rollouts {est['rollouts']:>9,d}  physics "
+        f"steps {est['physics_steps']:>13,d}  sequential batches "
+        f"{est['sequential_rollouts']:>4d}  ~{est['rollout_time_s']:6.0f} s  "
+        f"programs {est['programs']}{note}"
+    )
+    print(f"    {equivalent_command(name, task_name, o, args.out, args.scale)}")
+    return est
+
+
+# ------------------------------------------------------------------ the run
+def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
+    """A finished result this run re-analyses, None to run; exits if refused."""
+    old = json.loads(path.read_text())
+    new_cfg = jsonable(config)
+    changed = {
+        k
+        for k in set(new_cfg) | set(old.get("config", {}))
+        if new_cfg.get(k) != old.get("config", {}).get(k)
+    }
+    if not changed and not args.reanalyse:
+        return old
+    if not changed <= set(REGISTRY[name].reanalysable):
+        raise SystemExit(
+            f"error: {path} was made with other settings ({', '.join(sorted(changed))});"
+            " pass --force or another --out"
+        )
+    # New analysis code (--reanalyse), or only which variants or seed subsets
+    # are reported changed: analyse again; each study folder is reused where
+    # its own settings match, and the earlier run stays on record.
+    why = ", ".join(sorted(changed)) + " changed" if changed else "--reanalyse"
+    print(f"[{name}/{path.parent.name}] {why}: analysing again")
+    return {**old, "_reanalyse": True}
+
+
+def run_experiment(name: str, task_name: str, args) -> dict:
+    """Runs one experiment on one task and writes its folder; returns result.json."""
+    e = REGISTRY[name]
+    o = resolve_options(name, args)
+    out = Path(args.out) / name / task_name
+    task = get_task(task_name, o)
+    cmd = equivalent_command(name, task_name, o, args.out, args.scale)
+    config = config_of(o, task_name)
+    path = out / "result.json"
+    earlier = None
+    if path.exists() and not args.force:
+        earlier = _earlier(name, path, config, args)
+        if not earlier.pop("_reanalyse", False):
+            print(f"[{name}/{task_name}] already done: {path}")
+            return earlier
+    if args.force and out.exists():
+        for p in out.glob("*"):
+            if p.is_file():
+                p.unlink()
+            else:
+                shutil.rmtree(p)
+    print(f"[{name}/{task_name}] {cmd}")
+    t0 = time.perf_counter()
+    body = e.run(task, o, out)
+    wall = time.perf_counter() - t0
+    result = {
+        "experiment": name,
+        "thesis_section": e.section,
+        "task": task_name,
+        "command": shlex.join(getattr(args, "prog", SCRIPT) + tuple(args.argv)),
+        "equivalent_command": cmd,
+        "config": config,
+        "seeds": {
+            "base_seed": int(o.seed),
+            "n_seeds": int(o.seeds),
+            "key_of_seed_i": "jax.random.fold_in(PRNGKey(base_seed), i)",
+        },
+        "versions": study_mod.versions(),
+        "device": study_mod.device_info(),
+        "wall_time_s": wall,
+        "physics_steps_per_rollout": steps_per_rollout(task),
+        **body,
+    }
+    if earlier is not None:
+        # The studies it reused took their time in earlier runs: the wall time
+        # is theirs plus this run's, and each earlier run is kept on record.
+        result["wall_time_s"] = wall + float(earlier.get("wall_time_s", 0.0))
+        result["earlier_runs"] = [
+            *earlier.get("earlier_runs", []),
+            {
+                k: earlier.get(k)
+                for k in ("command", "config", "device", "versions", "wall_time_s")
+            },
+        ]
+    write_json(path, result)
+    print(
+        f"[{name}/{task_name}] {body['summary']}  "
+        f"({wall:.1f} s, {body['rollouts']:,d} rollouts)"
+    )
+    return result
