@@ -8,20 +8,19 @@ evaluated. It reports per seed the first update after which the mean policy
 succeeds and the fraction of seeds that succeed within 10 updates, and writes
 a JSON file.
 
-``--sim mjx`` (default) runs the whole experiment as one jitted function of a
-key: all seeds' rollouts and mean policies of an update form one batch of
-worlds (vmapped on a GPU, ``lax.map`` on the CPU). ``--sim c`` runs the same
-algorithm with MuJoCo C rollouts from Python (fast on a CPU).
+The whole experiment is one jitted function of a key
+(``aicsm_jax.power_curves``): all seeds' rollouts of an update form one batch
+of worlds (vmapped on a GPU, ``lax.map`` on the CPU). ``--backend c`` runs the
+same program with MuJoCo C rollouts through a callback (fast on a CPU).
 
 Tiny CPU run:
   python scripts/power_tau0.py --seeds 2 --updates 2 --rollouts 4 --horizon 0.3 \
-      --out /tmp/power_tau0.json
+      --backend c --out power_tau0.json
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -30,11 +29,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+try:
+    import aicsm_jax  # noqa: F401
+except ModuleNotFoundError:  # run from a checkout without installing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aicsm_jax import power
+from aicsm_jax import power_curves
+from aicsm_jax.experiments.common import task_kwargs
+from aicsm_jax.io import write_json
 from aicsm_jax.tasks import make_task
-from aicsm_jax.tasks.base import Task
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -56,7 +59,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument(
         "--tau", type=float, default=None, help="task parameter (default tau0)"
     )
-    p.add_argument("--sim", choices=("mjx", "c"), default="mjx")
+    p.add_argument(
+        "--backend",
+        choices=("mjx", "c"),
+        default="mjx",
+        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)",
+    )
     p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
     p.add_argument("--out", type=Path, default=Path("power_tau0.json"))
@@ -72,90 +80,22 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def make_run(
-    task: Task,
-    cfg: power.PowerConfig,
-    n_seeds: int,
-    n_updates: int,
-    tau: float,
-    sigma_scale: float = 1.0,
-):
-    """Returns run(key) -> (mean-policy results (n_updates + 1, S), thetas (S, P)).
+def run_power(task, args):
+    """PoWER from the demo on ``args.tau`` for every seed, as one batch.
 
-    Row u of the results is the mean policy after u updates.
+    Update u of every seed draws from ``split(split(key, updates)[u], seeds)``.
+
+    Returns:
+      (curves with leaves (updates + 1, seeds, ...), final mean policies (S, P)).
     """
-    theta0 = jnp.asarray(task.demo_theta())
-    sigma0 = jnp.asarray(task.exploration_std() * sigma_scale)
-
-    def evaluate(thetas):  # (S, K, P) -> RolloutResult of (S, K)
-        s, k, p = thetas.shape
-        r = task.evaluate(
-            thetas.reshape(s * k, p), jnp.full((s * k,), tau, thetas.dtype)
-        )
-        return jax.tree_util.tree_map(lambda x: x.reshape(s, k), r)
-
-    def step(states, key):
-        keys = jax.random.split(key, n_seeds)
-        samples = jax.vmap(lambda k, st: power.sample(k, cfg, st))(keys, states)
-        # One batch of worlds: every seed's N rollouts and its mean policy.
-        batch = jnp.concatenate([samples, states.theta[:, None]], axis=1)
-        res = evaluate(batch)
-        states = jax.vmap(lambda st, th, r: power.update(cfg, st, th, r))(
-            states, samples, res.reward_exp[:, :-1]
-        )
-        mean = jax.tree_util.tree_map(lambda x: x[:, -1], res)
-        return states, mean
-
-    def run(key):
-        states = jax.vmap(lambda _: power.init(cfg, theta0, sigma0))(
-            jnp.arange(n_seeds)
-        )
-        states, means = jax.lax.scan(step, states, jax.random.split(key, n_updates))
-        last = jax.tree_util.tree_map(
-            lambda x: x[:, 0], evaluate(states.theta[:, None])
-        )
-        return jax.tree_util.tree_map(
-            lambda a, b: jnp.concatenate([a, b[None]]), means, last
-        ), states.theta
-
-    return run
-
-
-def run_c(
-    task: Task,
-    cfg: power.PowerConfig,
-    n_seeds: int,
-    n_updates: int,
-    tau: float,
-    key,
-    sigma_scale: float = 1.0,
-):
-    """The same algorithm with MuJoCo C rollouts, from Python."""
-    theta0 = jnp.asarray(task.demo_theta())
-    sigma0 = jnp.asarray(task.exploration_std() * sigma_scale)
-    states = [power.init(cfg, theta0, sigma0) for _ in range(n_seeds)]
-    keys = list(jax.random.split(key, n_seeds))
-    hist = []
-    for it in range(n_updates + 1):
-        means = np.stack([np.asarray(s.theta) for s in states])
-        if it == n_updates:
-            hist.append(task.rollout_c(means, np.full(n_seeds, tau)))
-            break
-        samples = []
-        for i in range(n_seeds):
-            keys[i], k = jax.random.split(keys[i])
-            samples.append(np.asarray(power.sample(k, cfg, states[i])))
-        batch = np.concatenate([np.concatenate(samples), means])
-        res = task.rollout_c(batch, np.full(len(batch), tau))
-        n = n_seeds * cfg.n_rollouts
-        ret = np.asarray(res.reward_exp[:n]).reshape(n_seeds, cfg.n_rollouts)
-        hist.append(jax.tree_util.tree_map(lambda x, n=n: np.asarray(x)[n:], res))
-        states = [
-            power.update(cfg, s, jnp.asarray(x), jnp.asarray(r))
-            for s, x, r in zip(states, samples, ret)
-        ]
-    means = jax.tree_util.tree_map(lambda *xs: np.stack(xs), *hist)
-    return means, np.stack([np.asarray(s.theta) for s in states])
+    cfg = power_curves.config(task, args.updates, args.rollouts, args.n_best)
+    sigma0 = np.asarray(task.exploration_std()) * args.sigma_scale
+    run = power_curves.make_power_curves(task, cfg, sigma0=sigma0)
+    keys = jax.random.split(jax.random.PRNGKey(args.seed), args.updates)
+    keys = jax.vmap(lambda k: jax.random.split(k, args.seeds))(keys)
+    taus = jnp.full((args.seeds,), args.tau, jnp.float32)
+    curves = jax.block_until_ready(run(keys, taus))
+    return curves, np.asarray(curves.theta[-1])
 
 
 def summarise(means, args, wall_s: float, device: str) -> dict:
@@ -177,7 +117,7 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
         "n_best": args.n_best,
         "sigma_scale": args.sigma_scale,
         "horizon_s": args.horizon,
-        "sim": args.sim,
+        "backend": args.backend,
         "device": device,
         "wall_s": wall_s,
         "first_success_update": first,
@@ -196,38 +136,18 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
 
 def main(argv=None) -> dict:
     args = parse_args(argv)
-    kw = {} if args.horizon is None else {"horizon": args.horizon}
-    task = make_task(args.task, batch_mode=args.batch_mode, **kw)
+    task = make_task(
+        args.task, batch_mode=args.batch_mode, **task_kwargs(args.task, args)
+    )
     if args.tau is None:
         args.tau = float(task.tau0)
-    cfg = power.PowerConfig(
-        n_params=task.n_params,
-        n_rollouts=args.rollouts,
-        n_best=args.n_best,
-        memory=max(100, args.n_best),
-    )
-    key = jax.random.PRNGKey(args.seed)
     t0 = time.time()
-    if args.sim == "mjx":
-        run = jax.jit(
-            make_run(task, cfg, args.seeds, args.updates, args.tau, args.sigma_scale)
-        )
-        means, thetas = jax.block_until_ready(run(key))
-        device = str(jax.devices()[0])
-    else:
-        means, thetas = run_c(
-            task, cfg, args.seeds, args.updates, args.tau, key, args.sigma_scale
-        )
-        device = "mujoco C (cpu)"
+    means, thetas = run_power(task, args)
+    device = "mujoco C (cpu)" if args.backend == "c" else str(jax.devices()[0])
     record = summarise(means, args, time.time() - t0, device)
     if args.save_thetas is not None:
-        # (updates + 1, seeds, P) or (seeds, P): keep the final mean policy per seed
-        th = np.asarray(thetas)
-        np.save(args.save_thetas, th[-1] if th.ndim == 3 else th)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-    tmp.write_text(json.dumps(record, indent=1))
-    tmp.replace(args.out)
+        np.save(args.save_thetas, thetas)  # the final mean policy per seed
+    write_json(args.out, record)
     print(f"first success per seed: {record['first_success_update']}")
     print(
         f"fraction of seeds succeeding within {record['success_within_updates']} "

@@ -310,7 +310,7 @@ def test_power_tau0_script_tiny(tmp_path):
     out = tmp_path / "p.json"
     script.main(
         [
-            "--sim",
+            "--backend",
             "c",
             "--seeds",
             "2",
