@@ -16,11 +16,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
+
+try:
+    import aicsm_jax  # noqa: F401
+except ModuleNotFoundError:  # run from a checkout without installing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aicsm_jax.io import atomic_write, write_text
 
 EXPERIMENTS = (
     ("csm-optima", "5.1.1", "CSM learned from PoWER optima: GPDMP vs RBF"),
@@ -116,22 +120,6 @@ def _device(res: dict) -> str:
     kind = kinds[0] if kinds else "unknown"
     n = d.get("n_devices", len(kinds))
     return f"{d.get('backend', '?')}: {kind} x{n}"
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def load_results(results_dirs) -> dict[str, list[dict]]:
@@ -290,7 +278,8 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                 dst_name = f"{exp}_{task}_{tag}{name}"
                 if src.is_file():
                     fig_dir.mkdir(parents=True, exist_ok=True)
-                    shutil.copyfile(src, fig_dir / dst_name)
+                    data = src.read_bytes()
+                    atomic_write(fig_dir / dst_name, lambda f, d=data: f.write(d))
                     lines += [f"![{fig} ({task})](figures/{dst_name})", ""]
                 else:
                     lines += [f"{fig}: figure file {src} is missing.", ""]
@@ -318,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
     notes = docs / "results_discussion.md"
     if notes.is_file():
         text = text.rstrip("\n") + "\n\n" + notes.read_text()
-    _atomic_text(docs / "results.md", text)
+    write_text(docs / "results.md", text)
     n = sum(len(v) for v in results.values())
     print(f"wrote {docs / 'results.md'} ({n} results)")
     return 0
