@@ -486,3 +486,22 @@ def test_ablation_variants_each_change_the_learner():
         assert f"eq. (38) {eisp.replace('_', ' ')}" in label, label
         assert f"Delta = {o.delta}" in label and "CSM on regions" in label
     assert ablation.label("delta=1", {}) == "delta=1"
+
+
+MATH = {"dmp", "power", "gp", "csm", "learning_rate", "acquisition"}
+
+
+@pytest.mark.parametrize("name", ["thesis_experiments", "power_tau0", "results_report"])
+def test_scripts_use_the_package_not_its_math_modules(name):
+    import ast
+
+    tree = ast.parse((ROOT / "scripts" / f"{name}.py").read_text())
+    used = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            parts = node.module.split(".")
+            if parts[0] == "aicsm_jax":
+                used |= set(parts[1:2]) | {a.name for a in node.names}
+        elif isinstance(node, ast.Import):
+            used |= {a.name.split(".")[1] for a in node.names if "." in a.name}
+    assert not used & MATH, used & MATH
