@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from aicsm_jax import plots
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
@@ -23,7 +24,6 @@ from aicsm_jax.experiments.common import (
     claim,
     comparison,
     fig_name,
-    plots,
     plt,
     save_figure,
 )

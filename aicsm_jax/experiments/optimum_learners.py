@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax import plots
 from aicsm_jax.experiments.common import (
     Experiment,
     TaskOptions,
     claim,
     comparison,
     fig_name,
-    plots,
     plt,
     save_figure,
     task_order,
