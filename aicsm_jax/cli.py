@@ -1,4 +1,4 @@
-"""The ``aicsm-jax`` console script: run, plot, export, rollout, render.
+"""The ``aicsm-jax`` console script: run, plot, export, rollout, render, experiment.
 
 Stdout holds only each command's result (JSON, CSV, or the paths it wrote);
 progress, notices and errors go to stderr. Errors a user can fix are one line
@@ -489,6 +489,10 @@ def build_parser() -> argparse.ArgumentParser:
     re_.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
     re_.set_defaults(fn=cmd_render)
+
+    from aicsm_jax.experiments import cli as experiments_cli
+
+    experiments_cli.add_parser(sub)  # aicsm-jax experiment NAME ...
     return p
 
 
