@@ -115,7 +115,7 @@ def _compare(new, old, path: str, errors: list[str]) -> None:
         ok = (
             isinstance(new, (int, float))
             and isinstance(old, (int, float))
-            and math.isclose(new, old, rel_tol=RTOL, abs_tol=_tolerance(path))
+            and math.isclose(new, old, rel_tol=_rtol(path), abs_tol=_tolerance(path))
         )
         if not ok:
             errors.append(f"{path}: {new!r} != {old!r}")
@@ -133,6 +133,22 @@ def _tolerance(path: str) -> float:
     if "permutation" in path and path.endswith(".p"):
         return PERMUTATION_P
     return ATOL
+
+
+# Fitted quantities of reward-model: the learning-rate fit and the reward GP are
+# iterative optimisations on the history's rewards. When the learner's physics
+# calls were fused (the same rewards, rounded differently at about 1e-7), their
+# results moved by up to 1.2e-4 relative (measured; every reward, success rate,
+# task and rollout count still agrees to RTOL), so they are compared at 1e-3.
+FITTED = ("gp_mean", "gp_std", "delta_r", "eisp", "learner_eisp", "lr_params")
+FIT_RTOL = 1e-3
+
+
+def _rtol(path: str) -> float:
+    head = path.split("[")[0]
+    if head.startswith("reward-model.numbers.") and head.rsplit(".", 1)[1] in FITTED:
+        return FIT_RTOL
+    return RTOL
 
 
 def _mask(text: str) -> str:

@@ -186,6 +186,7 @@ def test_fused_physics_calls_reproduce_the_two_call_loop_toy(name):
     _assert_matches_reference(f"toy_{name}", hist)
 
 
+@pytest.mark.slow  # compiles two MJX learners: minutes on a CPU
 def test_fused_physics_call_gives_the_same_mjx_run_as_two_calls():
     """On the real scene, simulating the CSM's grid and the next rollouts as one
     batch of worlds gives what two separate calls give."""
