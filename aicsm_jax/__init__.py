@@ -8,13 +8,15 @@ The public API:
 - learners: :class:`LearnerConfig`, :class:`Learner`, :func:`make_run`;
 - studies: :class:`StudySpec`, :func:`run_study`, :func:`load_results`,
   :mod:`export` (tidy rows, the learned CSM's policy),
-  :func:`enable_compilation_cache`.
+  :func:`enable_compilation_cache`;
+- analysis of a study's histories: :func:`updates_to_success`.
 """
 
 __version__ = "0.1.0"
 
 from aicsm_jax import acquisition, csm, dmp, export, gp, learning_rate, power
 from aicsm_jax._cache import enable_compilation_cache
+from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
 from aicsm_jax.study import StudySpec, load_results, run_study
 from aicsm_jax.tasks import make_task
@@ -36,4 +38,5 @@ __all__ = [
     "make_task",
     "power",
     "run_study",
+    "updates_to_success",
 ]

@@ -209,7 +209,7 @@ def _load_policy(task, spec: str) -> np.ndarray:
 
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from aicsm_jax.learners import updates_to_success
+    from aicsm_jax.analysis import updates_to_success
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
 
     try:

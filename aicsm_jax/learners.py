@@ -569,18 +569,3 @@ class Learner:
 def make_run(task: Task, cfg: LearnerConfig):
     """Returns ``run(key) -> History`` for ``jax.jit(jax.vmap(run))(keys)``."""
     return Learner(task, cfg).run
-
-
-def updates_to_success(history_success: np.ndarray) -> np.ndarray:
-    """Per seed, the first policy update (1-based) at which every task succeeds.
-
-    Args:
-      history_success: (S, U) success rates.
-
-    Returns:
-      (S,) float array, ``inf`` where the CSM never succeeded everywhere.
-    """
-    sr = np.asarray(history_success)
-    full = sr >= 1.0 - 1e-6
-    first = np.where(full.any(axis=1), full.argmax(axis=1) + 1.0, np.inf)
-    return first

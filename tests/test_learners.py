@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from aicsm_jax.learners import Learner, LearnerConfig, make_run, updates_to_success
+from aicsm_jax.analysis import updates_to_success
+from aicsm_jax.learners import Learner, LearnerConfig, make_run
 from aicsm_jax.tasks import make_task
 from aicsm_jax.tasks.toy import ToyTask
 

@@ -15,11 +15,11 @@ import pytest
 from aicsm_jax import cli as aicsm_cli
 from aicsm_jax import experiments as X
 from aicsm_jax import learning_rate, power_curves
+from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import ablation, common, reward_model, runner, stats
 from aicsm_jax.experiments import learning_rate as lr_exp
 from aicsm_jax.experiments.power_runs import power_runs
 from aicsm_jax.experiments.studies import learner_config
-from aicsm_jax.learners import updates_to_success
 from aicsm_jax.study import load_results
 
 ROOT = Path(__file__).resolve().parents[1]

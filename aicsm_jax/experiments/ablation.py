@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
@@ -30,7 +31,7 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
-from aicsm_jax.learners import LearnerConfig, updates_to_success
+from aicsm_jax.learners import LearnerConfig
 
 NAME, SECTION = "ablation", "5.4 / 6"
 # Summary (6): fitting the CSM on the most recent sample of each of three

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from aicsm_jax import plots
+from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
@@ -37,7 +38,6 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
-from aicsm_jax.learners import updates_to_success
 
 NAME, SECTION = "active-vs-random", "5.4"
 THESIS = {

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from aicsm_jax import plots
+from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments.common import (
     Experiment,
     TaskOptions,
@@ -33,7 +34,6 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
-from aicsm_jax.learners import updates_to_success
 
 SECTIONS = {"random-optima": "5.1.2", "dasilva": "5.1.3"}
 # 5.1.2: 1 of 3 random orders succeeded; the fastest after 13 policy updates.
