@@ -158,12 +158,15 @@ def _learner_config(args):
 
 
 def _task_kwargs(args) -> dict:
-    kw = {}
-    if getattr(args, "horizon", None) is not None:
-        kw["horizon"] = args.horizon
-    if getattr(args, "backend", "mjx") != "mjx":
-        kw["backend"] = args.backend
-    return kw
+    """``make_task`` keyword arguments of the task flags, by the one helper."""
+    from aicsm_jax.experiments.common import TaskOptions, task_kwargs
+
+    names = [f.name for f in dataclasses.fields(TaskOptions) if hasattr(args, f.name)]
+    o = TaskOptions(**{k: getattr(args, k) for k in names})
+    try:
+        return task_kwargs(args.task, o)
+    except ValueError as e:
+        _fail(str(e))
 
 
 def _make_task(name: str, kwargs: dict):
@@ -207,6 +210,16 @@ def _load_policy(task, spec: str) -> np.ndarray:
     return theta.astype(np.float32)
 
 
+def compile_cache(path: str | None = None) -> None:
+    """Turns the persistent compilation cache on; a warning where it cannot."""
+    from aicsm_jax import _cache
+
+    try:
+        _cache.enable_compilation_cache(*([] if path is None else [path]))
+    except OSError as e:
+        print(f"warning: no compilation cache ({e})", file=sys.stderr)
+
+
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
     from aicsm_jax.analysis import updates_to_success
@@ -227,12 +240,7 @@ def cmd_run(args) -> int:
     except ValueError as e:
         _fail(str(e))
     if not args.no_compile_cache:
-        from aicsm_jax._cache import enable_compilation_cache
-
-        try:
-            enable_compilation_cache()
-        except OSError as e:
-            print(f"warning: no compilation cache ({e})", file=sys.stderr)
+        compile_cache()
     try:
         hist = run_study(
             spec,
@@ -388,6 +396,17 @@ def _study_policy(args):
     return task, theta
 
 
+def _add_physics_flag(p: argparse.ArgumentParser) -> None:
+    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
+
+    p.add_argument(
+        "--physics",
+        choices=sorted(PHYSICS_PRESETS),
+        default=None,
+        help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     from aicsm_jax.learners import LearnerConfig
 
@@ -427,6 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="mjx",
         help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx)",
     )
+    _add_physics_flag(r)
     r.add_argument("--out", required=True, help="the study's folder")
     r.add_argument("--resume", action="store_true", help="continue the study in --out")
     r.add_argument(
@@ -470,6 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)
     ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
+    _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
 
     re_ = sub.add_parser(

@@ -38,6 +38,7 @@ from aicsm_jax import power_curves
 from aicsm_jax.experiments.common import task_kwargs
 from aicsm_jax.io import write_json
 from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -64,6 +65,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         choices=("mjx", "c"),
         default="mjx",
         help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU)",
+    )
+    p.add_argument(
+        "--physics",
+        choices=sorted(PHYSICS_PRESETS),
+        default=None,
+        help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
     p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
@@ -118,6 +125,7 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
         "sigma_scale": args.sigma_scale,
         "horizon_s": args.horizon,
         "backend": args.backend,
+        "physics": args.physics,
         "device": device,
         "wall_s": wall_s,
         "first_success_update": first,

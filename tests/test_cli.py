@@ -177,3 +177,20 @@ def test_render_study_renders_the_learned_csm(tmp_path, monkeypatch):
     np.testing.assert_array_equal(seen["theta"], want)
     assert seen["tau"] == 40.0
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_task_flags_become_make_task_kwargs_through_the_one_helper():
+    from aicsm_jax.experiments.common import TaskOptions, task_kwargs
+    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
+
+    p = cli.build_parser()
+    a = p.parse_args(
+        ["run", "--task", "ball_in_cup", "--backend", "c", "--horizon", "0.5"]
+        + ["--physics", "fast", "--out", "x"]
+    )
+    fast = PHYSICS_PRESETS["fast"]
+    assert cli._task_kwargs(a) == {"horizon": 0.5, "backend": "c", "physics": fast}
+    a = p.parse_args(["rollout", "--task", "basketball", "--tau", "180"])
+    assert cli._task_kwargs(a) == {}  # the default physics is the scene's own
+    a = p.parse_args(["rollout", "--task", "toy", "--tau", "35"])
+    assert cli._task_kwargs(a) == task_kwargs("toy", TaskOptions())

@@ -488,6 +488,50 @@ def test_ablation_variants_each_change_the_learner():
     assert ablation.label("delta=1", {}) == "delta=1"
 
 
+def test_physics_option_reaches_the_task_kwargs_and_the_study_spec():
+    from aicsm_jax.experiments.power_runs import power_key
+    from aicsm_jax.experiments.studies import make_spec
+    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
+
+    argv = ["active-vs-random", "--task", "ball_in_cup", "--scale", "small"]
+    args = TE.build_parser().parse_args([*argv, "--physics", "fast"])
+    o = runner.resolve_options("active-vs-random", args)
+    assert o.physics == "fast"
+    fast = PHYSICS_PRESETS["fast"]
+    assert common.task_kwargs("ball_in_cup", o) == {"physics": fast}
+    cfg = learner_config(o, "ball_in_cup", learner="active")
+    assert make_spec("ball_in_cup", cfg, o).task_kwargs == {"physics": fast}
+    assert "--physics fast" in runner.equivalent_command(
+        "active-vs-random", "ball_in_cup", o, "results", "small"
+    )
+    assert runner.config_of(o, "ball_in_cup")["physics"] == "fast"
+    po = runner.resolve_options("csm-optima", args)
+    hash(power_key(SimpleNamespace(name="ball_in_cup"), po))  # a cache key
+    plain = dataclasses.replace(o, physics=None)
+    assert "physics" not in common.task_kwargs("ball_in_cup", plain)
+    assert "physics" not in runner.config_of(plain, "ball_in_cup")
+    custom = dataclasses.replace(o, physics={"iterations": 2})
+    assert common.task_kwargs("basketball", custom) == {"physics": {"iterations": 2}}
+    with pytest.raises(ValueError, match="physics preset"):
+        common.task_kwargs("ball_in_cup", dataclasses.replace(o, physics="slow"))
+
+
+@pytest.mark.parametrize(
+    "flags, calls",
+    [([], [()]), (["--cache-dir", "xla"], [("xla",)]), (["--no-compile-cache"], [])],
+)
+def test_experiments_turn_the_compile_cache_on_unless_opted_out(
+    flags, calls, tmp_path, monkeypatch
+):
+    from aicsm_jax import _cache
+
+    seen = []
+    monkeypatch.setattr(_cache, "enable_compilation_cache", lambda *a: seen.append(a))
+    argv = ["csm-optima", *SMALL, "--dry-run", "--out", str(tmp_path / "r"), *flags]
+    assert TE.main(argv) == 0
+    assert seen == calls
+
+
 MATH = {"dmp", "power", "gp", "csm", "learning_rate", "acquisition"}
 
 

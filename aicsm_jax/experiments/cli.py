@@ -11,11 +11,10 @@ import argparse
 import dataclasses
 import sys
 
-import jax
-
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
 from aicsm_jax.experiments.common import COMMON
 from aicsm_jax.tasks import TASK_NAMES
+from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
 HELPS = {
     "seeds": "independent runs",
@@ -63,6 +62,12 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         help="physics: MJX (GPU) or MuJoCo C through a callback (CPU)",
     )
     p.add_argument(
+        "--physics",
+        choices=sorted(PHYSICS_PRESETS),
+        default=None,
+        help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
+    )
+    p.add_argument(
         "--toy-params", type=int, default=None, help="policy size of the toy task"
     )
     p.add_argument("--force", action="store_true", help="recompute finished results")
@@ -77,7 +82,14 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         help="print the plan (commands, rollouts, time) without running",
     )
     p.add_argument(
-        "--cache-dir", default=None, help="JAX persistent compilation cache folder"
+        "--cache-dir",
+        default=None,
+        help="JAX persistent compilation cache folder (default: as aicsm-jax run)",
+    )
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not keep compiled programs on disk",
     )
     p.add_argument(
         "--step-ms",
@@ -149,9 +161,10 @@ def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
-    if args.cache_dir:
-        jax.config.update("jax_compilation_cache_dir", args.cache_dir)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    if not args.no_compile_cache:
+        from aicsm_jax.cli import compile_cache
+
+        compile_cache(args.cache_dir)
     if args.exp == "all":
         plan = []
         for name in EXPERIMENTS:

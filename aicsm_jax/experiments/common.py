@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import make_task, scene
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
@@ -39,6 +40,9 @@ class TaskOptions:
     horizon: float | None = None  # episode length, s (task default if None)
     batch_mode: str = "auto"  # worlds per device: vmap, map or auto
     backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
+    # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
+    # overrides (None: the scene files' own)
+    physics: str | dict | None = None
     toy_params: int = 4  # policy size of the analytic toy task
 
 
@@ -65,18 +69,36 @@ class Experiment:
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
 
 
-def task_kwargs(name: str, o: TaskOptions) -> dict:
+def task_kwargs(name: str, o) -> dict:
     """The ``make_task`` keyword arguments of the task options ``o``.
 
+    Args:
+      name: the task's name.
+      o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
+        ``physics``, ``toy_params``), e.g. parsed command-line flags.
+
     The toy task sits on ball-in-a-cup's grid 29..43 cm with tau0 = 35 cm and
-    has no horizon or physics backend.
+    has no horizon, physics backend or solver. ``physics`` is resolved to its
+    overrides (a preset name becomes its dict) and left out when there are
+    none, so a study's spec names the settings it ran with.
+
+    Raises:
+      ValueError: for an unknown physics preset or setting.
     """
     if name == "toy":
         return {"n_params": int(o.toy_params), "tau0": 35.0}
     kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
     if o.backend != "mjx":
         kw["backend"] = o.backend
+    physics = scene.check_physics(o.physics)
+    if physics:
+        kw["physics"] = physics
     return kw
+
+
+def kwargs_key(kw: dict) -> str:
+    """A hashable key of ``make_task`` keyword arguments (physics is a dict)."""
+    return json.dumps(kw, sort_keys=True)
 
 
 _TASKS: dict[tuple, Any] = {}
@@ -85,7 +107,7 @@ _TASKS: dict[tuple, Any] = {}
 def get_task(name: str, o: TaskOptions):
     """The task of these options, made once per process."""
     kw = task_kwargs(name, o)
-    key = (name, tuple(sorted(kw.items())))
+    key = (name, kwargs_key(kw))
     if key not in _TASKS:
         _TASKS[key] = make_task(name, **kw)
     return _TASKS[key]

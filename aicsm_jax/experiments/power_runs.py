@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from aicsm_jax import power_curves
-from aicsm_jax.experiments.common import grid_index, task_kwargs
+from aicsm_jax.experiments.common import grid_index, kwargs_key, task_kwargs
 from aicsm_jax.study import seed_keys
 
 _CACHE: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
@@ -15,7 +15,7 @@ _CACHE: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
 
 def power_key(task, o) -> tuple:
     """What fixes a batch of runs: the task, the seeds and PoWER's sizes."""
-    kw = tuple(sorted(task_kwargs(task.name, o).items()))
+    kw = kwargs_key(task_kwargs(task.name, o))
     return (
         task.name,
         kw,

@@ -63,6 +63,8 @@ def resolve_options(name: str, args):
 def config_of(o, task_name: str) -> dict:
     """The options as result.json records them (and compares them on reruns)."""
     cfg = {k: getattr(o, k) for k in (*own_fields(o), *COMMON)}
+    if cfg["physics"] is None:  # the records made before the option match
+        del cfg["physics"]
     cfg["task_kwargs"] = task_kwargs(task_name, o)
     return cfg
 
