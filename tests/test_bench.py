@@ -43,3 +43,29 @@ def test_bench_quick_writes_every_part(tmp_path):
         assert np.isfinite(prof[k]) and prof[k] > 0, k
     assert 0 < prof["model_share"] < 1
     assert {r["learner"] for r in rep["study"]} == {"active", "random"}
+    # The report's structure, as it was when the script computed these parts.
+    assert set(model) == {
+        "seeds",
+        "jax_s",
+        "jax_compile_s",
+        "sklearn_numpy_s",
+        "speedup",
+        "argmax_agreement",
+    }
+    assert set(prof) == {
+        "seeds",
+        "backend",
+        "delta",
+        "block_s",
+        "whole_update_s",
+        "physics_calls_s",
+        "rollouts_s",
+        "reward_gp_and_eisp_per_block_s",
+        "reward_gp_and_eisp_s",
+        "csm_fit_predict_s",
+        "other_s",
+        "model_share",
+        "gp_eisp_share",
+        "notes",
+    }
+    assert set(prof["physics_calls_s"]) == {"rollouts", "evaluation", "fused"}

@@ -535,7 +535,9 @@ def test_experiments_turn_the_compile_cache_on_unless_opted_out(
 MATH = {"dmp", "power", "gp", "csm", "learning_rate", "acquisition"}
 
 
-@pytest.mark.parametrize("name", ["thesis_experiments", "power_tau0", "results_report"])
+@pytest.mark.parametrize(
+    "name", ["thesis_experiments", "power_tau0", "results_report", "bench"]
+)
 def test_scripts_use_the_package_not_its_math_modules(name):
     import ast
 
