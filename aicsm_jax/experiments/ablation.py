@@ -21,6 +21,7 @@ from aicsm_jax.experiments.common import (
     claim,
     plt,
     save_figure,
+    staged_run,
 )
 from aicsm_jax.experiments.studies import (
     censor,
@@ -137,7 +138,7 @@ def compute(task, o: Options, out: Path) -> dict:
 
 
 # ------------------------------------------------------------------- analysis
-def analyse(o: Options, res: dict) -> dict:
+def analyse(task, o: Options, res: dict) -> dict:
     """Per variant: updates to success, final SP, and tests against the reference."""
     U = int(o.updates)
     base_first = updates_to_success(res[BASELINE]["success_rate"])
@@ -173,7 +174,7 @@ def label(v: str, hist: dict) -> str:
     return f"reference: {describe(hist['meta']['spec']['learner'])}"
 
 
-def figures(task, o: Options, res: dict, out: Path) -> dict:
+def figures(task, o: Options, res: dict, n: dict, out: Path) -> dict:
     """Mean skill performance per variant, and updates to success per seed."""
     U, vs = int(o.updates), list(res)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.4))
@@ -203,7 +204,7 @@ def figures(task, o: Options, res: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(o: Options, n: dict) -> tuple[list, list, str]:
+def claims(task, o: Options, res: dict, n: dict) -> tuple[list, list, str]:
     """The summary's claim on the CSM's selection, where that variant ran."""
     rows, cls = n["variants"], []
     if "selection=all" in rows:
@@ -230,23 +231,12 @@ def claims(o: Options, n: dict) -> tuple[list, list, str]:
     return [], cls, summary
 
 
-def run(task, o: Options, out: Path) -> dict:
-    """The ablation on ``task``: the record of result.json."""
-    res = compute(task, o, out)
-    n = analyse(o, res)
-    figs = figures(task, o, res, out)
-    comps, cls, summary = claims(o, n)
-    return {
-        "numbers": n,
-        "comparisons": comps,
-        "claims": cls,
-        "figures": figs,
-        "rollouts": sum(rollouts_of(r) for r in res.values() if "reused_from" not in r),
-        "summary": summary,
-        "studies": {
-            v: r.get("reused_from", str(folder(out, v))) for v, r in res.items()
-        },
-    }
+def _rollouts(res: dict) -> int:
+    return sum(rollouts_of(r) for r in res.values() if "reused_from" not in r)
+
+
+def _studies(res: dict, out: Path) -> dict:
+    return {v: r.get("reused_from", str(folder(out, v))) for v, r in res.items()}
 
 
 EXPERIMENT = Experiment(
@@ -256,7 +246,7 @@ EXPERIMENT = Experiment(
     presets=PRESETS,
     thesis=THESIS,
     plan=plan,
-    run=run,
+    run=staged_run(compute, analyse, figures, claims, _rollouts, _studies),
     first_task_only=True,
     reanalysable=("variants",),
 )

@@ -27,6 +27,7 @@ from aicsm_jax.experiments.common import (
     fig_name,
     plt,
     save_figure,
+    staged_run,
 )
 from aicsm_jax.experiments.studies import (
     censor,
@@ -263,7 +264,7 @@ def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(task, o: Options, n: dict) -> tuple[list, list, str]:
+def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
     """The thesis's numbers per seed count; faster, and with less variance?"""
     S = int(o.seeds)
     th_u = THESIS["active_updates"].get(task.name)
@@ -327,21 +328,12 @@ def claims(task, o: Options, n: dict) -> tuple[list, list, str]:
     return comps, cls, summary
 
 
-def run(task, o: Options, out: Path) -> dict:
-    """5.4 on ``task``: the record of result.json (numbers, figures, claims)."""
-    results = compute(task, o, out)
-    n = analyse(task, o, results)
-    figs = figures(task, o, results, n, out)
-    comps, cls, summary = claims(task, o, n)
-    return {
-        "numbers": n,
-        "comparisons": comps,
-        "claims": cls,
-        "figures": figs,
-        "rollouts": sum(rollouts_of(r) for r in results.values()),
-        "summary": summary,
-        "studies": {k: str(out / k) for k in results},
-    }
+def _rollouts(results: dict) -> int:
+    return sum(rollouts_of(r) for r in results.values())
+
+
+def _studies(results: dict, out: Path) -> dict:
+    return {k: str(out / k) for k in results}
 
 
 EXPERIMENT = Experiment(
@@ -351,6 +343,6 @@ EXPERIMENT = Experiment(
     presets=PRESETS,
     thesis=THESIS,
     plan=plan,
-    run=run,
+    run=staged_run(compute, analyse, figures, claims, _rollouts, _studies),
     reanalysable=("report_seeds",),
 )

@@ -206,6 +206,71 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
+def record(
+    numbers: dict,
+    figures: dict,
+    told: tuple[list, list, str],
+    rollouts: int,
+    studies: dict | None = None,
+) -> dict:
+    """The record ``run`` returns, which result.json carries.
+
+    Args:
+      numbers: what the analysis computed.
+      figures: figure label -> PNG file name (``save_figure``).
+      told: ``(comparisons, claims, summary)``, as each module's ``claims``
+        returns them: rows of ``comparison``, rows of ``claim``, one sentence.
+      rollouts: the rollouts the experiment's own runs made.
+      studies: study name -> its folder, for experiments that ran studies.
+    """
+    comparisons, claims, summary = told
+    rec = {
+        "numbers": numbers,
+        "comparisons": comparisons,
+        "claims": claims,
+        "figures": figures,
+        "rollouts": rollouts,
+        "summary": summary,
+    }
+    if studies is not None:
+        rec["studies"] = studies
+    return rec
+
+
+def staged_run(
+    compute: Callable,
+    analyse: Callable,
+    figures: Callable,
+    claims: Callable,
+    rollouts: Callable,
+    studies: Callable | None = None,
+) -> Callable:
+    """``run(task, o, out) -> record`` of an experiment from its stages.
+
+    Each stage takes the task, the options and what the stages before it made,
+    in this order:
+
+    - ``compute(task, o, out) -> c``: the runs (studies in ``out``);
+    - ``analyse(task, o, c) -> numbers``;
+    - ``figures(task, o, c, numbers, out) -> {label: PNG file name}``;
+    - ``claims(task, o, c, numbers) -> (comparisons, claims, summary)``;
+    - ``rollouts(c) -> int`` and ``studies(c, out) -> {name: folder}``.
+    """
+
+    def run(task, o, out: Path) -> dict:
+        c = compute(task, o, out)
+        n = analyse(task, o, c)
+        return record(
+            n,
+            figures(task, o, c, n, out),
+            claims(task, o, c, n),
+            rollouts(c),
+            None if studies is None else studies(c, out),
+        )
+
+    return run
+
+
 def write_json(path: Path, obj: dict) -> None:
     """Writes ``obj`` as JSON (through ``jsonable``), atomically."""
     aio.write_json(path, jsonable(obj))

@@ -9,6 +9,7 @@ parameter of the grid; the average eq. (41) reward is the thesis's number.
 from __future__ import annotations
 
 import dataclasses
+from operator import itemgetter
 from pathlib import Path
 
 import jax
@@ -26,6 +27,7 @@ from aicsm_jax.experiments.common import (
     plt,
     save_figure,
     scaled_taus,
+    staged_run,
 )
 from aicsm_jax.experiments.power_runs import power_runs
 from aicsm_jax.study import seed_keys
@@ -75,7 +77,7 @@ def plan(task, o: Options, n_taus: int | None = None) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options) -> dict:
+def compute(task, o: Options, out: Path) -> dict:
     """The optima of PoWER and the three CSMs' rewards on the task grid."""
     taus6 = power_taus(task, o)
     taus3 = scaled_taus(task, CSM_TAUS3)
@@ -146,7 +148,7 @@ def compute(task, o: Options) -> dict:
 
 
 # ------------------------------------------------------------------- analysis
-def analyse(task, c: dict) -> dict:
+def analyse(task, o: Options, c: dict) -> dict:
     """Average reward per CSM with bootstrap intervals, and what Figs. 12-13 show."""
     avg = c["r_exp"].mean(axis=2)  # (S, 3) eq. (41) averaged over tau_eval
     succ = c["success"].mean(axis=2)
@@ -179,7 +181,7 @@ def analyse(task, c: dict) -> dict:
 
 
 # -------------------------------------------------------------------- figures
-def figures(task, c: dict, n: dict, out: Path) -> dict:
+def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     """Fig. 11 (reward per tau of each CSM) and Figs. 12-13 (one weight each)."""
     figs = {}
     r_exp, S = c["r_exp"], c["r_exp"].shape[0]
@@ -232,7 +234,7 @@ def figures(task, c: dict, n: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(task, n: dict) -> tuple[list, list, str]:
+def claims(task, o: Options, c: dict, n: dict) -> tuple[list, list, str]:
     """The thesis-vs-ours rows, the claim of Fig. 11 and the summary line."""
     mean_avg, ci = n["avg_reward"], n["avg_reward_ci"]
     thesis = THESIS.get(task.name, {})
@@ -267,22 +269,6 @@ def claims(task, n: dict) -> tuple[list, list, str]:
     return comps, cls, summary
 
 
-def run(task, o: Options, out: Path) -> dict:
-    """5.1.1 on ``task``: the record of result.json (numbers, figures, claims)."""
-    c = compute(task, o)
-    n = analyse(task, c)
-    figs = figures(task, c, n, out)
-    comps, cls, summary = claims(task, n)
-    return {
-        "numbers": n,
-        "comparisons": comps,
-        "claims": cls,
-        "figures": figs,
-        "rollouts": c["rollouts"],
-        "summary": summary,
-    }
-
-
 EXPERIMENT = Experiment(
     name=NAME,
     section=SECTION,
@@ -290,6 +276,6 @@ EXPERIMENT = Experiment(
     presets=PRESETS,
     thesis=THESIS,
     plan=plan,
-    run=run,
+    run=staged_run(compute, analyse, figures, claims, itemgetter("rollouts")),
     first_task_only=True,
 )

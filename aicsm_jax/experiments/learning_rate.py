@@ -9,6 +9,7 @@ parameters translations of one another?
 from __future__ import annotations
 
 import dataclasses
+from operator import itemgetter
 from pathlib import Path
 from typing import NamedTuple
 
@@ -28,6 +29,7 @@ from aicsm_jax.experiments.common import (
     plt,
     save_figure,
     spread_taus,
+    staged_run,
 )
 from aicsm_jax.experiments.power_runs import power_runs
 
@@ -128,7 +130,7 @@ def translation_analysis(
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options) -> dict:
+def compute(task, o: Options, out: Path) -> dict:
     """PoWER curves on the task parameters and the three models fitted to them."""
     taus = power_taus(task, o)
     cur, rollouts = power_runs(task, taus, o)
@@ -186,7 +188,7 @@ def _rel_spread(init, J):
     )
 
 
-def analyse(task, c: dict) -> dict:
+def analyse(task, o: Options, c: dict) -> dict:
     """Fits, translation analysis, and PoWER's convergence on tau0."""
     t, J41, J44, i0 = c["t"], c["J41"], c["J44"], c["i0"]
     p, f = c["params"], c["fitted"]
@@ -223,7 +225,7 @@ def analyse(task, c: dict) -> dict:
 
 
 # -------------------------------------------------------------------- figures
-def figures(task, c: dict, n: dict, out: Path) -> dict:
+def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     """Fig. 18 (eq. 43 fits) and Fig. 19 or 20 (eq. 34 fits, shifted curves)."""
     taus, t, J41, J44 = c["taus"], c["t"], c["J41"], c["J44"]
     cfg, p = c["cfg"], c["params"]
@@ -281,7 +283,7 @@ def figures(task, c: dict, n: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(task, c: dict, n: dict) -> tuple[list, list, str]:
+def claims(task, o: Options, c: dict, n: dict) -> tuple[list, list, str]:
     """PoWER's convergence vs the thesis; translations; the reward forms."""
     conv = np.asarray(n["power_tau0_converged_per_seed"], float)
     th_conv = THESIS["power_converged"].get(task.name)
@@ -327,22 +329,6 @@ def claims(task, c: dict, n: dict) -> tuple[list, list, str]:
     return comps, cls, summary
 
 
-def run(task, o: Options, out: Path) -> dict:
-    """5.2 on ``task``: the record of result.json (numbers, figures, claims)."""
-    c = compute(task, o)
-    n = analyse(task, c)
-    figs = figures(task, c, n, out)
-    comps, cls, summary = claims(task, c, n)
-    return {
-        "numbers": n,
-        "comparisons": comps,
-        "claims": cls,
-        "figures": figs,
-        "rollouts": c["rollouts"],
-        "summary": summary,
-    }
-
-
 EXPERIMENT = Experiment(
     name=NAME,
     section=SECTION,
@@ -350,5 +336,5 @@ EXPERIMENT = Experiment(
     presets=PRESETS,
     thesis=THESIS,
     plan=plan,
-    run=run,
+    run=staged_run(compute, analyse, figures, claims, itemgetter("rollouts")),
 )

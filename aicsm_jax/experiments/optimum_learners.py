@@ -9,6 +9,7 @@ updates it took until the CSM succeeds on every task parameter.
 from __future__ import annotations
 
 import dataclasses
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from aicsm_jax.experiments.common import (
     fig_name,
     plt,
     save_figure,
+    staged_run,
     task_order,
 )
 from aicsm_jax.experiments.studies import (
@@ -132,7 +134,7 @@ def analyse(task, o: Options, res: dict) -> dict:
 
 
 # -------------------------------------------------------------------- figures
-def figures(exp: str, task, o: Options, res: dict, out: Path) -> dict:
+def figures(exp: str, task, o: Options, res: dict, n: dict, out: Path) -> dict:
     """Fig. 14 or 15: skill performance over the updates, task blocks marked."""
     init, to_opt = init_updates(o, task.name), int(o.to_optimum)
     sp = np.asarray(res["sp_exp"])
@@ -159,7 +161,7 @@ def figures(exp: str, task, o: Options, res: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(exp: str, task, o: Options, n: dict, res: dict) -> tuple[list, list, str]:
+def claims(exp: str, task, o: Options, res: dict, n: dict) -> tuple[list, list, str]:
     """5.1.2: success and the fastest run vs the thesis; 5.1.3: same order,
     different outcomes."""
     st, first = n["updates_to_success"], n["updates_to_success_per_seed"]
@@ -216,24 +218,20 @@ def claims(exp: str, task, o: Options, n: dict, res: dict) -> tuple[list, list, 
     return comps, cls, summary
 
 
-def _runner(exp: str):
-    def run(task, o: Options, out: Path) -> dict:
-        res = compute(exp, task, o, out)
-        n = analyse(task, o, res)
-        figs = figures(exp, task, o, res, out)
-        comps, cls, summary = claims(exp, task, o, n, res)
-        return {
-            "numbers": n,
-            "comparisons": comps,
-            "claims": cls,
-            "figures": figs,
-            "rollouts": rollouts_of(res),
-            "summary": summary,
-            "studies": {"study": str(out / "study")},
-        }
+def _studies(res: dict, out: Path) -> dict:
+    return {"study": str(out / "study")}
 
-    run.__doc__ = f"{SECTIONS[exp]} on ``task``: the record of result.json."
-    return run
+
+def _run(exp: str):
+    """``run`` of random-optima or dasilva (the stages take ``exp`` first)."""
+    return staged_run(
+        partial(compute, exp),
+        analyse,
+        partial(figures, exp),
+        partial(claims, exp),
+        rollouts_of,
+        _studies,
+    )
 
 
 RANDOM_OPTIMA, DASILVA = (
@@ -244,7 +242,7 @@ RANDOM_OPTIMA, DASILVA = (
         presets=PRESETS,
         thesis=THESIS[exp],
         plan=plan,
-        run=_runner(exp),
+        run=_run(exp),
         first_task_only=True,
     )
     for exp in ("random-optima", "dasilva")

@@ -24,6 +24,7 @@ from aicsm_jax.experiments.common import (
     grid_index,
     plt,
     save_figure,
+    staged_run,
 )
 from aicsm_jax.experiments.studies import (
     init_updates,
@@ -157,7 +158,7 @@ def eq38(cfg, mu, dr, tau_c, taus, grid):
 
 
 # ------------------------------------------------------------------- analysis
-def analyse(task, c: dict) -> dict:
+def analyse(task, o: Options, c: dict) -> dict:
     """How well eq. (38) predicted the rewards after the block."""
     an, taus, after, practised = c["an"], c["taus"], c["after"], c["practised"]
     S = after.shape[0]
@@ -194,7 +195,7 @@ def analyse(task, c: dict) -> dict:
 
 
 # -------------------------------------------------------------------- figures
-def figures(task, c: dict, n: dict, out: Path) -> dict:
+def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     """Fig. 21 (seed 0), with the learner's own choice and EISP values."""
     an, taus_np, fine_np = c["an"], c["taus"], c["fine"]
     s, cfg = 0, c["cfg"]
@@ -254,7 +255,7 @@ def figures(task, c: dict, n: dict, out: Path) -> dict:
 
 
 # --------------------------------------------------------------------- claims
-def claims(task, c: dict, n: dict) -> tuple[list, list, str]:
+def claims(task, o: Options, c: dict, n: dict) -> tuple[list, list, str]:
     """Does eq. (38) predict better than "no change"? And the summary line."""
     S, delta = len(n["practised_tau"]), c["cfg"].delta
     rmse_pred, rmse_same = n["rmse_eq38_prediction"], n["rmse_no_change"]
@@ -277,21 +278,12 @@ def claims(task, c: dict, n: dict) -> tuple[list, list, str]:
     return [], cls, summary
 
 
-def run(task, o: Options, out: Path) -> dict:
-    """5.3 on ``task``: the record of result.json (numbers, figures, claims)."""
-    c = compute(task, o, out)
-    n = analyse(task, c)
-    figs = figures(task, c, n, out)
-    comps, cls, summary = claims(task, c, n)
-    return {
-        "numbers": n,
-        "comparisons": comps,
-        "claims": cls,
-        "figures": figs,
-        "rollouts": rollouts_of(c["hist"]),
-        "summary": summary,
-        "studies": {"study": c["study"]},
-    }
+def _rollouts(c: dict) -> int:
+    return rollouts_of(c["hist"])
+
+
+def _studies(c: dict, out: Path) -> dict:
+    return {"study": c["study"]}
 
 
 EXPERIMENT = Experiment(
@@ -301,6 +293,6 @@ EXPERIMENT = Experiment(
     presets=PRESETS,
     thesis=THESIS,
     plan=plan,
-    run=run,
+    run=staged_run(compute, analyse, figures, claims, _rollouts, _studies),
     first_task_only=True,
 )
