@@ -162,7 +162,8 @@ def _task_kwargs(args) -> dict:
     from aicsm_jax.experiments.common import TaskOptions, task_kwargs
 
     names = [f.name for f in dataclasses.fields(TaskOptions) if hasattr(args, f.name)]
-    o = TaskOptions(**{k: getattr(args, k) for k in names})
+    # toy_params=None: the toy task's own default, as studies made before
+    o = TaskOptions(toy_params=None, **{k: getattr(args, k) for k in names})
     try:
         return task_kwargs(args.task, o)
     except ValueError as e:

@@ -193,4 +193,7 @@ def test_task_flags_become_make_task_kwargs_through_the_one_helper():
     a = p.parse_args(["rollout", "--task", "basketball", "--tau", "180"])
     assert cli._task_kwargs(a) == {}  # the default physics is the scene's own
     a = p.parse_args(["rollout", "--task", "toy", "--tau", "35"])
-    assert cli._task_kwargs(a) == task_kwargs("toy", TaskOptions())
+    assert cli._task_kwargs(a) == {}  # the toy task's defaults, as before
+    assert task_kwargs("toy", TaskOptions()) == {"n_params": 4, "tau0": 35.0}
+    a = p.parse_args(["rollout", "--task", "toy", "--tau", "35", "--backend", "c"])
+    assert cli._task_kwargs(a) == {"backend": "c"}  # make_task refuses it

@@ -43,7 +43,7 @@ class TaskOptions:
     # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
     # overrides (None: the scene files' own)
     physics: str | dict | None = None
-    toy_params: int = 4  # policy size of the analytic toy task
+    toy_params: int | None = 4  # policy size of the toy task (None: its default)
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
@@ -77,22 +77,27 @@ def task_kwargs(name: str, o) -> dict:
       o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
         ``physics``, ``toy_params``), e.g. parsed command-line flags.
 
-    The toy task sits on ball-in-a-cup's grid 29..43 cm with tau0 = 35 cm and
-    has no horizon, physics backend or solver. ``physics`` is resolved to its
-    overrides (a preset name becomes its dict) and left out when there are
-    none, so a study's spec names the settings it ran with.
+    The experiments' toy task (``toy_params`` set) sits on ball-in-a-cup's grid
+    29..43 cm with tau0 = 35 cm; with ``toy_params=None`` it is the toy task's
+    own default. The toy task has no horizon or solver; a backend other than
+    MJX is passed on (``make_task`` refuses it for the toy task). ``physics``
+    is resolved to its overrides (a preset name becomes its dict) and left out
+    when there are none, so a study's spec names the settings it ran with.
 
     Raises:
       ValueError: for an unknown physics preset or setting.
     """
     if name == "toy":
-        return {"n_params": int(o.toy_params), "tau0": 35.0}
-    kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+        kw = {}
+        if o.toy_params is not None:
+            kw = {"n_params": int(o.toy_params), "tau0": 35.0}
+    else:
+        kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+        physics = scene.check_physics(o.physics)
+        if physics:
+            kw["physics"] = physics
     if o.backend != "mjx":
         kw["backend"] = o.backend
-    physics = scene.check_physics(o.physics)
-    if physics:
-        kw["physics"] = physics
     return kw
 
 
