@@ -6,7 +6,8 @@ The public API:
   :mod:`learning_rate`, :mod:`acquisition`;
 - tasks: :func:`make_task` (``ball_in_cup``, ``basketball``, ``toy``);
 - learners: :class:`LearnerConfig`, :class:`Learner`, :func:`make_run`;
-- studies: :class:`StudySpec`, :func:`run_study`, :func:`load_results`,
+- studies: :class:`StudySpec` (one learner, or several run jointly),
+  :func:`run_study`, :func:`load_results`,
   :mod:`export` (tidy rows, the learned CSM's policy),
   :func:`enable_compilation_cache`;
 - analysis of a study's histories: :func:`updates_to_success`.

@@ -93,14 +93,18 @@ def _plain(text: str) -> str:
     return text.replace("``", "").replace("%", "%%")
 
 
-def add_dataclass_flags(parser, cls, legacy=None, derived=None) -> list[str]:
+def add_dataclass_flags(
+    parser, cls, legacy=None, derived=None, several=()
+) -> list[str]:
     """Adds one flag per field of the dataclass ``cls``, typed from its
     annotations, helped by its docstring, defaults shown; returns the fields.
 
     ``--field-name`` for every field (``legacy`` maps a field to an older flag
     that is kept as well); Literal types give choices, bools a
     ``--x/--no-x`` pair. ``derived`` maps a field to (shown default, function
-    of the parsed args) for defaults that follow other flags.
+    of the parsed args) for defaults that follow other flags. A field in
+    ``several`` with choices takes a comma-separated list of them and parses
+    to a tuple (its default too).
     """
     legacy = legacy or {}
     derived = derived or {}
@@ -140,9 +144,27 @@ def add_dataclass_flags(parser, cls, legacy=None, derived=None) -> list[str]:
         kw["help"] = f"{_plain(docs.get(f.name, f.name))} (default: {shown})"
         if "choices" in kw and "metavar" not in kw:
             kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
+        if f.name in several and "choices" in kw:
+            kw["type"] = _comma_list(flags[-1], kw.pop("choices"))
+            kw["metavar"] += "[,...]"
         group.add_argument(*flags, **kw)
         names.append(f.name)
     return names
+
+
+def _comma_list(flag: str, choices: list):
+    """An argparse type: ``a,b`` -> ``("a", "b")``, each one of ``choices``."""
+
+    def parse(text: str) -> tuple:
+        items = tuple(x.strip() for x in str(text).split(","))
+        bad = [x for x in items if x not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f"{flag} takes one or more of {choices}, comma-separated; got {text!r}"
+            )
+        return items
+
+    return parse
 
 
 def _learner_config(args):
@@ -153,6 +175,8 @@ def _learner_config(args):
         v = getattr(args, f.name)
         if f.name in _DERIVED_DEFAULTS and v is None:
             v = _DERIVED_DEFAULTS[f.name][1](args)
+        if f.name == "learner":  # --learner active,random: a joint study
+            v = v[0]
         kw[f.name] = v
     return LearnerConfig(**kw)
 
@@ -236,6 +260,7 @@ def cmd_run(args) -> int:
             chunk=args.chunk,
             task_kwargs=_task_kwargs(args),
             batch_mode=args.batch_mode or ("vmap" if args.backend == "c" else "auto"),
+            learners=args.learner if len(args.learner) > 1 else (),
         )
         spec.check()
     except ValueError as e:
@@ -255,37 +280,52 @@ def cmd_run(args) -> int:
     except OSError as e:
         _fail(f"cannot write the study into --out {args.out}: {e}")
     except KeyboardInterrupt:
+        if spec.learners:
+            _interrupted(*(Path(args.out) / k for k in spec.parts()))
         _interrupted(args.out)
 
-    first = updates_to_success(hist["success_rate"])
-    ok = np.isfinite(first)
-    msg = {
-        "out": str(args.out),
-        "fingerprint": fingerprint(spec),
-        "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
-        "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
-        "seeds_all_success": int(ok.sum()),
-        "median_updates_to_all_success": float(np.median(first[ok]))
-        if ok.any()
-        else None,
-    }
+    def summary(hist, out, spec) -> dict:
+        first = updates_to_success(hist["success_rate"])
+        ok = np.isfinite(first)
+        return {
+            "out": str(out),
+            "fingerprint": fingerprint(spec),
+            "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
+            "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
+            "seeds_all_success": int(ok.sum()),
+            "median_updates_to_all_success": float(np.median(first[ok]))
+            if ok.any()
+            else None,
+        }
+
+    if spec.learners:  # a joint study: one summary per learner's folder
+        msg = {
+            k: summary(hist[k], Path(args.out) / k, part)
+            for k, part in spec.parts().items()
+        }
+    else:
+        msg = summary(hist, args.out, spec)
     print(json.dumps(msg, indent=2))
     return 0
 
 
-def _interrupted(out) -> typing.NoReturn:
+def _interrupted(*outs) -> typing.NoReturn:
     from aicsm_jax.study import ResultsError, load_config
 
-    try:
-        meta = load_config(out)
-        done = f"{meta['updates_done']} of {meta['spec']['learner']['n_updates']}"
-        print(
-            f"interrupted: {out} keeps its finished chunks ({done} policy updates); "
-            "continue with the same command and --resume",
-            file=sys.stderr,
-        )
-    except ResultsError:
-        print(f"interrupted before the first chunk was saved in {out}", file=sys.stderr)
+    for out in outs:
+        try:
+            meta = load_config(out)
+            done = f"{meta['updates_done']} of {meta['spec']['learner']['n_updates']}"
+            print(
+                f"interrupted: {out} keeps its finished chunks ({done} policy "
+                "updates); continue with the same command and --resume",
+                file=sys.stderr,
+            )
+        except ResultsError:
+            print(
+                f"interrupted before the first chunk was saved in {out}",
+                file=sys.stderr,
+            )
     raise SystemExit(130)
 
 
@@ -463,7 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
         "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_dataclass_flags(r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS)
+    add_dataclass_flags(
+        r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
+    )
     r.set_defaults(fn=cmd_run)
 
     pl = sub.add_parser("plot", help="plot one or more finished studies")

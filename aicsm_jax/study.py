@@ -19,17 +19,19 @@ Files in the output folder:
 ``results.npz`` and ``checkpoint.npz`` carry the fingerprint of the study that
 wrote them (a hash of its spec); loading and resuming check it against
 ``config.json``, so files of another study are refused, not mixed in.
+
+A joint study (``StudySpec.learners``, e.g. active and random) runs several
+learners as one program over (learner, seed) pairs, so they share every
+sequential physics call; each learner's folder ``OUT/<name>`` holds exactly the
+files above, as its separate study would write them (``config.json`` also
+lists the learners it ran with under ``joint``).
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import hashlib
 import json
 import os
-import platform
-import sys
 import time
 import zipfile
 from collections.abc import Callable
@@ -46,12 +48,17 @@ from aicsm_jax import batching, csm
 from aicsm_jax.io import FolderBusyError, FolderLock, remove_stale_tmp
 from aicsm_jax.io import write_json as _write_json
 from aicsm_jax.io import write_npz as _write_npz
-from aicsm_jax.learners import History, Learner, LearnerConfig
+from aicsm_jax.learners import History, Learner
+from aicsm_jax.machine import (
+    available_bytes,
+    device_info,
+    estimate_bytes,
+    peak_device_bytes,
+    versions,
+)
 from aicsm_jax.progress import StudyProgress, update_metrics
+from aicsm_jax.spec import FORMAT_VERSION, StudySpec, fingerprint, normal_json
 from aicsm_jax.tasks import make_task
-
-FORMAT_VERSION = 1
-SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
 
 # The CSM database of each seed, saved in results.npz: Database field -> key.
 DB_KEYS = {
@@ -69,170 +76,6 @@ class ResultsError(RuntimeError):
 
 class StudyBusyError(ResultsError, FolderBusyError):
     """Another study holds the output folder."""
-
-
-@dataclass(frozen=True)
-class StudySpec:
-    """What a study runs.
-
-    Attributes:
-      task: task name (``ball_in_cup``, ``basketball``, ``toy``).
-      learner: the learner's settings.
-      n_seeds: independent runs.
-      seed: base seed; run i uses ``jax.random.fold_in(PRNGKey(seed), i)``.
-      chunk: policy updates per chunk (progress and checkpoint granularity).
-      task_kwargs: keyword arguments of the task (e.g. ``{"horizon": 1.0}``).
-      batch_mode: ``auto`` | ``vmap`` | ``map`` for the seeds on one device.
-    """
-
-    task: str
-    learner: LearnerConfig = field(default_factory=LearnerConfig)
-    n_seeds: int = 2
-    seed: int = 0
-    chunk: int = 5
-    task_kwargs: dict = field(default_factory=dict)
-    batch_mode: str = "auto"
-
-    def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
-        return d
-
-    @staticmethod
-    def from_json(d: dict) -> StudySpec:
-        """The spec of ``to_json``; ValueError for anything else."""
-        try:
-            d = dict(d)
-            d["learner"] = LearnerConfig(**d["learner"])
-            return StudySpec(**d)
-        except (TypeError, KeyError, ValueError) as e:
-            raise ValueError(f"not a study spec: {e}") from None
-
-    def check(self) -> None:
-        """Raises ValueError for settings that cannot run (before anything is built)."""
-        for name in ("n_seeds", "chunk", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer):
-                raise ValueError(f"{name} must be an integer, got {v!r}")  # noqa: TRY004
-        if self.n_seeds < 1:
-            raise ValueError(f"n_seeds must be >= 1, got {self.n_seeds}")
-        if self.chunk < 1:
-            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
-        if not 0 <= self.seed < SEED_LIMIT:
-            # PRNGKey would keep the low 32 bits: 2**32 would silently be seed 0.
-            raise ValueError(
-                f"seed must lie in [0, 2**32 - 1] = [0, {SEED_LIMIT - 1}], "
-                f"got {self.seed}"
-            )
-        self.learner.validate()
-
-
-def _normal_json(obj):
-    return json.loads(json.dumps(obj, default=str))
-
-
-def fingerprint(spec: StudySpec | dict) -> str:
-    """A short hash of a study's spec (a StudySpec or its ``to_json``).
-
-    The seeds' keys follow from the spec, so equal fingerprints mean the same
-    study, and the same numbers up to the device and versions.
-    """
-    d = spec.to_json() if isinstance(spec, StudySpec) else spec
-    blob = json.dumps(
-        {"format_version": FORMAT_VERSION, "spec": _normal_json(d)},
-        sort_keys=True,
-        default=str,
-    )
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def versions() -> dict:
-    """Versions of the packages that decide the numbers."""
-    import mujoco
-    import optax
-
-    from aicsm_jax import __version__
-
-    out = {
-        "aicsm_jax": __version__,
-        "python": sys.version.split()[0],
-        "jax": jax.__version__,
-        "numpy": np.__version__,
-        "mujoco": mujoco.__version__,
-        "optax": optax.__version__,
-        "platform": platform.platform(),
-    }
-    try:
-        import importlib.metadata as md
-
-        out["mujoco_mjx"] = md.version("mujoco-mjx")
-    except Exception:  # noqa: BLE001
-        out["mujoco_mjx"] = "unknown"
-    return out
-
-
-def peak_device_bytes() -> int | None:
-    """Peak bytes in use on the first local device, where the backend reports it."""
-    try:
-        stats = jax.local_devices()[0].memory_stats() or {}
-    except Exception:  # noqa: BLE001 - the CPU backend may not report
-        return None
-    return stats.get("peak_bytes_in_use")
-
-
-def available_bytes() -> int | None:
-    """Memory the study's arrays may use: the devices' limits on an accelerator,
-    the host's available memory on the CPU (None where unknown)."""
-    if jax.default_backend() != "cpu":
-        total = 0
-        for d in jax.local_devices():
-            try:
-                total += int((d.memory_stats() or {}).get("bytes_limit", 0))
-            except Exception:  # noqa: BLE001
-                return None
-        return total or None
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def estimate_bytes(learner: Learner, n_seeds: int, concurrent: int) -> dict:
-    """A lower bound of the memory a study needs, from its shapes (nothing runs).
-
-    Counts the carried state (twice: the old and the new of a chunk), the
-    histories (three times: on the device, gathered, and written), and, per
-    seed run at once, the CSM fit's capacity x capacity matrices (about six).
-
-    Returns:
-      dict of bytes: ``state``, ``history``, ``temporaries``, ``total``.
-    """
-    one = jax.eval_shape(learner.init, jax.ShapeDtypeStruct((2,), jnp.uint32))
-    state = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(one))
-    K, U, C = learner.n_tasks, learner.cfg.n_updates, learner.capacity
-    hist = U * (6 + 3 * K) * 4
-    out = {
-        "state": 2 * n_seeds * state,
-        "history": 3 * n_seeds * hist,
-        "temporaries": concurrent * 6 * C * C * 4,
-    }
-    out["total"] = sum(out.values())
-    return out
-
-
-def device_info() -> dict:
-    devs = jax.local_devices()
-    return {
-        "backend": jax.default_backend(),
-        "devices": [str(d.device_kind) for d in devs],
-        "n_devices": len(devs),
-    }
 
 
 # -- running ---------------------------------------------------------------------
@@ -258,8 +101,9 @@ class _Runner:
         self.concurrent = self.n_padded if self.mode == "vmap" else self.n_dev
         self._advance = {}
 
-        def local_init(keys):
-            return batching.batch_map(learner.init, keys, self.mode)
+        def local_init(keys_idx):
+            # keys (B, 2) and each run's config index (B,) of a joint learner
+            return batching.batch_map(lambda a: learner.init(*a), keys_idx, self.mode)
 
         self._init = jax.jit(self._sharded(local_init))
 
@@ -275,13 +119,18 @@ class _Runner:
             check_vma=False,
         )
 
-    def pad(self, keys: jax.Array) -> jax.Array:
+    def pad(self, tree):
+        """Rows padded to ``n_padded`` with copies of the last (the same run)."""
         if self.n_padded == self.n_seeds:
-            return keys
-        extra = jnp.broadcast_to(
-            keys[-1:], (self.n_padded - self.n_seeds, *keys.shape[1:])
-        )
-        return jnp.concatenate([keys, extra])
+            return tree
+
+        def one(x):
+            extra = jnp.broadcast_to(
+                x[-1:], (self.n_padded - self.n_seeds, *x.shape[1:])
+            )
+            return jnp.concatenate([x, extra])
+
+        return jax.tree.map(one, tree)
 
     def put(self, tree):
         if self.n_dev == 1:
@@ -289,8 +138,11 @@ class _Runner:
         sharding = NamedSharding(self.mesh, P("seeds"))
         return jax.device_put(tree, sharding)
 
-    def init(self, keys: jax.Array):
-        return self._init(self.put(self.pad(keys)))
+    def init(self, keys: jax.Array, learner_idx: jax.Array | None = None):
+        """States of the runs of ``keys`` (with ``learner_idx``: of those configs)."""
+        if learner_idx is None:
+            learner_idx = jnp.zeros(keys.shape[0], jnp.int32)
+        return self._init(self.put(self.pad((keys, jnp.asarray(learner_idx)))))
 
     def advance(self, state, n: int, done: int):
         """Runs n updates of every seed; ``done`` is the updates state has done.
@@ -347,6 +199,16 @@ def run_study(
 ) -> dict:
     """Runs a study; returns the histories as numpy arrays (seeds first).
 
+    A joint study (``spec.learners``) runs its learners as one program over
+    (learner, seed) pairs and writes each learner's results into
+    ``out_dir/<name>`` (``spec.parts()``) as that learner's separate study
+    would: ``load_results``, export, plots, the report, and resuming a folder on
+    its own read it as one. Each learner's histories equal its separate
+    study's to float32 rounding (the fused physics calls differ at about 1e-7;
+    tests/test_study.py measures it). Resuming resumes every folder; where an
+    interruption left them at different updates, each resumes as a separate
+    study. It returns ``{name: histories}``.
+
     Args:
       spec: what to run.
       out_dir: folder for config, checkpoint and results (None: nothing written).
@@ -358,7 +220,8 @@ def run_study(
       devices: devices to shard seeds over (default: all local devices).
       callback: ``callback(update, metrics)`` for every policy update (1-based),
         once its chunk has finished; ``metrics`` is a dict of per-seed means
-        (``aicsm_jax.progress.update_metrics``).
+        (``aicsm_jax.progress.update_metrics``), in a joint study a dict of
+        them per learner folder name.
       force: start from update 0 where ``resume`` finds no checkpoint to resume
         from, or where ``out_dir`` holds results without a ``config.json``
         (they are overwritten).
@@ -366,7 +229,8 @@ def run_study(
         memory (``estimate_bytes``) exceeds what the devices have.
 
     Raises:
-      ValueError: settings that cannot run (seed outside [0, 2**32), ...).
+      ValueError: settings that cannot run (seed outside [0, 2**32), a joint
+        study whose configs differ outside ``learners.JOINT_FIELDS``, ...).
       ResultsError: resuming a folder whose config differs or whose files are
         unreadable, from another study, or missing (unless ``force``); a study
         too large for memory; ``StudyBusyError`` if another study holds the
@@ -376,65 +240,116 @@ def run_study(
         study is built).
     """
     spec.check()
-    label = f"{spec.task}/{spec.learner.learner}"
+    label = f"{spec.task}/{'+'.join(c.learner for c in spec.configs())}"
     report = StudyProgress(progress, spec.learner.n_updates, label)
     out = Path(out_dir) if out_dir is not None else None
-    lock = FolderLock(out) if out is not None else contextlib.nullcontext()
+    folders = [] if out is None else [out / n for n in spec.parts()]
+    args = (out, resume, report, devices, callback, force, check_memory)
     try:
-        with lock:
-            return _run_locked(
-                spec, out, resume, report, devices, callback, force, check_memory
-            )
+        with contextlib.ExitStack() as locks:
+            if not spec.learners:
+                if out is not None:
+                    locks.enter_context(FolderLock(out))
+                return _run_locked(spec, *args)
+            for f in folders:
+                locks.enter_context(FolderLock(f))
+            return _run_joint(spec, *args)
     except FolderBusyError as e:
         raise StudyBusyError(str(e)) from None
     finally:
         report.close()
 
 
-def _run_locked(spec, out, resume, report, devices, callback, force, check_memory):
-    n_total = spec.learner.n_updates
-    fp = fingerprint(spec)
-    if out is not None:
-        removed = remove_stale_tmp(out)
-        if removed:
-            report.note(
-                f"removed {len(removed)} temporary file(s) an interrupted write left "
-                f"in {out}"
-            )
-        has_config = (out / "config.json").exists()
-        leftovers = [n for n in ("checkpoint.npz", "results.npz") if (out / n).exists()]
-        if has_config and not resume:
-            raise FileExistsError(
-                f"{out} already holds a study; pass resume=True (--resume) to "
-                "continue it or choose another folder"
-            )
-        if not has_config and not force and (resume or leftovers):
-            held = " and ".join(leftovers)
-            if not resume:
-                raise ResultsError(
-                    f"{out} holds {held} but no config.json; pass force=True "
-                    "(--force) to start a new study there, overwriting them, or "
-                    "choose another folder"
-                )
+def _check_folder(out: Path | None, resume: bool, force: bool, report) -> None:
+    """Refuses, before anything is built, a folder this study may not write."""
+    if out is None:
+        return
+    removed = remove_stale_tmp(out)
+    if removed:
+        report.note(
+            f"removed {len(removed)} temporary file(s) an interrupted write left "
+            f"in {out}"
+        )
+    has_config = (out / "config.json").exists()
+    leftovers = [n for n in ("checkpoint.npz", "results.npz") if (out / n).exists()]
+    if has_config and not resume:
+        raise FileExistsError(
+            f"{out} already holds a study; pass resume=True (--resume) to "
+            "continue it or choose another folder"
+        )
+    if not has_config and not force and (resume or leftovers):
+        held = " and ".join(leftovers)
+        if not resume:
             raise ResultsError(
-                f"cannot resume {out}: its config.json is missing"
-                + (
-                    f" but it holds {held}; pass"
-                    if leftovers
-                    else "; start a new study without resume (--resume), or pass"
-                )
-                + " force=True (--force) to start from update 0"
+                f"{out} holds {held} but no config.json; pass force=True "
+                "(--force) to start a new study there, overwriting them, or "
+                "choose another folder"
             )
-    task = make_task(spec.task, **spec.task_kwargs)
-    learner = Learner(task, spec.learner)
-    runner = _Runner(learner, spec.n_seeds, spec.batch_mode, devices)
-    if check_memory:
-        _check_memory(learner, spec, runner)
-    keys = seed_keys(spec.seed, spec.n_seeds)
+        raise ResultsError(
+            f"cannot resume {out}: its config.json is missing"
+            + (
+                f" but it holds {held}; pass"
+                if leftovers
+                else "; start a new study without resume (--resume), or pass"
+            )
+            + " force=True (--force) to start from update 0"
+        )
 
-    done = 0
-    chunks: list[dict] = []
-    state = None
+
+@dataclass
+class _Study:
+    """One study's folder: its meta, finished chunks and resumed state."""
+
+    spec: StudySpec
+    out: Path | None
+    meta: dict
+    chunks: list = field(default_factory=list)
+    done: int = 0
+    state: object = None  # the resumed learner state (None: start afresh)
+    wall0: float = 0.0
+
+    def write(self, learner: Learner, state, done: int, seconds: float) -> None:
+        """Writes the results, checkpoint and config after ``done`` updates."""
+        meta, fp = self.meta, self.meta["fingerprint"]
+        meta["updates_done"] = done
+        meta["complete"] = done >= self.spec.learner.n_updates
+        meta["wall_time_s"] = self.wall0 + seconds
+        meta["peak_device_bytes"] = peak_device_bytes()
+        # Results first, then the checkpoint, then the config: an interruption
+        # between them leaves results ahead of the checkpoint (resume cuts them
+        # back) or the config behind both (resume rewrites it).
+        _write_npz(
+            self.out / "results.npz",
+            {
+                **_results_arrays(self.chunks, meta),
+                **_db_arrays(learner, state, self.spec.n_seeds),
+            },
+        )
+        _write_npz(
+            self.out / "checkpoint.npz",
+            {
+                **_tree_to_arrays(state),
+                "updates_done": np.int64(done),
+                "fingerprint": np.str_(fp),
+            },
+        )
+        _write_json(self.out / "config.json", meta)
+
+    def level_config(self, learner: Learner, state, seconds: float) -> None:
+        """A fresh study writes its config; a resumed one whose config is behind
+        its checkpoint (killed between the two) brings the config level."""
+        if self.out is None:
+            return
+        if self.state is None:
+            _write_json(self.out / "config.json", self.meta)
+        elif int(load_config(self.out).get("updates_done", 0)) != self.done:
+            self.write(learner, state, self.done, seconds)
+
+
+def _open(spec, out, resume, force, report, task, template) -> _Study:
+    """The meta of a study and, when resuming, its chunks and state."""
+    fp = fingerprint(spec)
+    keys = seed_keys(spec.seed, spec.n_seeds)
     meta = {
         "format_version": FORMAT_VERSION,
         "fingerprint": fp,
@@ -451,99 +366,183 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
         "complete": False,
         "wall_time_s": 0.0,
     }
-    if out is not None and resume and (out / "config.json").exists():
-        old = load_config(out)
-        if old["spec"] != _normal_json(spec.to_json()):
+    st = _Study(spec, out, meta)
+    if out is None or not resume or not (out / "config.json").exists():
+        return st
+    old = load_config(out)
+    if old["spec"] != normal_json(spec.to_json()):
+        raise ResultsError(
+            f"{out} holds a different study (spec differs); resume it with the "
+            "same settings or choose another folder"
+        )
+    if old.get("fingerprint", fp) != fp:
+        raise ResultsError(
+            f"{out}/config.json has fingerprint {old['fingerprint']} but its spec "
+            f"gives {fp}: the file was edited by hand"
+        )
+    st.wall0 = meta["wall_time_s"] = float(old.get("wall_time_s", 0.0))
+    n_total = spec.learner.n_updates
+    if (out / "checkpoint.npz").exists():
+        try:
+            with np.load(out / "checkpoint.npz") as ck:
+                arrays = dict(ck)
+            st.done = int(arrays.pop("updates_done"))
+            ck_fp = arrays.pop("fingerprint", None)
+            st.state = _arrays_to_tree(template(), arrays)
+        except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
+            raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
+        ck_fp = None if ck_fp is None else str(ck_fp)
+        if "fingerprint" in old and ck_fp != fp:
             raise ResultsError(
-                f"{out} holds a different study (spec differs); resume it with the "
-                "same settings or choose another folder"
+                f"{out}/checkpoint.npz is from another study (fingerprint "
+                f"{ck_fp}, this study {fp}); it cannot be resumed from"
             )
-        if old.get("fingerprint", fp) != fp:
-            raise ResultsError(
-                f"{out}/config.json has fingerprint {old['fingerprint']} but its spec "
-                f"gives {fp}: the file was edited by hand"
-            )
-        meta["wall_time_s"] = float(old.get("wall_time_s", 0.0))
-        if (out / "checkpoint.npz").exists():
-            template = jax.eval_shape(runner.init, keys)
-            try:
-                with np.load(out / "checkpoint.npz") as ck:
-                    arrays = dict(ck)
-                done = int(arrays.pop("updates_done"))
-                ck_fp = arrays.pop("fingerprint", None)
-                state = _arrays_to_tree(template, arrays)
-            except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
-                raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
-            ck_fp = None if ck_fp is None else str(ck_fp)
-            if "fingerprint" in old and ck_fp != fp:
-                raise ResultsError(
-                    f"{out}/checkpoint.npz is from another study (fingerprint "
-                    f"{ck_fp}, this study {fp}); it cannot be resumed from"
-                )
-            res = load_results(out, allow_incomplete=True, _min_updates=done)
-            chunks.append({k: res[k][:, :done] for k in History._fields})
-            report.note(f"resuming {out}: {done}/{n_total} policy updates already done")
-        elif int(old.get("updates_done", 0)) > 0 and not force:
-            raise ResultsError(
-                f"cannot resume {out}: its checkpoint.npz is missing but config.json "
-                f"says {old['updates_done']} updates are done; pass force=True "
-                "(--force) to start again from update 0"
-            )
+        res = load_results(out, allow_incomplete=True, _min_updates=st.done)
+        st.chunks.append({k: res[k][:, : st.done] for k in History._fields})
+        report.note(f"resuming {out}: {st.done}/{n_total} policy updates already done")
+    elif int(old.get("updates_done", 0)) > 0 and not force:
+        raise ResultsError(
+            f"cannot resume {out}: its checkpoint.npz is missing but config.json "
+            f"says {old['updates_done']} updates are done; pass force=True "
+            "(--force) to start again from update 0"
+        )
+    return st
 
+
+def _histories(chunks: list[dict]) -> dict:
+    return {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
+
+
+def _run_locked(spec, out, resume, report, devices, callback, force, check_memory):
+    _check_folder(out, resume, force, report)
+    task = make_task(spec.task, **spec.task_kwargs)
+    learner = Learner(task, spec.learner)
+    runner = _Runner(learner, spec.n_seeds, spec.batch_mode, devices)
+    if check_memory:
+        _check_memory(learner, spec, runner)
+    keys = seed_keys(spec.seed, spec.n_seeds)
+    st = _open(
+        spec,
+        out,
+        resume,
+        force,
+        report,
+        task,
+        lambda: jax.eval_shape(runner.init, keys),
+    )
+    n_total, done = spec.learner.n_updates, st.done
     t_start = time.perf_counter()
-    wall0 = meta["wall_time_s"]
-
-    def write(state, done):
-        meta["updates_done"] = done
-        meta["complete"] = done >= n_total
-        meta["wall_time_s"] = wall0 + time.perf_counter() - t_start
-        meta["peak_device_bytes"] = peak_device_bytes()
-        # Results first, then the checkpoint, then the config: an interruption
-        # between them leaves results ahead of the checkpoint (resume cuts them
-        # back) or the config behind both (resume rewrites it).
-        _write_npz(
-            out / "results.npz",
-            {
-                **_results_arrays(chunks, meta),
-                **_db_arrays(learner, state, spec.n_seeds),
-            },
-        )
-        _write_npz(
-            out / "checkpoint.npz",
-            {
-                **_tree_to_arrays(state),
-                "updates_done": np.int64(done),
-                "fingerprint": np.str_(fp),
-            },
-        )
-        _write_json(out / "config.json", meta)
-
     report.start(done)
-    if state is None:
-        state = runner.init(keys)
-        if out is not None:
-            _write_json(out / "config.json", meta)
-    elif out is not None:
-        # A study killed between the checkpoint and the config of its last
-        # chunk has a checkpoint ahead of its config: bring the config level.
-        old_done = int(load_config(out).get("updates_done", 0))
-        if old_done != done:
-            write(state, done)
+    state = runner.init(keys) if st.state is None else st.state
+    st.level_config(learner, state, 0.0)
     while done < n_total:
         n = min(spec.chunk, n_total - done)
         t0 = time.perf_counter()
         state, hist = runner.advance(state, n, done)
         hist = jax.tree.map(lambda x: np.asarray(x)[: spec.n_seeds], hist)
         jax.block_until_ready(state)
-        chunks.append(hist._asdict())
+        st.chunks.append(hist._asdict())
         done += n
         if out is not None:
-            write(state, done)
+            st.write(learner, state, done, time.perf_counter() - t_start)
         report.chunk(done, n, update_metrics(hist, n - 1), time.perf_counter() - t0)
         if callback is not None:
             for j in range(n):
                 callback(done - n + j + 1, update_metrics(hist, j))
-    return {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
+    return _histories(st.chunks)
+
+
+def _run_joint(spec, out, resume, report, devices, callback, force, check_memory):
+    parts = spec.parts()
+    folders = {k: None if out is None else out / k for k in parts}
+    for f in folders.values():
+        _check_folder(f, resume, force, report)
+    cfgs = spec.configs()
+    task = make_task(spec.task, **spec.task_kwargs)
+    learner = Learner(task, cfgs[0], joint=cfgs[1:])  # refuses configs that differ
+    S, L = spec.n_seeds, len(parts)
+    runner = _Runner(learner, L * S, spec.batch_mode, devices)
+    one = _Runner(learner, S, spec.batch_mode, devices)  # the layout of one study
+    if check_memory:
+        _check_memory(learner, spec, runner)
+    keys = seed_keys(spec.seed, S)
+    studies = {
+        k: _open(
+            p,
+            folders[k],
+            resume,
+            force,
+            report,
+            task,
+            lambda: jax.eval_shape(one.init, keys),
+        )
+        for k, p in parts.items()
+    }
+    for st in studies.values():
+        st.meta["joint"] = list(parts)  # outside the spec: the fingerprint stands
+    if len({st.done for st in studies.values()}) > 1:
+        at = ", ".join(f"{k} {st.done}" for k, st in studies.items())
+        report.note(
+            f"the learners' folders are at different updates ({at}): each resumes "
+            "as a separate study"
+        )
+        return {
+            k: _run_locked(
+                p,
+                folders[k],
+                (folders[k] / "config.json").exists(),
+                report,
+                devices,
+                callback and (lambda u, m, k=k: callback(u, {k: m})),
+                force,
+                check_memory,
+            )
+            for k, p in parts.items()
+        }
+
+    def part(state, i):
+        """Learner i's runs, as its separate study's state (config index 0)."""
+        rows = jax.tree.map(lambda x: x[i * S : (i + 1) * S], state)
+        return one.pad(rows._replace(learner_idx=jnp.zeros_like(rows.learner_idx)))
+
+    done, n_total = next(iter(studies.values())).done, spec.learner.n_updates
+    t_start = time.perf_counter()
+    report.start(done)
+    if done == 0 and all(st.state is None for st in studies.values()):
+        idx = jnp.repeat(jnp.arange(L, dtype=jnp.int32), S)
+        state = runner.init(jnp.tile(keys, (L, 1)), idx)
+    else:
+        rows = [
+            jax.tree.map(lambda x: x[:S], st.state)._replace(
+                learner_idx=jnp.full((S,), i, jnp.int32)
+            )
+            for i, st in enumerate(studies.values())
+        ]
+        state = runner.pad(jax.tree.map(lambda *x: jnp.concatenate(x), *rows))
+    for i, st in enumerate(studies.values()):
+        st.level_config(learner, part(state, i), 0.0)
+    while done < n_total:
+        n = min(spec.chunk, n_total - done)
+        t0 = time.perf_counter()
+        state, hist = runner.advance(state, n, done)
+        hist = jax.tree.map(lambda x: np.asarray(x)[: L * S], hist)
+        jax.block_until_ready(state)
+        hists = {}
+        for i, (k, st) in enumerate(studies.items()):
+            hists[k] = jax.tree.map(lambda x, i=i: x[i * S : (i + 1) * S], hist)
+            st.chunks.append(hists[k]._asdict())
+        done += n
+        if out is not None:
+            for i, st in enumerate(studies.values()):
+                st.write(learner, part(state, i), done, time.perf_counter() - t_start)
+        report.chunk(done, n, update_metrics(hist, n - 1), time.perf_counter() - t0)
+        if callback is not None:
+            for j in range(n):
+                callback(
+                    done - n + j + 1,
+                    {k: update_metrics(h, j) for k, h in hists.items()},
+                )
+    return {k: _histories(st.chunks) for k, st in studies.items()}
 
 
 def _gb(n: float) -> str:

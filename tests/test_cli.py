@@ -197,3 +197,31 @@ def test_task_flags_become_make_task_kwargs_through_the_one_helper():
     assert task_kwargs("toy", TaskOptions()) == {"n_params": 4, "tau0": 35.0}
     a = p.parse_args(["rollout", "--task", "toy", "--tau", "35", "--backend", "c"])
     assert cli._task_kwargs(a) == {"backend": "c"}  # make_task refuses it
+
+
+def test_learner_flag_takes_several_learners_for_a_joint_study(tmp_path, capsys):
+    from aicsm_jax.study import fingerprint, load_results
+
+    p = cli.build_parser()
+    base = ["run", "--out", "x"]
+    assert p.parse_args(base).learner == ("active",)
+    assert p.parse_args([*base, "--learner", "active,random"]).learner == (
+        "active",
+        "random",
+    )
+    with pytest.raises(SystemExit):
+        p.parse_args([*base, "--learner", "active,greedy"])
+    out = tmp_path / "ar"
+    argv = [*TINY_RUN, "--learner", "active,random", "--no-compile-cache"]
+    assert cli.main([*argv, "--quiet", "--out", str(out)]) == 0
+    msg = json.loads(capsys.readouterr().out)
+    assert set(msg) == {"active", "random"}
+    for k, summary in msg.items():
+        res = load_results(out / k)  # each a study folder of its own
+        assert summary["out"] == str(out / k)
+        assert summary["fingerprint"] == res["meta"]["fingerprint"]
+        assert res["meta"]["spec"]["learner"]["learner"] == k
+        assert res["meta"]["fingerprint"] == fingerprint(res["meta"]["spec"])
+        assert summary["final_sp_exp_mean"] == pytest.approx(
+            float(res["sp_exp"][:, -1].mean())
+        )

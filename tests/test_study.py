@@ -252,3 +252,113 @@ def test_saved_csm_gives_the_policies_of_the_last_update(finished):
         csm_policy(res, SPEC.n_seeds, 35.0, task=task)
     with pytest.raises(ValueError, match="tau must lie in"):
         csm_policy(res, 0, 50.0, task=task)
+
+
+# -- joint studies: several learners as one program ------------------------------
+JOINT_CFG = CFG.replace(n_updates=4)
+JOINT = StudySpec(
+    task="toy", learner=JOINT_CFG, n_seeds=2, chunk=2, learners=("active", "random")
+)
+# The toy task's joint and separate runs agreed exactly (max |difference| 0.0
+# over every history and database array, measured); the MJX tasks' fused
+# physics calls differ at about 1e-7, so the test allows float32 rounding.
+JOINT_ATOL = 1e-6
+
+
+def _stop_at(update):
+    def callback(u, metrics):
+        assert set(metrics) == {"active", "random"}
+        if u == update:
+            raise KeyboardInterrupt
+
+    return callback
+
+
+def _assert_same(a: dict, b: dict):
+    for k in ("sp_exp", "sp_lin", "success_rate", "reward_exp", "task", "rollouts"):
+        np.testing.assert_allclose(a[k], b[k], atol=JOINT_ATOL, rtol=0, err_msg=k)
+    np.testing.assert_allclose(a["eisp"], b["eisp"], atol=JOINT_ATOL, equal_nan=True)
+
+
+@pytest.fixture(scope="module")
+def joint(tmp_path_factory):
+    """A joint study interrupted after its first chunk and resumed, and the
+    separate study of each of its learners."""
+    root = tmp_path_factory.mktemp("joint")
+    with pytest.raises(KeyboardInterrupt):
+        run_study(JOINT, root / "j", progress=None, callback=_stop_at(2))
+    cut = {
+        k: json.loads((root / "j" / k / "config.json").read_text())
+        for k in JOINT.parts()
+    }
+    hist = run_study(JOINT, root / "j", resume=True, progress=None)
+    sep = {
+        k: run_study(part, root / k, progress=None) for k, part in JOINT.parts().items()
+    }
+    return root, cut, hist, sep
+
+
+def test_joint_spec_parts_are_the_separate_studies():
+    from aicsm_jax.study import fingerprint
+
+    parts = JOINT.parts()
+    assert list(parts) == ["active", "random"]
+    assert parts["random"] == StudySpec(
+        task="toy", learner=JOINT_CFG.replace(learner="random"), n_seeds=2, chunk=2
+    )
+    assert "learners" not in SPEC.to_json()  # single studies keep their fingerprint
+    assert StudySpec.from_json(JOINT.to_json()) == JOINT
+    assert fingerprint(JOINT) != fingerprint(parts["active"])
+    two = StudySpec(task="toy", learner=JOINT_CFG, learners=(JOINT_CFG, JOINT_CFG))
+    assert list(two.parts()) == ["active", "active_1"]
+
+
+def test_joint_study_resumes_and_equals_the_separate_studies(joint):
+    from aicsm_jax.study import fingerprint
+
+    root, cut, hist, sep = joint
+    assert set(hist) == {"active", "random"}
+    for k, part in JOINT.parts().items():
+        _assert_same(hist[k], sep[k])
+        res = load_results(root / "j" / k)  # the same layout as a separate study
+        _assert_same(res, sep[k])
+        assert res["meta"]["fingerprint"] == fingerprint(part)
+        assert res["meta"]["spec"] == json.loads(json.dumps(part.to_json()))
+        assert res["meta"]["joint"] == ["active", "random"]
+        assert res["meta"]["complete"] and res["sp_exp"].shape == (2, 4)
+        alone = load_results(root / k)
+        np.testing.assert_allclose(res["db_thetas"], alone["db_thetas"], atol=1e-6)
+        assert cut[k]["updates_done"] == 2 and not cut[k]["complete"]
+
+
+def test_joint_study_refuses_configs_that_differ_outside_joint_fields(tmp_path):
+    bad = StudySpec(
+        task="toy",
+        learner=JOINT_CFG,
+        learners=("active", JOINT_CFG.replace(learner="random", n_rollouts=4)),
+    )
+    with pytest.raises(ValueError, match="may differ only in"):
+        run_study(bad, tmp_path / "b", progress=None)
+    assert not (tmp_path / "b" / "active" / "config.json").exists()
+    with pytest.raises(ValueError, match="learner names or LearnerConfigs"):
+        StudySpec(task="toy", learners=(3,)).check()
+
+
+def test_joint_study_folders_lock_and_refuse_like_single_ones(joint):
+    root, *_ = joint
+    with pytest.raises(FileExistsError, match="already holds a study"):
+        run_study(JOINT, root / "j", progress=None)
+
+
+@pytest.mark.slow
+def test_joint_study_whose_folders_drifted_apart_resumes_each_alone(tmp_path):
+    """An interruption between the learners' writes (here: one folder finished
+    on its own) leaves the folders at different updates; each then resumes as
+    a separate study, and the results still equal the separate studies'."""
+    with pytest.raises(KeyboardInterrupt):
+        run_study(JOINT, tmp_path / "j", progress=None, callback=_stop_at(2))
+    parts = JOINT.parts()
+    run_study(parts["random"], tmp_path / "j" / "random", resume=True, progress=None)
+    hist = run_study(JOINT, tmp_path / "j", resume=True, progress=None)
+    for k, part in parts.items():
+        _assert_same(hist[k], run_study(part, None, progress=None))

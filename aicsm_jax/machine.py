@@ -1,0 +1,106 @@
+"""What a result was made on: package versions, the devices, their memory.
+
+Every result on disk records ``versions()`` and ``device_info()``; a study checks
+its memory estimate (``estimate_bytes``) against ``available_bytes()``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def versions() -> dict:
+    """Versions of the packages that decide the numbers."""
+    import mujoco
+    import optax
+
+    from aicsm_jax import __version__
+
+    out = {
+        "aicsm_jax": __version__,
+        "python": sys.version.split()[0],
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "optax": optax.__version__,
+        "platform": platform.platform(),
+    }
+    try:
+        import importlib.metadata as md
+
+        out["mujoco_mjx"] = md.version("mujoco-mjx")
+    except Exception:  # noqa: BLE001
+        out["mujoco_mjx"] = "unknown"
+    return out
+
+
+def peak_device_bytes() -> int | None:
+    """Peak bytes in use on the first local device, where the backend reports it."""
+    try:
+        stats = jax.local_devices()[0].memory_stats() or {}
+    except Exception:  # noqa: BLE001 - the CPU backend may not report
+        return None
+    return stats.get("peak_bytes_in_use")
+
+
+def available_bytes() -> int | None:
+    """Memory the study's arrays may use: the devices' limits on an accelerator,
+    the host's available memory on the CPU (None where unknown)."""
+    if jax.default_backend() != "cpu":
+        total = 0
+        for d in jax.local_devices():
+            try:
+                total += int((d.memory_stats() or {}).get("bytes_limit", 0))
+            except Exception:  # noqa: BLE001
+                return None
+        return total or None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def device_info() -> dict:
+    """The JAX backend and the local devices (kind and count)."""
+    devs = jax.local_devices()
+    return {
+        "backend": jax.default_backend(),
+        "devices": [str(d.device_kind) for d in devs],
+        "n_devices": len(devs),
+    }
+
+
+def estimate_bytes(learner, n_seeds: int, concurrent: int) -> dict:
+    """A lower bound of the memory a study needs, from its shapes (nothing runs).
+
+    Counts the carried state (twice: the old and the new of a chunk), the
+    histories (three times: on the device, gathered, and written), and, per
+    seed run at once, the CSM fit's capacity x capacity matrices (about six).
+
+    Returns:
+      dict of bytes: ``state``, ``history``, ``temporaries``, ``total``.
+    """
+    one = jax.eval_shape(learner.init, jax.ShapeDtypeStruct((2,), jnp.uint32))
+    state = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(one))
+    K, U, C = learner.n_tasks, learner.cfg.n_updates, learner.capacity
+    hist = U * (6 + 3 * K) * 4
+    out = {
+        "state": 2 * n_seeds * state,
+        "history": 3 * n_seeds * hist,
+        "temporaries": concurrent * 6 * C * C * 4,
+    }
+    out["total"] = sum(out.values())
+    return out

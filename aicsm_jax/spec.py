@@ -1,0 +1,141 @@
+"""What a study runs: its spec, and the fingerprint that names it on disk.
+
+A ``StudySpec`` is the whole of a study's settings (task, learner, seeds,
+chunks); ``fingerprint`` hashes it, so that files of another study are refused
+(``aicsm_jax.study``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from aicsm_jax.learners import LearnerConfig
+
+FORMAT_VERSION = 1
+SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What a study runs.
+
+    Attributes:
+      task: task name (``ball_in_cup``, ``basketball``, ``toy``).
+      learner: the learner's settings.
+      n_seeds: independent runs.
+      seed: base seed; run i uses ``jax.random.fold_in(PRNGKey(seed), i)``.
+      chunk: policy updates per chunk (progress and checkpoint granularity).
+      task_kwargs: keyword arguments of the task (e.g. ``{"horizon": 1.0}``).
+      batch_mode: ``auto`` | ``vmap`` | ``map`` for the seeds on one device.
+      learners: empty for a study of ``learner``; else a *joint* study: several
+        learners run as one program, each a learner name (``learner`` with
+        that name) or a ``LearnerConfig``. Their configs may differ only in
+        ``learners.JOINT_FIELDS`` (active and random, eq. 38's variants). Each
+        learner's results go to its own folder (``parts``), written as the
+        separate study of that learner would write them.
+    """
+
+    task: str
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    n_seeds: int = 2
+    seed: int = 0
+    chunk: int = 5
+    task_kwargs: dict = field(default_factory=dict)
+    batch_mode: str = "auto"
+    learners: tuple = ()
+
+    def to_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        if not self.learners:  # a single study's spec (and fingerprint) as before
+            del d["learners"]
+        return d
+
+    def configs(self) -> tuple[LearnerConfig, ...]:
+        """The learners' configs: ``learner`` alone, or one per ``learners`` entry."""
+        if not self.learners:
+            return (self.learner,)
+        return tuple(
+            c if isinstance(c, LearnerConfig) else self.learner.replace(learner=c)
+            for c in self.learners
+        )
+
+    def parts(self) -> dict[str, StudySpec]:
+        """Per learner, its folder name and the spec of the single study it equals.
+
+        The folder is the learner's name (``active``, ``random``); a name that
+        comes again gets ``_1``, ``_2``, ... in order.
+        """
+        out: dict[str, StudySpec] = {}
+        for c in self.configs():
+            name, k = c.learner, 0
+            while name in out:
+                k += 1
+                name = f"{c.learner}_{k}"
+            out[name] = dataclasses.replace(self, learner=c, learners=())
+        return out
+
+    @staticmethod
+    def from_json(d: dict) -> StudySpec:
+        """The spec of ``to_json``; ValueError for anything else."""
+        try:
+            d = dict(d)
+            d["learner"] = LearnerConfig(**d["learner"])
+            d["learners"] = tuple(
+                c if isinstance(c, str) else LearnerConfig(**c)
+                for c in d.get("learners", ())
+            )
+            return StudySpec(**d)
+        except (TypeError, KeyError, ValueError) as e:
+            raise ValueError(f"not a study spec: {e}") from None
+
+    def check(self) -> None:
+        """Raises ValueError for settings that cannot run (before anything is built)."""
+        for name in ("n_seeds", "chunk", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer):
+                raise ValueError(f"{name} must be an integer, got {v!r}")  # noqa: TRY004
+        if self.n_seeds < 1:
+            raise ValueError(f"n_seeds must be >= 1, got {self.n_seeds}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
+        if not 0 <= self.seed < SEED_LIMIT:
+            # PRNGKey would keep the low 32 bits: 2**32 would silently be seed 0.
+            raise ValueError(
+                f"seed must lie in [0, 2**32 - 1] = [0, {SEED_LIMIT - 1}], "
+                f"got {self.seed}"
+            )
+        self.learner.validate()
+        for c in self.learners:
+            if isinstance(c, LearnerConfig):
+                c.validate()
+            elif isinstance(c, str):
+                self.learner.replace(learner=c).validate()
+            else:
+                raise ValueError(  # noqa: TRY004
+                    f"learners must be learner names or LearnerConfigs, got {c!r}"
+                )
+
+
+def normal_json(obj):
+    """``obj`` as JSON reads it back (tuples become lists, others strings)."""
+    return json.loads(json.dumps(obj, default=str))
+
+
+def fingerprint(spec: StudySpec | dict) -> str:
+    """A short hash of a study's spec (a StudySpec or its ``to_json``).
+
+    The seeds' keys follow from the spec, so equal fingerprints mean the same
+    study, and the same numbers up to the device and versions.
+    """
+    d = spec.to_json() if isinstance(spec, StudySpec) else spec
+    blob = json.dumps(
+        {"format_version": FORMAT_VERSION, "spec": normal_json(d)},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
