@@ -203,9 +203,10 @@ def run_study(
     (learner, seed) pairs and writes each learner's results into
     ``out_dir/<name>`` (``spec.parts()``) as that learner's separate study
     would: ``load_results``, export, plots, the report, and resuming a folder on
-    its own read it as one. Each learner's histories equal its separate
-    study's to float32 rounding (the fused physics calls differ at about 1e-7;
-    tests/test_study.py measures it). Resuming resumes every folder; where an
+    its own read it as one. Each learner's runs are its separate study's runs
+    (the same keys and config) in another XLA program, so they agree up to
+    that program's rounding (exactly on the toy task, tests/test_study.py).
+    Resuming resumes every folder; where an
     interruption left them at different updates, each resumes as a separate
     study. It returns ``{name: histories}``.
 

@@ -260,8 +260,8 @@ JOINT = StudySpec(
     task="toy", learner=JOINT_CFG, n_seeds=2, chunk=2, learners=("active", "random")
 )
 # The toy task's joint and separate runs agreed exactly (max |difference| 0.0
-# over every history and database array, measured); the MJX tasks' fused
-# physics calls differ at about 1e-7, so the test allows float32 rounding.
+# over every history and database array, measured on a 2-core CPU); the joint
+# program is another XLA program, so the test allows float32 rounding.
 JOINT_ATOL = 1e-6
 
 
