@@ -177,3 +177,51 @@ def test_render_study_renders_the_learned_csm(tmp_path, monkeypatch):
     np.testing.assert_array_equal(seen["theta"], want)
     assert seen["tau"] == 40.0
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_task_flags_become_make_task_kwargs_through_the_one_helper():
+    from aicsm_jax.experiments.common import TaskOptions, task_kwargs
+    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
+
+    p = cli.build_parser()
+    a = p.parse_args(
+        ["run", "--task", "ball_in_cup", "--backend", "c", "--horizon", "0.5"]
+        + ["--physics", "fast", "--out", "x"]
+    )
+    fast = PHYSICS_PRESETS["fast"]
+    assert cli._task_kwargs(a) == {"horizon": 0.5, "backend": "c", "physics": fast}
+    a = p.parse_args(["rollout", "--task", "basketball", "--tau", "180"])
+    assert cli._task_kwargs(a) == {}  # the default physics is the scene's own
+    a = p.parse_args(["rollout", "--task", "toy", "--tau", "35"])
+    assert cli._task_kwargs(a) == {}  # the toy task's defaults, as before
+    assert task_kwargs("toy", TaskOptions()) == {"n_params": 4, "tau0": 35.0}
+    a = p.parse_args(["rollout", "--task", "toy", "--tau", "35", "--backend", "c"])
+    assert cli._task_kwargs(a) == {"backend": "c"}  # make_task refuses it
+
+
+def test_learner_flag_takes_several_learners_for_a_joint_study(tmp_path, capsys):
+    from aicsm_jax.study import fingerprint, load_results
+
+    p = cli.build_parser()
+    base = ["run", "--out", "x"]
+    assert p.parse_args(base).learner == ("active",)
+    assert p.parse_args([*base, "--learner", "active,random"]).learner == (
+        "active",
+        "random",
+    )
+    with pytest.raises(SystemExit):
+        p.parse_args([*base, "--learner", "active,greedy"])
+    out = tmp_path / "ar"
+    argv = [*TINY_RUN, "--learner", "active,random", "--no-compile-cache"]
+    assert cli.main([*argv, "--quiet", "--out", str(out)]) == 0
+    msg = json.loads(capsys.readouterr().out)
+    assert set(msg) == {"active", "random"}
+    for k, summary in msg.items():
+        res = load_results(out / k)  # each a study folder of its own
+        assert summary["out"] == str(out / k)
+        assert summary["fingerprint"] == res["meta"]["fingerprint"]
+        assert res["meta"]["spec"]["learner"]["learner"] == k
+        assert res["meta"]["fingerprint"] == fingerprint(res["meta"]["spec"])
+        assert summary["final_sp_exp_mean"] == pytest.approx(
+            float(res["sp_exp"][:, -1].mean())
+        )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import make_task, scene
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
@@ -39,7 +40,10 @@ class TaskOptions:
     horizon: float | None = None  # episode length, s (task default if None)
     batch_mode: str = "auto"  # worlds per device: vmap, map or auto
     backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
-    toy_params: int = 4  # policy size of the analytic toy task
+    # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
+    # overrides (None: the scene files' own)
+    physics: str | dict | None = None
+    toy_params: int | None = 4  # policy size of the toy task (None: its default)
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
@@ -65,18 +69,41 @@ class Experiment:
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
 
 
-def task_kwargs(name: str, o: TaskOptions) -> dict:
+def task_kwargs(name: str, o) -> dict:
     """The ``make_task`` keyword arguments of the task options ``o``.
 
-    The toy task sits on ball-in-a-cup's grid 29..43 cm with tau0 = 35 cm and
-    has no horizon or physics backend.
+    Args:
+      name: the task's name.
+      o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
+        ``physics``, ``toy_params``), e.g. parsed command-line flags.
+
+    The experiments' toy task (``toy_params`` set) sits on ball-in-a-cup's grid
+    29..43 cm with tau0 = 35 cm; with ``toy_params=None`` it is the toy task's
+    own default. The toy task has no horizon or solver; a backend other than
+    MJX is passed on (``make_task`` refuses it for the toy task). ``physics``
+    is resolved to its overrides (a preset name becomes its dict) and left out
+    when there are none, so a study's spec names the settings it ran with.
+
+    Raises:
+      ValueError: for an unknown physics preset or setting.
     """
     if name == "toy":
-        return {"n_params": int(o.toy_params), "tau0": 35.0}
-    kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+        kw = {}
+        if o.toy_params is not None:
+            kw = {"n_params": int(o.toy_params), "tau0": 35.0}
+    else:
+        kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+        physics = scene.check_physics(o.physics)
+        if physics:
+            kw["physics"] = physics
     if o.backend != "mjx":
         kw["backend"] = o.backend
     return kw
+
+
+def kwargs_key(kw: dict) -> str:
+    """A hashable key of ``make_task`` keyword arguments (physics is a dict)."""
+    return json.dumps(kw, sort_keys=True)
 
 
 _TASKS: dict[tuple, Any] = {}
@@ -85,7 +112,7 @@ _TASKS: dict[tuple, Any] = {}
 def get_task(name: str, o: TaskOptions):
     """The task of these options, made once per process."""
     kw = task_kwargs(name, o)
-    key = (name, tuple(sorted(kw.items())))
+    key = (name, kwargs_key(kw))
     if key not in _TASKS:
         _TASKS[key] = make_task(name, **kw)
     return _TASKS[key]
@@ -182,6 +209,71 @@ def jsonable(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return jsonable(dataclasses.asdict(obj))
     return obj
+
+
+def record(
+    numbers: dict,
+    figures: dict,
+    told: tuple[list, list, str],
+    rollouts: int,
+    studies: dict | None = None,
+) -> dict:
+    """The record ``run`` returns, which result.json carries.
+
+    Args:
+      numbers: what the analysis computed.
+      figures: figure label -> PNG file name (``save_figure``).
+      told: ``(comparisons, claims, summary)``, as each module's ``claims``
+        returns them: rows of ``comparison``, rows of ``claim``, one sentence.
+      rollouts: the rollouts the experiment's own runs made.
+      studies: study name -> its folder, for experiments that ran studies.
+    """
+    comparisons, claims, summary = told
+    rec = {
+        "numbers": numbers,
+        "comparisons": comparisons,
+        "claims": claims,
+        "figures": figures,
+        "rollouts": rollouts,
+        "summary": summary,
+    }
+    if studies is not None:
+        rec["studies"] = studies
+    return rec
+
+
+def staged_run(
+    compute: Callable,
+    analyse: Callable,
+    figures: Callable,
+    claims: Callable,
+    rollouts: Callable,
+    studies: Callable | None = None,
+) -> Callable:
+    """``run(task, o, out) -> record`` of an experiment from its stages.
+
+    Each stage takes the task, the options and what the stages before it made,
+    in this order:
+
+    - ``compute(task, o, out) -> c``: the runs (studies in ``out``);
+    - ``analyse(task, o, c) -> numbers``;
+    - ``figures(task, o, c, numbers, out) -> {label: PNG file name}``;
+    - ``claims(task, o, c, numbers) -> (comparisons, claims, summary)``;
+    - ``rollouts(c) -> int`` and ``studies(c, out) -> {name: folder}``.
+    """
+
+    def run(task, o, out: Path) -> dict:
+        c = compute(task, o, out)
+        n = analyse(task, o, c)
+        return record(
+            n,
+            figures(task, o, c, n, out),
+            claims(task, o, c, n),
+            rollouts(c),
+            None if studies is None else studies(c, out),
+        )
+
+    return run
 
 
 def write_json(path: Path, obj: dict) -> None:
