@@ -11,18 +11,18 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 import pytest
 
 from aicsm_jax import power
-from aicsm_jax.tasks import base, planar_ik
+from aicsm_jax.tasks import ball_in_cup, base
 from aicsm_jax.tasks.ball_in_cup import (
     CUP_DEPTH,
     MAX_JOINT_SPEED,
     WORST_DISTANCE,
     BallInCup,
 )
+from aicsm_jax.tasks.physics import Plan, Trajectory
 
 HORIZON = 0.3  # s, MJX tests
 N_WORLDS = 15  # every MJX call in this file has this batch size: one compile
@@ -145,7 +145,21 @@ def _synthetic(ball_xz, rim_xz=(0.4, 1.0)):
     return sens
 
 
-def test_reward_terms_on_synthetic_paths(task):
+def _recorded(task, sens, qvel_arm):
+    """A Trajectory (B, T, ...) as a physics stage records it, from sensordata and
+    the arm's joint velocities (the other coordinates zero)."""
+    sens = np.asarray(sens, np.float32)
+    qvel = np.zeros((*sens.shape[:2], task.mj_model.nv), np.float32)
+    qvel[..., task._arm_vadr] = qvel_arm
+    qpos = np.zeros((*sens.shape[:2], task.mj_model.nq), np.float32)
+    return Trajectory(jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(sens))
+
+
+def _plans(n, ik_error=0.0):
+    return Plan(jnp.zeros((n, 1, 1)), jnp.full(n, ik_error), jnp.ones(n, bool))
+
+
+def _synthetic_paths():
     t = np.linspace(0.0, 1.0, 101)
     # Up beside the cup to 10 cm above the rim, then down at 3 cm from the axis
     # into the cup: the first downward crossing is at d = 3 cm.
@@ -156,15 +170,14 @@ def test_reward_terms_on_synthetic_paths(task):
     short = _synthetic(np.stack([0.1 + 0 * t, -0.4 + 0.35 * np.sin(np.pi * t)], 1))
     qv = np.zeros((101, 7), np.float32)
     qv[:, 1] = 0.5
-    sens = np.stack([into, short])
-    args = (
-        jnp.asarray(sens),
-        jnp.asarray(np.stack([qv, qv])),
-        jnp.asarray([35.0, 35.0]),
-        jnp.zeros(2),
-        jnp.ones(2, bool),
-    )
-    info = task._score_batch(*args)
+    return into, short, qv
+
+
+def test_reward_terms_on_synthetic_paths(task):
+    into, short, qv = _synthetic_paths()
+    traj = _recorded(task, np.stack([into, short]), np.stack([qv, qv]))
+    taus = jnp.asarray([35.0, 35.0])
+    info = task._score_batch(traj, taus, _plans(2))
     np.testing.assert_allclose(
         info.ball_distance, [0.03, np.hypot(0.1, 0.05)], atol=1e-4
     )
@@ -172,69 +185,70 @@ def test_reward_terms_on_synthetic_paths(task):
     np.testing.assert_array_equal(info.result.success, [True, False])
     np.testing.assert_allclose(info.sum_abs_vel, [50.5, 50.5], rtol=1e-5)
     # Eager, jit and vmap agree.
-    one = task._score_recorded(*(a[0] for a in args))
-    jit_one = jax.jit(task._score_recorded)(*(a[0] for a in args))
-    np.testing.assert_allclose(one.ball_distance, info.ball_distance[0], rtol=1e-6)
+    one = jax.tree.map(lambda x: x[0], (traj, _plans(2)))
+    world = task.world(jnp.float32(35.0))
+    eager = task.score(one[0], world, one[1])
+    jit_one = jax.jit(task.score)(one[0], world, one[1])
+    np.testing.assert_allclose(eager.ball_distance, info.ball_distance[0], rtol=1e-6)
     np.testing.assert_allclose(jit_one.ball_distance, info.ball_distance[0], rtol=1e-6)
+    # The plan's IK error is added to d.
+    pen = task._score_batch(traj, taus, _plans(2, ik_error=0.25))
+    np.testing.assert_allclose(
+        pen.result.distance, np.asarray(info.ball_distance) + 0.25, rtol=1e-6
+    )
     # NaN and exploding joint speeds mark the world diverged, never NaN out.
     qv_fast = qv.copy()
     qv_fast[60, 3] = 2 * MAX_JOINT_SPEED
     sens_nan = into.copy()
     sens_nan[70, 0] = np.nan
     bad = task._score_batch(
-        jnp.asarray(np.stack([into, sens_nan])),
-        jnp.asarray(np.stack([qv_fast, qv])),
-        *args[2:],
+        _recorded(task, np.stack([into, sens_nan]), np.stack([qv_fast, qv])),
+        taus,
+        _plans(2),
     )
     np.testing.assert_array_equal(bad.result.diverged, [True, True])
     assert np.all(np.asarray(bad.result.distance) == WORST_DISTANCE)
 
 
-def test_planar_ik_is_exact_against_mujoco(task):
-    m = task.mj_model
-    d = mujoco.MjData(m)
-    rng = np.random.default_rng(0)
-    arm = task.arm
-    qs = rng.uniform(-1.6, 1.6, size=(20, 3)).astype(np.float32)
-    qs[:, 1] = np.abs(qs[:, 1]) + 0.2  # the elbow branch the task uses
-    p_mj = []
-    for q in qs:
-        d.qpos[:] = 0
-        d.qpos[task._plan_qadr] = q
-        mujoco.mj_kinematics(m, d)
-        p_mj.append(d.site("cup_rim").xpos[[0, 2]].copy())
-    p_mj = np.array(p_mj, np.float32)
-    p_fk, phi = jax.vmap(planar_ik.forward, in_axes=(None, 0))(arm, jnp.asarray(qs))
-    np.testing.assert_allclose(p_fk, p_mj, atol=1e-5)
-    ik = jax.vmap(planar_ik.inverse, in_axes=(None, 0, 0))(arm, p_fk, phi)
-    ok = np.asarray(ik.reachable)
-    assert ok.sum() >= 10
-    np.testing.assert_allclose(np.asarray(ik.q)[ok], qs[ok], atol=2e-3)
-    assert np.all(np.asarray(ik.pos_error)[ok] < 1e-5)
-    # Eager, jit and vmap agree.
-    eager = planar_ik.inverse(arm, p_fk[0], phi[0])
-    jitted = jax.jit(planar_ik.inverse, static_argnums=0)(arm, p_fk[0], phi[0])
-    np.testing.assert_allclose(eager.q, ik.q[0], atol=1e-6)
-    np.testing.assert_allclose(jitted.q, ik.q[0], atol=1e-6)
+def test_another_distance_definition_needs_no_new_physics(monkeypatch):
+    """A definition of d added to DISTANCES scores the same recorded trajectory;
+    the default is the thesis's (crossing, else closest approach)."""
+
+    def closest(mon, sens, world):  # the closest approach over the whole episode
+        d = jnp.min(jnp.sqrt(jnp.sum((sens[:, 0:3] - sens[:, 3:6]) ** 2, axis=-1)))
+        return d, mon.crossed
+
+    monkeypatch.setitem(ball_in_cup.DISTANCES, "closest", closest)
+    alt = BallInCup(horizon=HORIZON, batch_mode="map", distance="closest")
+    default = BallInCup(horizon=HORIZON, batch_mode="map")
+    into, short, qv = _synthetic_paths()
+    traj = _recorded(alt, np.stack([into, short]), np.stack([qv, qv]))
+    taus = jnp.asarray([35.0, 35.0])
+    a = alt._score_batch(traj, taus, _plans(2))
+    d = default._score_batch(traj, taus, _plans(2))
+    want = [np.linalg.norm(s[:, 0:3] - s[:, 3:6], axis=1).min() for s in (into, short)]
+    np.testing.assert_allclose(a.ball_distance, want, rtol=1e-6)
+    np.testing.assert_allclose(d.ball_distance, [0.03, np.hypot(0.1, 0.05)], atol=1e-4)
+    assert float(a.ball_distance[0]) < float(d.ball_distance[0])  # it differs
+    with pytest.raises(ValueError, match="distance must be one of"):
+        BallInCup(horizon=HORIZON, distance="nope")
 
 
-def test_planar_ik_clamps_and_flags_unreachable(task):
-    arm = task.arm
-    far = jnp.array([2.0, 1.0])  # beyond the arm's reach
-    r = planar_ik.inverse(arm, far, 0.0)
-    assert not bool(r.reachable)
-    assert np.all(np.abs(np.asarray(r.q)) <= np.asarray(arm.q_high) + 1e-6)
-    p, _ = planar_ik.forward(arm, r.q)
-    np.testing.assert_allclose(
-        r.pos_error, np.linalg.norm(np.asarray(p) - far), rtol=1e-5
-    )
-    assert float(r.pos_error) > 0.9
-    near = planar_ik.inverse(arm, jnp.array(arm.base) + jnp.array([0.0, 0.3]), 0.0)
-    assert not bool(near.reachable) and float(near.pos_error) > 0.01
-    with pytest.raises(ValueError):
-        planar_ik.PlanarArm(
-            base=(0, 0), lengths=(0.4, -0.1, 0.1), q_low=(-1,) * 3, q_high=(1,) * 3
-        )
+def test_world_is_the_one_unit_conversion(task):
+    """tau (cm) becomes metres once; MJX's (JAX, float32) and MuJoCo C's (numpy)
+    model fields and initial state come from the same functions."""
+    w_np = task.world(np.float32(37.0))
+    w_jx = task.world(jnp.float32(37.0))
+    assert float(w_np.string_length) == float(w_jx.string_length)
+    assert float(w_np.string_length) == pytest.approx(0.37)
+    q_np, _ = task.initial_state(w_np)
+    q_jx, _ = task.initial_state(w_jx)
+    np.testing.assert_array_equal(np.asarray(q_jx), q_np)
+    assert task.c_model(37.0).tendon_range[0, 1] == 37.0 / 100.0
+    np.testing.assert_array_equal(task.initial_qpos(37.0), np.asarray(q_np, float))
+    # The ball hangs 1 cm lower on a 1 cm longer string.
+    dz = task.initial_qpos(37.0) - task.initial_qpos(38.0)
+    assert np.count_nonzero(dz) == 1 and np.max(dz) == pytest.approx(0.01, abs=1e-6)
 
 
 def test_demo_close_at_tau0_and_smooth_in_tau(full_task):

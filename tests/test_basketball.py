@@ -1,8 +1,8 @@
 """Tests of aicsm_jax.tasks.basketball: scene, rewards, batching, MJX vs MuJoCo C.
 
-One compiled MJX call (``evaluate_record``, 13 worlds, the default 2 s: the
-throw and the ball's flight through the hoop plane, rim bounces included) is
-shared by the module; it runs twice (the demo at every tau, then bad policies),
+One compiled MJX call (``evaluate_record``: the info and the recorded
+trajectory of 13 worlds over the default 2 s: the throw and the ball's flight
+through the hoop plane, rim bounces included) is shared by the module; it runs twice (the demo at every tau, then bad policies),
 so the file compiles MJX once (about 15 s on a 2-core CPU).
 """
 
@@ -33,8 +33,8 @@ def demo_run(task, record):
     """MJX: the demo at all 13 task parameters in one call -> (info, qpos)."""
     taus = jnp.asarray(task.tau_values)
     thetas = jnp.tile(jnp.asarray(task.demo_theta()), (len(taus), 1))
-    info, qpos = record(thetas, taus)
-    return jax.tree.map(np.asarray, info), np.asarray(qpos)
+    info, traj = record(thetas, taus)
+    return jax.tree.map(np.asarray, info), np.asarray(traj.qpos)
 
 
 # ------------------------------------------------------------------ the scene
@@ -89,7 +89,7 @@ def test_task_constants(task):
 def test_ball_starts_at_rest_in_holder(task):
     m = task.mj_model
     d = mujoco.MjData(m)
-    d.qpos[:] = task.initial_qpos()
+    d.qpos[:] = task.initial_qpos(task.tau0)
     mujoco.mj_kinematics(m, d)
     site = d.site("holder_centre")
     offset = d.body("ball").xpos - site.xpos
@@ -192,8 +192,8 @@ def test_diverged_worlds_are_flagged_and_never_nan(task, record):
     thetas[2] = 1e6  # finite but far outside the joint range: clipped, penalised
     std = task.exploration_std()
     thetas[3, 40:] -= 30 * std[40:]  # A6 a little past its upper limit
-    info, qpos = record(jnp.asarray(thetas), jnp.asarray(task.tau_values))
-    info = jax.tree.map(np.asarray, info)
+    info, traj = record(jnp.asarray(thetas), jnp.asarray(task.tau_values))
+    info, qpos = jax.tree.map(np.asarray, info), np.asarray(traj.qpos)
     r = info.result
     for leaf in jax.tree.leaves(info):
         assert np.all(np.isfinite(leaf.astype(float)))
@@ -347,7 +347,7 @@ def test_demo_trajectory_and_fit(task):
 def test_qpos_trajectory_for_rendering(task):
     q = task.qpos_trajectory(task.demo_theta(), 200.0)
     assert q.shape == (task.n_control + 1, task.mj_model.nq)
-    np.testing.assert_allclose(q[0], task.initial_qpos())
+    np.testing.assert_allclose(q[0], task.initial_qpos(200.0))
     m = task.c_model(200.0)
     np.testing.assert_allclose(m.body("hoop").pos, [2.0, 0.0, basketball.HOOP_HEIGHT])
 
@@ -363,8 +363,8 @@ def test_vmap_and_map_batching_agree():
     for mode in ("vmap", "map"):
         t = Basketball(horizon=0.3, batch_mode=mode)
         thetas = jnp.tile(jnp.asarray(t.demo_theta()), (2, 1))
-        info, qpos = jax.jit(t.evaluate_record)(thetas, taus)
-        out[mode] = (jax.tree.map(np.asarray, info), np.asarray(qpos))
+        info, traj = jax.jit(t.evaluate_record)(thetas, taus)
+        out[mode] = (jax.tree.map(np.asarray, info), np.asarray(traj.qpos))
     for a, b in zip(jax.tree.leaves(out["vmap"]), jax.tree.leaves(out["map"])):
         np.testing.assert_allclose(a.astype(float), b.astype(float), atol=1e-5)
 

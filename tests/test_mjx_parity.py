@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from aicsm_jax.tasks.ball_in_cup import BallInCup
+from aicsm_jax.tasks.physics import Trajectory
 
 TAUS = (35.0, 37.0)  # a near miss and a catch (ball-cup contacts)
 
@@ -54,7 +55,7 @@ def _c_trajectory(task, theta, tau):
 
 
 def test_options_are_identical(task):
-    mx = task._mjx_model
+    mx = task._mjx.model
     for tau in TAUS:
         opt = task.c_model(tau).opt
         assert float(mx.opt.timestep) == pytest.approx(opt.timestep, rel=1e-6)
@@ -88,14 +89,10 @@ def test_episode_rewards_agree(task):
     thetas = np.tile(task.demo_theta(), (len(TAUS), 1))
     c = task.rollout_info_c(thetas, TAUS)
     runs = [task.trajectory_mjx(thetas[0], tau) for tau in TAUS]
-    _ctrl, ik_error, ok = task.controls(thetas)
-    x = task._score_batch(
-        jnp.asarray(np.stack([r["sensordata"] for r in runs])),
-        jnp.asarray(np.stack([r["qvel"][:, task._arm_vadr] for r in runs])),
-        jnp.asarray(TAUS),
-        jnp.asarray(ik_error),
-        jnp.asarray(ok),
+    traj = Trajectory(
+        *(jnp.asarray(np.stack([r[k] for r in runs])) for k in Trajectory._fields)
     )
+    x = task._score_batch(traj, jnp.asarray(TAUS), task._plan_batch(thetas))
     np.testing.assert_allclose(x.result.distance, c.result.distance, atol=1e-3)
     np.testing.assert_allclose(x.result.reward_lin, c.result.reward_lin, atol=1e-2)
     np.testing.assert_array_equal(x.result.success, c.result.success)

@@ -1,17 +1,21 @@
-"""What the two LWR4+ tasks share: setup, the batched front doors, the C path.
+"""What the two LWR4+ tasks share: setup, the demo, the servo, the three stages.
 
-A subclass provides the physics of one world and its scoring:
+A task's evaluation is plan -> physics -> score (``physics`` module doc). A
+subclass provides, for one world:
 
-- ``_one_world(theta, tau, record=False) -> info`` (MJX, pure);
-- ``_plan(theta) -> (ctrl (T, nu), diagnostic (), finite ())``: servo targets
-  and a plan diagnostic named by ``plan_diagnostic`` (the IK error or the
-  joint-limit excess), which ``simulate_c`` returns under that name;
-- ``_score_recorded(*recorded, tau, diagnostic, finite) -> info`` to score a
-  MuJoCo C run from ``_recorded(out)``, the arrays it needs of what
-  ``simulate_ctrl_c`` returned, whose trailing sizes ``_recorded_dims()`` gives;
-- ``_build_c_model(tau) -> MjModel`` (``c_model`` caches it) and
-  ``_initial_qpos_qvel_c(tau) -> (qpos, qvel or None)`` in numpy (it runs
-  inside the C backend's callback, where JAX must not be called).
+- ``plan(theta) -> Plan``: servo targets (``servo_targets``) and a plan
+  diagnostic named by ``plan_diagnostic`` (the IK error or the joint-limit
+  excess), pure JAX;
+- ``world(tau) -> World``: the task parameter in SI units (``to_si``), the one
+  unit conversion of the task;
+- ``model_fields(world)`` and ``initial_state(world) -> (qpos, qvel)``: plain
+  arithmetic, run on JAX arrays (MJX) and on numpy arrays (MuJoCo C);
+- ``score(trajectory, world, plan) -> info``: rewards and success from the
+  recorded ``physics.Trajectory``, pure JAX.
+
+``ArmTask`` runs them with MJX (``evaluate``, ``rollout``, ``*_info``) or
+MuJoCo C (``evaluate_info_c`` through ``jax.pure_callback``; ``rollout_c``,
+``simulate_c`` eagerly); neither physics stage calls into the other.
 """
 
 from __future__ import annotations
@@ -23,12 +27,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from aicsm_jax import batching
-from aicsm_jax._mjx import mjx
+from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
-from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout, LRUCache
+from aicsm_jax.tasks.physics import CPhysics, MJXPhysics, Plan, Trajectory
 
 
 def ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
@@ -40,6 +43,7 @@ class ArmTask:
     """Base of :class:`BallInCup` and :class:`Basketball` (see module doc)."""
 
     plan_diagnostic = "plan_diagnostic"
+    units_per_si = 100.0  # task units (cm) per SI unit (m)
 
     def _setup(
         self,
@@ -67,6 +71,7 @@ class ArmTask:
         self.horizon = float(horizon)
         self.batch_mode = batch_mode
         self.map_batch_size = map_batch_size
+        self.control_dt = control_dt
         self.n_control = round(horizon / control_dt)
         self.mj_model = m
         self.n_substeps = round(control_dt / m.opt.timestep)
@@ -90,21 +95,94 @@ class ArmTask:
         kp = m.actuator_gainprm[act, 0]
         kv = -m.actuator_biasprm[act, 2]
         self._kv_over_kp = kv / kp
-        self._c_models = LRUCache()
-        self._c_sim: CRollout | None = None
+
+    def _fit_demo(self, demo: np.ndarray) -> None:
+        """Fits the task's DMPs (20 kernels per DoF) to a demo (T, n_dof)."""
+        self._demo = demo
+        self._dmp_cfg = dmp.DMPConfig(
+            n_dof=demo.shape[1], n_basis=20, n_steps=self.n_control, dt=self.control_dt
+        )
+        self._dmp_params = dmp.fit(
+            self._dmp_cfg, jnp.asarray(demo, jnp.float32), self.control_dt
+        )
+        self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
+
+    def _set_home(self, q_plan: np.ndarray) -> None:
+        """Holds every servo at 0 and the planned joints at q_plan between plans."""
+        self._ctrl_home = np.zeros(self.mj_model.nu)
+        self._ctrl_home[self._plan_act] = np.asarray(q_plan, float)
 
     def _finish_setup(self) -> None:
-        """Builds the MJX model and the jitted entry points (after the subclass)."""
-        self._mjx_model = mjx.put_model(self.mj_model)
-        self._mjx_data0 = mjx.make_data(self._mjx_model)
+        """Builds both physics stages and the jitted entry points (after the
+        subclass's setup)."""
+        self._mjx = MJXPhysics(self.mj_model, self.n_substeps, self._scan_unroll)
+        self._c = CPhysics(
+            self.mj_model,
+            self.n_substeps,
+            self.world,
+            self.model_fields,
+            self.initial_state,
+        )
         self._info_jit = jax.jit(self.evaluate_info)
-        self._plan_batch = jax.jit(jax.vmap(self._plan))
-        self._score_batch = jax.jit(jax.vmap(self._score_recorded))
+        self._trajectory_jit = jax.jit(lambda th, ta: self._one_world(th, ta)[1])
+        self._plan_batch = jax.jit(jax.vmap(self.plan))
+        self._score_batch = jax.jit(
+            jax.vmap(lambda traj, tau, plan: self.score(traj, self.world(tau), plan))
+        )
+
+    # ------------------------------------------------------ the plan, shared
+
+    def to_si(self, tau):
+        """tau in SI units (m) from task units (cm); numpy or JAX."""
+        return tau / self.units_per_si
+
+    def demo_theta(self) -> np.ndarray:
+        """(n_params,) DMP weights fitted to the scripted demonstration."""
+        return self._theta_demo.copy()
+
+    def demo_trajectory(self) -> np.ndarray:
+        """(T, n_dof) the scripted demonstration the DMPs were fitted to."""
+        return self._demo.copy()
+
+    def dmp_path(self, theta: Array) -> Array:
+        """(n_control, n_dof) the DMP's path for one theta (unclipped)."""
+        return dmp.rollout(self._dmp_cfg, dmp.with_theta(self._dmp_params, theta)).y
+
+    def servo_targets(self, q: Array, qd: Array) -> Array:
+        """(T, nu) actuator targets for joint targets q, qd (T, 3) of the planned
+        joints (velocity feed-forward, see ``_setup``), the rest held at home,
+        clipped to the actuators' control range."""
+        u = q + jnp.asarray(self._kv_over_kp, q.dtype) * qd
+        ctrl = jnp.broadcast_to(
+            jnp.asarray(self._ctrl_home, q.dtype), (q.shape[0], self.mj_model.nu)
+        )
+        ctrl = ctrl.at[:, self._plan_act].set(u)
+        lo = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0], q.dtype)
+        hi = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1], q.dtype)
+        return jnp.clip(ctrl, lo, hi)
+
+    def initial_qpos(self, tau: float) -> np.ndarray:
+        """(nq,) qpos at t = 0 for tau (task units), as both physics stages use it."""
+        qpos, _ = self.initial_state(self.world(np.float32(tau)))
+        return np.asarray(qpos, float)
 
     # -------------------------------------------------------------- MJX path
 
+    def _one_world(self, theta: Array, tau: Array) -> tuple:
+        """(info, Trajectory) of one world simulated by MJX."""
+        plan = self.plan(theta)
+        world = self.world(tau)
+        traj = self._mjx.run(
+            plan.ctrl, self.model_fields(world), *self.initial_state(world)
+        )
+        return self.score(traj, world, plan), traj
+
     def evaluate_info(self, thetas: Array, taus: Array):
         """Pure, jittable: (B, P) policies and (B,) task parameters -> info."""
+        return self.evaluate_record(thetas, taus)[0]
+
+    def evaluate_record(self, thetas: Array, taus: Array):
+        """Pure, jittable: ``evaluate_info`` and the MJX ``Trajectory`` (B, T, ...)."""
         return batching.batch_map(
             lambda xs: self._one_world(*xs),
             (thetas, taus),
@@ -130,70 +208,107 @@ class ArmTask:
         thetas, taus = check_inputs(self, thetas, taus)
         return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
 
+    def trajectory_mjx(self, theta, tau: float) -> dict:
+        """MJX run of one policy: numpy ``qpos`` (T, nq), ``qvel`` (T, nv) and
+        ``sensordata`` (T, ns) after every control period, as ``simulate_c``."""
+        thetas, taus = check_inputs(self, theta, tau)
+        traj = self._trajectory_jit(jnp.asarray(thetas[0]), jnp.asarray(taus[0]))
+        return {k: np.asarray(v) for k, v in traj._asdict().items()}
+
     # --------------------------------------------------------- MuJoCo C path
 
-    def _c_rollout(self) -> CRollout:
-        if self._c_sim is None:
-            self._c_sim = CRollout(self.n_substeps, self.c_model, self._initial_state_c)
-        return self._c_sim
+    def evaluate_info_c(self, thetas: Array, taus: Array):
+        """Pure (to JAX): like ``evaluate_info``, simulated by MuJoCo C.
 
-    def c_model(self, tau_cm: float) -> mujoco.MjModel:
+        The plan and the score are traced into the calling program; only the
+        physics runs in the callback (``CPhysics.run``), one call per batch.
+        """
+        plan = jax.vmap(self.plan)(thetas)
+        traj = self._c.run(plan.ctrl, taus)
+        return jax.vmap(self.score)(traj, jax.vmap(self.world)(taus), plan)
+
+    @property
+    def _c_models(self):
+        return self._c.models
+
+    def _c_rollout(self):
+        return self._c.rollout
+
+    def c_model(self, tau: float) -> mujoco.MjModel:
         """A MuJoCo C model for tau (task units); cached per rounded tau (LRU)."""
-        return self._c_models.get_or_make(CRollout.key(tau_cm), self._build_c_model)
+        return self._c.model(tau)
 
-    def _initial_state_c(self, tau_cm: float) -> np.ndarray:
-        m = self.c_model(tau_cm)
-        d = mujoco.MjData(m)
-        qpos, qvel = self._initial_qpos_qvel_c(tau_cm)
-        d.qpos[:] = qpos
-        if qvel is not None:
-            d.qvel[:] = qvel
-        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
-        mujoco.mj_getState(m, d, state, FULLPHYSICS)
-        return state
-
-    def initial_state_c(self, tau_cm: float) -> np.ndarray:
+    def initial_state_c(self, tau: float) -> np.ndarray:
         """The full-physics MuJoCo state at t = 0 for tau (a copy of the cached one)."""
-        return self._c_rollout().state0(tau_cm).copy()
+        return self._c.rollout.state0(tau).copy()
 
     def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Control sequences of a batch: ctrl (B, T, nu), diagnostic (B,), finite (B,)."""
         thetas, _ = check_inputs(self, thetas, self.tau0)
-        ctrl, diag, ok = self._plan_batch(jnp.asarray(thetas))
-        return np.asarray(ctrl, float), np.asarray(diag), np.asarray(ok)
+        plan = self._plan_batch(jnp.asarray(thetas))
+        return (
+            np.asarray(plan.ctrl, float),
+            np.asarray(plan.diagnostic),
+            np.asarray(plan.ok),
+        )
+
+    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
+        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
+
+        Each control is held for one control period from the task's initial
+        state for each tau (task units). Returns numpy ``qpos``, ``qvel`` and
+        ``sensordata`` (B, T, n) after every control period.
+        """
+        return self._c.simulate(ctrl, taus, n_threads)._asdict()
 
     def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
         """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
 
-        Returns the numpy arrays of ``simulate_ctrl_c`` per control step plus
-        the plan's diagnostic (named ``plan_diagnostic``) and ``plan_ok`` (B,).
+        Returns the arrays of ``simulate_ctrl_c`` plus the plan's diagnostic
+        (named ``plan_diagnostic``) and ``plan_ok`` (B,).
         """
         thetas, taus = check_inputs(self, thetas, taus)
         ctrl, diag, ok = self.controls(thetas)
         out = self.simulate_ctrl_c(ctrl, taus, n_threads)
         return dict(out, **{self.plan_diagnostic: diag}, plan_ok=ok)
 
+    def physics_c(self, ctrl, taus) -> Trajectory:
+        """The MuJoCo C callback's work (numpy in, float32 numpy out, no JAX
+        call) for ctrl (..., T, nu) and taus (...)."""
+        return self._c._callback(ctrl, taus)
+
     def rollout_info_c(self, thetas, taus):
         """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
         thetas, taus = check_inputs(self, thetas, taus)
-        ctrl, diag, ok = self.controls(thetas)
-        recorded = self.physics_c(ctrl, taus)
-        return self._score_batch(
-            *recorded, jnp.asarray(taus), jnp.asarray(diag), jnp.asarray(ok)
-        )
-
-    def physics_c(self, ctrl, taus) -> tuple[np.ndarray, ...]:
-        """MuJoCo C only (numpy in, numpy out, no JAX call): the recorded arrays
-        ``_score_recorded`` needs, float32, for ctrl (..., T, nu) and taus (...)."""
-        ctrl = np.asarray(ctrl)
-        taus = np.asarray(taus)
-        lead = taus.shape
-        out = self.simulate_ctrl_c(ctrl.reshape(-1, *ctrl.shape[-2:]), taus.reshape(-1))
-        return tuple(
-            np.ascontiguousarray(x, np.float32).reshape(*lead, *x.shape[1:])
-            for x in self._recorded(out)
-        )
+        plan = self._plan_batch(jnp.asarray(thetas))
+        traj = self.physics_c(np.asarray(plan.ctrl, float), taus)
+        return self._score_batch(traj, jnp.asarray(taus), plan)
 
     def rollout_c(self, thetas, taus) -> RolloutResult:
         """Like ``rollout`` but simulated by MuJoCo C."""
         return self.rollout_info_c(thetas, taus).result
+
+    def qpos_trajectory(self, theta, tau: float) -> np.ndarray:
+        """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering.
+
+        Render it with ``c_model(tau)``, whose per-world fields are tau's.
+        """
+        out = self.simulate_c(theta, tau)
+        return np.concatenate([self.initial_qpos(tau)[None], out["qpos"][0]])
+
+    # ------------------------------------------------ what a subclass provides
+
+    def plan(self, theta: Array) -> Plan:
+        raise NotImplementedError
+
+    def world(self, tau):
+        raise NotImplementedError
+
+    def model_fields(self, world) -> dict:
+        raise NotImplementedError
+
+    def initial_state(self, world) -> tuple:
+        raise NotImplementedError
+
+    def score(self, traj: Trajectory, world, plan: Plan):
+        raise NotImplementedError

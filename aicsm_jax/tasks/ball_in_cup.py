@@ -26,16 +26,25 @@ A world whose state turns NaN or explodes (joint speed > 100 rad/s, the ball
 more than 0.5 m past the string's length) is flagged ``diverged`` and gets
 ``base.WORST_REWARD_*`` with distance 2 m and no success.
 
-The batch of worlds runs as one compiled call: the string length is the
-per-world model field ``tendon_range``, so ``aicsm_jax.batching.batch_map``
-vmaps the model over it on a GPU and ``lax.map``s on the CPU. The same control
-sequence can be run by MuJoCo C (``simulate_c``): much faster on a CPU, and the
-reference of the MJX parity test.
+The stages (``arm_task``): ``plan`` (DMP -> IK -> servo targets), ``world``
+(the string length in metres, the per-world model field ``tendon_range``, and
+the hanging ball's initial state), physics (MJX or MuJoCo C, ``physics``) and
+``score`` (the reward terms from the recorded sensordata and joint velocities).
+The batch of worlds runs as one compiled call: ``aicsm_jax.batching.batch_map``
+vmaps the model over the string length on a GPU and ``lax.map``s on the CPU.
+MuJoCo C (``simulate_c``, ``rollout_c``, ``make_task(backend="c")``) runs the
+same plans: much faster on a CPU, and the reference of the MJX parity test.
+
+The distance d is one entry of ``DISTANCES`` (``BallInCup(distance=...)``): a
+function of the running terms and the recorded sensordata of the whole episode.
+Another definition (e.g. the closest approach, or the in-rim-plane distance at
+the crossing) is another entry; the plan and the physics stay as they are.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -44,17 +53,11 @@ import mujoco
 import numpy as np
 
 from aicsm_jax import batching, dmp
-from aicsm_jax._mjx import mjx
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import planar_ik, scene
 from aicsm_jax.tasks.arm_task import ArmTask, ids
-from aicsm_jax.tasks.base import (
-    WORST_REWARD_EXP,
-    WORST_REWARD_LIN,
-    RolloutResult,
-    check_inputs,
-    rewards_from,
-)
+from aicsm_jax.tasks.base import WORST_DISTANCE, RolloutResult, scored
+from aicsm_jax.tasks.physics import Plan, Trajectory
 
 WORLD_FILE = "ball_in_cup_world.xml"
 TOOL_FILE = "ball_in_cup_tool.xml"
@@ -65,7 +68,6 @@ CUP_DEPTH = 0.09  # m, rim to inner floor
 HOME_RIM = (0.35, 1.03)  # m, (x, z) of the rim centre at home
 CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
 DEMO_DURATION = 2.5  # s, DMP duration: the demo's motion and its final rest
-WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
 MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
 MAX_STRING_STRETCH = 0.5  # m past tau, beyond it a world counts as diverged
 # Std of the normalised forcing (eq. 11, m) each kernel's weight adds under
@@ -104,6 +106,12 @@ class BallInCupInfo(NamedTuple):
     ik_error: Array  # (B,) e: the largest workspace/limit clamp of the plan, m
     sum_abs_vel: Array  # (B,) sum v of eqs. (41)/(44), rad/s
     crossed: Array  # (B,) bool: the ball passed down through the rim plane
+
+
+class BallInCupWorld(NamedTuple):
+    """One world's task parameter in SI units."""
+
+    string_length: Array  # () tau, m
 
 
 class _Monitor(NamedTuple):
@@ -216,24 +224,35 @@ def _inside_cup(sens: Array) -> Array:
     return (h < 0) & (h > -CUP_DEPTH) & (lateral < CUP_INNER_RADIUS)
 
 
-def _finish(mon: _Monitor, last_sens: Array, ik_error: Array, plan_ok: Array):
-    """Returns the per-world (RolloutResult fields, info fields)."""
-    ball_d = jnp.where(mon.crossed, mon.d_cross, mon.d_min)
-    distance = ball_d + ik_error
-    diverged = mon.bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(mon.sum_v)
-    r_exp, r_lin = rewards_from(distance, mon.sum_v)
-    r_exp = jnp.where(diverged, WORST_REWARD_EXP, r_exp)
-    r_lin = jnp.where(diverged, WORST_REWARD_LIN, r_lin)
-    distance = jnp.where(diverged, WORST_DISTANCE, distance)
-    success = _inside_cup(last_sens) & ~diverged
-    result = RolloutResult(r_exp, r_lin, distance, success, diverged)
+def _rim_crossing(mon: _Monitor, sens: Array, world: BallInCupWorld):
+    """d at the first downward rim crossing, else the closest approach (module doc).
+
+    Returns (d (), crossed ()): the ball's distance, m, and whether it passed
+    down through the rim plane.
+    """
+    del sens, world  # the running terms hold all this definition needs
+    return jnp.where(mon.crossed, mon.d_cross, mon.d_min), mon.crossed
+
+
+# Definitions of the ball's distance d: (running terms, recorded sensordata
+# (T, 9), world) -> (d (), crossed ()), m. "rim_crossing" is the thesis's.
+DISTANCES: dict[str, Callable] = {"rim_crossing": _rim_crossing}
+
+
+def _finish(mon: _Monitor, ball_d, crossed, last_sens: Array, plan: Plan):
+    """Returns the per-world BallInCupInfo from the running terms and d."""
+    ik_error = plan.diagnostic
+    result = scored(
+        ball_d + ik_error, mon.sum_v, mon.bad, plan.ok, _inside_cup(last_sens)
+    )
+    diverged = result.diverged
     safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
     return BallInCupInfo(
         result=result,
         ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
         ik_error=safe(ik_error),
         sum_abs_vel=safe(mon.sum_v),
-        crossed=mon.crossed & ~diverged,
+        crossed=crossed & ~diverged,
     )
 
 
@@ -252,6 +271,7 @@ class BallInCup(ArmTask):
       physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
         ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
         docs/scenes.md gives each one's measured effect.
+      distance: the definition of d, a key of ``DISTANCES``.
     """
 
     name = "ball_in_cup"
@@ -271,7 +291,13 @@ class BallInCup(ArmTask):
         map_batch_size: int | None = None,
         demo_via=DEMO_VIA,
         physics: dict | None = None,
+        distance: str = "rim_crossing",
     ):
+        if distance not in DISTANCES:
+            raise ValueError(
+                f"distance must be one of {sorted(DISTANCES)}, got {distance!r}"
+            )
+        self._distance = DISTANCES[distance]
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
         self._setup(
@@ -279,19 +305,10 @@ class BallInCup(ArmTask):
         )
         self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
         ball_j = ids(m, mujoco.mjtObj.mjOBJ_JOINT, ("ball_x", "ball_z"))
-        self._ball_qadr = m.jnt_qposadr[ball_j]
-        act = self._plan_act
+        ball_qadr = m.jnt_qposadr[ball_j]
 
         self.arm = self._planar_arm(m)
-        self._dmp_cfg = dmp.DMPConfig(
-            n_dof=2, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
-        )
-        demo = demo_trajectory(demo_via)
-        self._demo = demo
-        self._dmp_params = dmp.fit(
-            self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT
-        )
-        self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
+        self._fit_demo(demo_trajectory(demo_via))
 
         # Home pose: the plan's start (the DMP starts at rest at y0).
         home = planar_ik.inverse(self.arm, self._dmp_params.y0, 0.0)
@@ -299,20 +316,20 @@ class BallInCup(ArmTask):
             raise ValueError(f"the demo's start {self._dmp_params.y0} is unreachable")
         q_home = np.zeros(m.nq)
         q_home[self._plan_qadr] = np.asarray(home.q, float)
-        self._q_home = q_home
-        self._ctrl_home = np.zeros(m.nu)
-        self._ctrl_home[act] = np.asarray(home.q, float)
-        # The ball hangs at rest, string taut: its qpos is affine in tau.
+        self._set_home(np.asarray(home.q, float))
+        # The ball hangs at rest, string taut: its qpos is affine in tau. In
+        # float32, the precision of the JAX plan, so MJX and C start alike.
         d = mujoco.MjData(m)
         d.qpos[:] = q_home
         mujoco.mj_kinematics(m, d)
         anchor = d.site("string_anchor").xpos.copy()
         ball_body = m.body("ball").pos.copy()
-        # Ball qpos with the ball at the anchor (tau = 0); it hangs tau below.
-        self._ball_q_at_anchor = np.array(
-            [anchor[0] - ball_body[0], anchor[2] - ball_body[2]]
-        )
-        self._trajectory_jit = None
+        q_anchor = q_home.astype(np.float32)  # the ball at the anchor (tau = 0)
+        q_anchor[ball_qadr[0]] = np.float32(anchor[0] - ball_body[0])
+        q_anchor[ball_qadr[1]] = np.float32(anchor[2] - ball_body[2])
+        self._q_anchor = q_anchor
+        self._q_per_length = np.zeros(m.nq, np.float32)  # it hangs tau below
+        self._q_per_length[ball_qadr[1]] = 1.0
         self._finish_setup()
 
     # ------------------------------------------------------------------ setup
@@ -343,14 +360,6 @@ class BallInCup(ArmTask):
 
     # ------------------------------------------------------------- the policy
 
-    def demo_theta(self) -> np.ndarray:
-        """(40,) DMP weights fitted to the scripted demonstration (x first)."""
-        return self._theta_demo.copy()
-
-    def demo_trajectory(self) -> np.ndarray:
-        """(T, 2) the scripted demonstration the DMPs were fitted to, metres."""
-        return self._demo.copy()
-
     def exploration_std(self) -> np.ndarray:
         """(40,) PoWER exploration std per DMP weight.
 
@@ -372,133 +381,47 @@ class BallInCup(ArmTask):
 
     def cup_plan(self, theta: Array) -> Array:
         """(n_control, 2) the DMP's rim-centre path (x, z) for one theta, metres."""
-        params = dmp.with_theta(self._dmp_params, theta)
-        return dmp.rollout(self._dmp_cfg, params).y
+        return self.dmp_path(theta)
 
-    def _plan(self, theta: Array):
-        """Joint targets for one theta: (ctrl (T, nu), ik error (), finite ())."""
+    def plan(self, theta: Array) -> Plan:
+        """Servo targets for one theta and the IK error of its path."""
         return self._plan_from_path(self.cup_plan(theta))
 
-    def _plan_from_path(self, y: Array):
-        """Joint targets for a rim path y (T, 2): (ctrl (T, nu), ik error, finite)."""
+    def _plan_from_path(self, y: Array) -> Plan:
+        """Servo targets for a rim path y (T, 2) and its IK error (m)."""
         finite = jnp.all(jnp.isfinite(y))
         y = jnp.where(finite, y, jnp.asarray(self._dmp_params.y0, y.dtype))
         ik = jax.vmap(planar_ik.inverse, in_axes=(None, 0, None))(self.arm, y, 0.0)
         q = ik.q  # (T, 3)
-        qd = jnp.gradient(q, CONTROL_DT, axis=0)
-        u = q + jnp.asarray(self._kv_over_kp, q.dtype) * qd
-        ctrl = jnp.broadcast_to(
-            jnp.asarray(self._ctrl_home, q.dtype), (q.shape[0], self.mj_model.nu)
-        )
-        ctrl = ctrl.at[:, self._plan_act].set(u)
-        lo = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0], q.dtype)
-        hi = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1], q.dtype)
-        ctrl = jnp.clip(ctrl, lo, hi)
+        ctrl = self.servo_targets(q, jnp.gradient(q, CONTROL_DT, axis=0))
         ik_error = jnp.max(ik.pos_error)
-        return ctrl, ik_error, finite & jnp.isfinite(ik_error)
+        return Plan(ctrl, ik_error, finite & jnp.isfinite(ik_error))
 
-    def initial_qpos(self, tau_cm: Array) -> Array:
-        """(nq,) the arm at home, the ball hanging at rest on a taut string."""
-        q = jnp.asarray(self._q_home, jnp.result_type(tau_cm, jnp.float32))
-        q = q.at[self._ball_qadr[0]].set(self._ball_q_at_anchor[0])
-        return q.at[self._ball_qadr[1]].set(self._ball_q_at_anchor[1] - tau_cm / 100.0)
+    # ------------------------------------------------------------- the world
 
-    # -------------------------------------------------------------- MJX path
+    def world(self, tau) -> BallInCupWorld:
+        """The string length of tau (cm) in metres (numpy or JAX)."""
+        return BallInCupWorld(string_length=self.to_si(tau))
 
-    def _one_world(self, theta: Array, tau_cm: Array, record: bool = False):
-        ctrl, ik_error, plan_ok = self._plan(theta)
-        tau_m = tau_cm / 100.0
-        mx = self._mjx_model
-        mx = mx.replace(tendon_range=mx.tendon_range.at[0, 1].set(tau_m))
-        d0 = self._mjx_data0.replace(qpos=self.initial_qpos(tau_cm), ctrl=ctrl[0])
-        arm_v = jnp.asarray(self._arm_vadr)
+    def model_fields(self, world: BallInCupWorld) -> dict:
+        """The string's length is the upper limit of its tendon's range."""
+        return {"tendon_range": ((0, 1), world.string_length)}
 
-        def substep(d, _):
-            return mjx.step(mx, d), None
+    def initial_state(self, world: BallInCupWorld):
+        """(qpos (nq,), qvel (nv,)): the arm at home, the ball hanging at rest on
+        a taut string (the dtype of the string length, float32 in the plan)."""
+        qpos = self._q_anchor - self._q_per_length * world.string_length
+        return qpos, np.zeros(self.mj_model.nv, np.float32)
 
-        def control_step(carry, u):
-            d, mon = carry
-            d = d.replace(ctrl=u)
-            d, _ = jax.lax.scan(
-                substep, d, None, length=self.n_substeps, unroll=self._scan_unroll
-            )
-            sens = d.sensordata
-            mon = _monitor_step(mon, sens, d.qvel[arm_v], tau_m)
-            out = (sens, d.qpos, d.qvel) if record else None
-            return (d, mon), out
+    # ------------------------------------------------------------- the score
 
+    def score(self, traj: Trajectory, world: BallInCupWorld, plan: Plan):
+        """BallInCupInfo of one world from its recorded sensordata and qvel."""
+        sens = traj.sensordata
+        qvel_arm = traj.qvel[:, self._arm_vadr]
+        tau_m = world.string_length
         # Sensors at t = 0 need one forward pass; the hanging ball is below the
         # rim, so start the monitor from the analytic rest state instead.
-        rel0 = jnp.array([0.0, 0.0, -(CUP_DEPTH + tau_m)])
-        mon0 = _monitor_init(rel0, rel0[2])
-        (d, mon), out = jax.lax.scan(control_step, (d0, mon0), ctrl)
-        info = _finish(mon, d.sensordata, ik_error, plan_ok)
-        return (info, out) if record else info
-
-    def trajectory_mjx(self, theta, tau_cm: float) -> dict:
-        """MJX run of one policy, recorded after every control period.
-
-        Returns a dict of numpy arrays: ``sensordata`` (T, 9), ``qpos`` (T, nq),
-        ``qvel`` (T, nv), as ``simulate_c`` gives for MuJoCo C.
-        """
-        thetas, taus = check_inputs(self, theta, tau_cm)
-        if self._trajectory_jit is None:
-            self._trajectory_jit = jax.jit(
-                lambda th, ta: self._one_world(th, ta, record=True)[1]
-            )
-        sens, qpos, qvel = self._trajectory_jit(
-            jnp.asarray(thetas[0]), jnp.asarray(taus[0])
-        )
-        return {
-            "sensordata": np.asarray(sens),
-            "qpos": np.asarray(qpos),
-            "qvel": np.asarray(qvel),
-        }
-
-    # --------------------------------------------------------- MuJoCo C path
-
-    def _build_c_model(self, tau_cm: float) -> mujoco.MjModel:
-        """A MuJoCo C model with the string length tau (cm)."""
-        m = copy.deepcopy(self.mj_model)
-        m.tendon_range[0, 1] = tau_cm / 100.0
-        return m
-
-    def _initial_qpos_np(self, tau_cm: float) -> np.ndarray:
-        """``initial_qpos`` in numpy, float32 arithmetic as in JAX (no JAX call:
-        it runs inside the C backend's callback, where JAX may deadlock)."""
-        q = self._q_home.astype(np.float32)
-        q[self._ball_qadr[0]] = np.float32(self._ball_q_at_anchor[0])
-        q[self._ball_qadr[1]] = np.float32(self._ball_q_at_anchor[1]) - np.float32(
-            tau_cm
-        ) / np.float32(100.0)
-        return q
-
-    def _initial_qpos_qvel_c(self, tau_cm: float):
-        return self._initial_qpos_np(tau_cm).astype(float), None
-
-    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
-
-        Each control is held for one control period from the task's initial
-        state for each tau (cm). Returns ``sensordata``, ``qpos``, ``qvel`` per
-        control step as in ``simulate_c``.
-        """
-        state, sens = self._c_rollout().run(ctrl, taus, n_threads)
-        m = self.mj_model
-        return {
-            "sensordata": sens,
-            "qpos": state[..., 1 : 1 + m.nq],
-            "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
-        }
-
-    def _recorded(self, out: dict):
-        return out["sensordata"], out["qvel"][..., self._arm_vadr]
-
-    def _recorded_dims(self) -> tuple[int, ...]:
-        return (self.mj_model.nsensordata, len(self._arm_vadr))
-
-    def _score_recorded(self, sens, qvel_arm, tau_cm, ik_error, plan_ok):
-        tau_m = tau_cm / 100.0
         rel0 = jnp.array([0.0, 0.0, -(CUP_DEPTH + tau_m)], sens.dtype)
         mon0 = _monitor_init(rel0, rel0[2])
 
@@ -506,10 +429,5 @@ class BallInCup(ArmTask):
             return _monitor_step(mon, obs[0], obs[1], tau_m), None
 
         mon, _ = jax.lax.scan(step, mon0, (sens, qvel_arm))
-        return _finish(mon, sens[-1], ik_error, plan_ok)
-
-    def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
-        """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering."""
-        out = self.simulate_c(theta, tau_cm)
-        q0 = np.asarray(self.initial_qpos(jnp.float32(tau_cm)), float)
-        return np.concatenate([q0[None], out["qpos"][0]])
+        ball_d, crossed = self._distance(mon, sens, world)
+        return _finish(mon, ball_d, crossed, sens[-1], plan)

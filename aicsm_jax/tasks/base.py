@@ -30,12 +30,40 @@ class RolloutResult(NamedTuple):
 # The worst rewards a diverged world is given (eq. 41 form and eq. 44 form).
 WORST_REWARD_EXP = 0.0
 WORST_REWARD_LIN = -150.0 * 2.0**2  # a 2 m miss
+WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
 
 
 def rewards_from(distance: Array, sum_abs_vel: Array) -> tuple[Array, Array]:
     """Returns (R_exp, R_lin) of eqs. (41) and (44) from d (m) and sum |v| (rad/s)."""
     r_lin = -150.0 * distance**2 - 0.0005 * sum_abs_vel
     return jnp.exp(r_lin), r_lin
+
+
+def scored(
+    distance: Array, sum_abs_vel: Array, bad: Array, plan_ok: Array, success: Array
+) -> RolloutResult:
+    """Returns one world's RolloutResult from its reward terms.
+
+    A world is diverged when its state was flagged ``bad``, its plan was not
+    finite, or a reward term is not finite; it then gets the worst rewards,
+    ``WORST_DISTANCE`` and no success.
+
+    Args:
+      distance: () d of eqs. (41)/(44) with any plan penalty, m.
+      sum_abs_vel: () sum |v|, rad/s.
+      bad: () bool: a non-finite or exploding state was seen.
+      plan_ok: () bool: the plan was finite.
+      success: () bool: the task's success test on the episode.
+    """
+    diverged = bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(sum_abs_vel)
+    r_exp, r_lin = rewards_from(distance, sum_abs_vel)
+    return RolloutResult(
+        reward_exp=jnp.where(diverged, WORST_REWARD_EXP, r_exp),
+        reward_lin=jnp.where(diverged, WORST_REWARD_LIN, r_lin),
+        distance=jnp.where(diverged, WORST_DISTANCE, distance),
+        success=success & ~diverged,
+        diverged=diverged,
+    )
 
 
 @runtime_checkable

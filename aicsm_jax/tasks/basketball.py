@@ -40,16 +40,19 @@ flagged ``diverged`` and gets ``base.WORST_REWARD_*`` with distance 2 m and no
 success. (A violent but finite throw, e.g. a policy far outside the joint range,
 is clipped and scored, not flagged.)
 
-The batch of worlds runs as one compiled call: tau is the per-world model field
-``body_pos`` of the body "hoop", so ``aicsm_jax.batching.batch_map`` vmaps the
-model over it on a GPU and ``lax.map``s on the CPU. The same control sequences
-run in MuJoCo C (``simulate_c``): much faster on a CPU, the reference of the
-MJX parity test, and the source of ``qpos_trajectory`` for rendering.
+The stages (``arm_task``): ``plan`` (DMP -> clip -> servo targets), ``world``
+(the hoop centre in metres, the per-world model field ``body_pos`` of the body
+"hoop"), physics (MJX or MuJoCo C, ``physics``) and ``score`` (the reward terms
+from the recorded qpos and qvel). The batch of worlds runs as one compiled call:
+``aicsm_jax.batching.batch_map`` vmaps the model over the hoop position on a GPU
+and ``lax.map``s on the CPU. MuJoCo C (``simulate_c``, ``rollout_c``,
+``make_task(backend="c")``) runs the same plans: much faster on a CPU, the
+reference of the MJX parity test, and the source of ``qpos_trajectory`` for
+rendering.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import NamedTuple
 
@@ -59,16 +62,11 @@ import mujoco
 import numpy as np
 
 from aicsm_jax import batching, dmp
-from aicsm_jax._mjx import mjx
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.arm_task import ArmTask
-from aicsm_jax.tasks.base import (
-    WORST_REWARD_EXP,
-    WORST_REWARD_LIN,
-    RolloutResult,
-    rewards_from,
-)
+from aicsm_jax.tasks.base import WORST_DISTANCE, RolloutResult, scored
+from aicsm_jax.tasks.physics import Plan, Trajectory
 
 WORLD_FILE = "basketball_world.xml"
 TOOL_FILE = "basketball_tool.xml"
@@ -82,7 +80,6 @@ CONTROL_DT = 0.01  # s, DMP step, control and reward sampling period (100 Hz)
 HORIZON = 2.0  # s, default episode: the 1.25 s throw and the ball's flight
 SETTLE_TIME = 2.0  # s, the ball settles in the holder before t = 0 (MuJoCo C)
 LIMIT_PENALTY = 0.5  # m per rad of joint-range excess added to d
-WORST_DISTANCE = 2.0  # m, the distance reported for a diverged world
 MAX_JOINT_SPEED = 100.0  # rad/s, beyond it a world counts as diverged
 MAX_BALL_SPEED = 100.0  # m/s, beyond it a world counts as diverged
 MAX_BALL_RANGE = 100.0  # m from the base, beyond it a world counts as diverged
@@ -118,6 +115,12 @@ class BasketballInfo(NamedTuple):
     sum_abs_vel: Array  # (B,) sum v of eqs. (41)/(44), rad/s
     crossed: Array  # (B,) bool: the ball passed down through the hoop plane
     crossing: Array  # (B, 3) where it first did (zeros if never), m
+
+
+class BasketballWorld(NamedTuple):
+    """One world's task parameter in SI units."""
+
+    hoop: Array  # (3,) the hoop centre, m
 
 
 class _Monitor(NamedTuple):
@@ -212,14 +215,9 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     d_cross = jnp.sqrt(jnp.sum((mon.crossing - hoop) ** 2))
     ball_d = jnp.where(mon.crossed, d_cross, mon.d_min)
     distance = jnp.minimum(ball_d + LIMIT_PENALTY * excess, WORST_DISTANCE)
-    diverged = mon.bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(mon.sum_v)
-    r_exp, r_lin = rewards_from(distance, mon.sum_v)
-    r_exp = jnp.where(diverged, WORST_REWARD_EXP, r_exp)
-    r_lin = jnp.where(diverged, WORST_REWARD_LIN, r_lin)
-    success = mon.crossed & (d_cross < SUCCESS_RADIUS) & ~diverged
-    result = RolloutResult(
-        r_exp, r_lin, jnp.where(diverged, WORST_DISTANCE, distance), success, diverged
-    )
+    success = mon.crossed & (d_cross < SUCCESS_RADIUS)
+    result = scored(distance, mon.sum_v, mon.bad, plan_ok, success)
+    diverged = result.diverged
     safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
     return BasketballInfo(
         result=result,
@@ -271,22 +269,15 @@ class Basketball(ArmTask):
         self._ball_qadr = int(ball_j.qposadr[0])
         self._ball_vadr = int(ball_j.dofadr[0])
         self._hoop_body = m.body("hoop").id
+        # hoop = along * tau_m + offset: plain arithmetic (numpy and JAX alike)
+        self._hoop_along = np.array([1.0, 0.0, 0.0])
+        self._hoop_offset = np.array([0.0, 0.0, HOOP_HEIGHT])
         self._q_low = m.jnt_range[plan_j, 0].copy()
         self._q_high = m.jnt_range[plan_j, 1].copy()
-        act = self._plan_act
 
-        self._dmp_cfg = dmp.DMPConfig(
-            n_dof=3, n_basis=20, n_steps=self.n_control, dt=CONTROL_DT
-        )
-        demo = demo_trajectory()
-        self._demo = demo
-        self._dmp_params = dmp.fit(
-            self._dmp_cfg, jnp.asarray(demo, jnp.float32), CONTROL_DT
-        )
-        self._theta_demo = np.asarray(dmp.theta_of(self._dmp_params), np.float32)
+        self._fit_demo(demo_trajectory())
         self._sigma = self._exploration_std()
-        self._ctrl_home = np.zeros(m.nu)
-        self._ctrl_home[act] = np.asarray(self._dmp_params.y0, float)
+        self._set_home(np.asarray(self._dmp_params.y0, float))
         self._qpos0, self._qvel0 = self._settled_state(m)
 
         self._finish_setup()
@@ -315,21 +306,7 @@ class Basketball(ArmTask):
             mujoco.mj_step(m, d)
         return d.qpos.copy(), np.zeros(m.nv)
 
-    def hoop_centre(self, tau_cm: Array) -> Array:
-        """(3,) the hoop centre for a distance tau (cm), m."""
-        tau_m = jnp.asarray(tau_cm, jnp.result_type(tau_cm, jnp.float32)) / 100.0
-        zero = jnp.zeros_like(tau_m)
-        return jnp.stack([tau_m, zero, zero + HOOP_HEIGHT])
-
     # ------------------------------------------------------------- the policy
-
-    def demo_theta(self) -> np.ndarray:
-        """(60,) DMP weights fitted to the scripted demonstration (A2, A4, A6)."""
-        return self._theta_demo.copy()
-
-    def demo_trajectory(self) -> np.ndarray:
-        """(T, 3) the scripted demonstration the DMPs were fitted to, rad."""
-        return self._demo.copy()
 
     def exploration_std(self) -> np.ndarray:
         """(60,) PoWER exploration std per DMP weight.
@@ -343,9 +320,7 @@ class Basketball(ArmTask):
     def _exploration_std(self) -> np.ndarray:
         # Over the DMP's whole duration, not the (possibly shorter) horizon, so the
         # std does not depend on the horizon and no kernel has zero influence.
-        n_full = round(
-            HORIZON / CONTROL_DT
-        )  # the default episode, whatever the horizon
+        n_full = round(HORIZON / CONTROL_DT)  # the default episode
         cfg_full = dataclasses.replace(self._dmp_cfg, n_steps=n_full)
         params = self._dmp_params
 
@@ -360,18 +335,19 @@ class Basketball(ArmTask):
 
     def joint_plan(self, theta: Array) -> Array:
         """(n_control, 3) the DMP's joint path A2, A4, A6 for one theta, unclipped."""
-        params = dmp.with_theta(self._dmp_params, theta)
-        return dmp.rollout(self._dmp_cfg, params).y
+        return self.dmp_path(theta)
 
-    def limit_excess(self, theta: Array) -> Array:
-        """() the largest excess (rad) of one theta's DMP path over the joint range."""
-        y = self.joint_plan(theta)
+    def _excess(self, y: Array) -> Array:
         lo = jnp.asarray(self._q_low, y.dtype)
         hi = jnp.asarray(self._q_high, y.dtype)
         return jnp.max(jnp.maximum(jnp.maximum(y - hi, lo - y), 0.0))
 
-    def _plan(self, theta: Array):
-        """Servo targets for one theta: (ctrl (T, nu), excess (), finite ())."""
+    def limit_excess(self, theta: Array) -> Array:
+        """() the largest excess (rad) of one theta's DMP path over the joint range."""
+        return self._excess(self.joint_plan(theta))
+
+    def plan(self, theta: Array) -> Plan:
+        """Servo targets for one theta and its path's joint-limit excess (rad)."""
         params = dmp.with_theta(self._dmp_params, theta)
         tr = dmp.rollout(self._dmp_cfg, params)
         finite = jnp.all(jnp.isfinite(tr.y)) & jnp.all(jnp.isfinite(tr.yd))
@@ -380,102 +356,33 @@ class Basketball(ArmTask):
         yd = jnp.where(finite, tr.yd, 0.0)
         lo = jnp.asarray(self._q_low, y.dtype)
         hi = jnp.asarray(self._q_high, y.dtype)
-        excess = jnp.max(jnp.maximum(jnp.maximum(y - hi, lo - y), 0.0))
         inside = (y > lo) & (y < hi)
-        q = jnp.clip(y, lo, hi)
-        u = q + jnp.asarray(self._kv_over_kp, q.dtype) * jnp.where(inside, yd, 0.0)
-        ctrl = jnp.broadcast_to(
-            jnp.asarray(self._ctrl_home, q.dtype), (q.shape[0], self.mj_model.nu)
+        ctrl = self.servo_targets(jnp.clip(y, lo, hi), jnp.where(inside, yd, 0.0))
+        return Plan(ctrl, self._excess(y), finite)
+
+    # ------------------------------------------------------------- the world
+
+    def world(self, tau) -> BasketballWorld:
+        """The hoop centre for a distance tau (cm), m (numpy or JAX)."""
+        return BasketballWorld(
+            hoop=self._hoop_along * self.to_si(tau) + self._hoop_offset
         )
-        ctrl = ctrl.at[:, self._plan_act].set(u)
-        clo = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0], q.dtype)
-        chi = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1], q.dtype)
-        return jnp.clip(ctrl, clo, chi), excess, finite
 
-    def initial_qpos(self) -> np.ndarray:
-        """(nq,) qpos at t = 0: the demo's start pose, the ball resting in the holder."""
-        return self._qpos0.copy()
+    def model_fields(self, world: BasketballWorld) -> dict:
+        """The hoop's body position."""
+        return {"body_pos": (self._hoop_body, world.hoop)}
 
-    # -------------------------------------------------------------- MJX path
+    def initial_state(self, world: BasketballWorld):
+        """(qpos, qvel): the demo's start pose, the ball at rest in the holder."""
+        return self._qpos0, self._qvel0  # the same for every hoop distance
 
-    def _one_world(self, theta: Array, tau_cm: Array, record: bool = False):
-        ctrl, excess, plan_ok = self._plan(theta)
-        hoop = self.hoop_centre(tau_cm)
-        mx = self._mjx_model
-        mx = mx.replace(body_pos=mx.body_pos.at[self._hoop_body].set(hoop))
-        dtype = ctrl.dtype
-        d0 = self._mjx_data0.replace(
-            qpos=jnp.asarray(self._qpos0, dtype),
-            qvel=jnp.asarray(self._qvel0, dtype),
-            ctrl=ctrl[0],
-        )
-        arm_v = jnp.asarray(self._arm_vadr)
+    # ------------------------------------------------------------- the score
+
+    def score(self, traj: Trajectory, world: BasketballWorld, plan: Plan):
+        """BasketballInfo of one world from its recorded qpos and qvel."""
         b, bv = self._ball_qadr, self._ball_vadr
-
-        def substep(d, _):
-            return mjx.step(mx, d), None
-
-        def control_step(carry, u):
-            d, mon = carry
-            d = d.replace(ctrl=u)
-            d, _ = jax.lax.scan(
-                substep, d, None, length=self.n_substeps, unroll=self._scan_unroll
-            )
-            mon = _monitor_step(
-                mon, d.qpos[b : b + 3], d.qvel[bv : bv + 3], d.qvel[arm_v], hoop
-            )
-            return (d, mon), (d.qpos if record else None)
-
-        mon0 = _monitor_init(jnp.asarray(self._qpos0[b : b + 3], dtype), hoop)
-        (_, mon), qpos = jax.lax.scan(control_step, (d0, mon0), ctrl)
-        info = _finish(mon, hoop, excess, plan_ok)
-        return (info, qpos) if record else info
-
-    def evaluate_record(self, thetas: Array, taus: Array):
-        """Pure, jittable: like ``evaluate_info`` plus qpos (B, n_control, nq).
-
-        qpos is the MJX state after every control step (for parity checks).
-        """
-        return batching.batch_map(
-            lambda xs: self._one_world(*xs, record=True),
-            (thetas, taus),
-            self.batch_mode,
-            self.map_batch_size,
-        )
-
-    # --------------------------------------------------------- MuJoCo C path
-
-    def _build_c_model(self, tau_cm: float) -> mujoco.MjModel:
-        """A MuJoCo C model with the hoop tau (cm) from the base."""
-        m = copy.deepcopy(self.mj_model)  # the scene with this task's physics
-        m.body_pos[self._hoop_body] = (tau_cm / 100.0, 0.0, HOOP_HEIGHT)
-        return m
-
-    def _initial_qpos_qvel_c(self, tau_cm: float):
-        return self._qpos0, self._qvel0  # the same for every tau
-
-    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
-
-        Each control is held for one control period from the task's initial
-        state. Returns ``qpos``, ``qvel`` per control step as in ``simulate_c``.
-        """
-        state, _ = self._c_rollout().run(ctrl, taus, n_threads)
-        m = self.mj_model
-        return {
-            "qpos": state[..., 1 : 1 + m.nq],
-            "qvel": state[..., 1 + m.nq : 1 + m.nq + m.nv],
-        }
-
-    def _recorded(self, out: dict):
-        return out["qpos"], out["qvel"]
-
-    def _recorded_dims(self) -> tuple[int, ...]:
-        return (self.mj_model.nq, self.mj_model.nv)
-
-    def _score_recorded(self, qpos, qvel, tau_cm, excess, plan_ok):
-        b, bv = self._ball_qadr, self._ball_vadr
-        hoop = self.hoop_centre(tau_cm)
+        hoop = world.hoop
+        qpos, qvel = traj.qpos, traj.qvel
         mon0 = _monitor_init(jnp.asarray(self._qpos0[b : b + 3], qpos.dtype), hoop)
         arm_v = jnp.asarray(self._arm_vadr)
 
@@ -486,12 +393,4 @@ class Basketball(ArmTask):
             ), None
 
         mon, _ = jax.lax.scan(step, mon0, (qpos, qvel))
-        return _finish(mon, hoop, excess, plan_ok)
-
-    def qpos_trajectory(self, theta, tau_cm: float) -> np.ndarray:
-        """(T + 1, nq) MuJoCo C qpos at t = 0 and every control step, for rendering.
-
-        Render it with ``c_model(tau_cm)``, whose hoop sits at tau.
-        """
-        out = self.simulate_c(theta, tau_cm)
-        return np.concatenate([self._qpos0[None], out["qpos"][0]])
+        return _finish(mon, hoop, plan.diagnostic, plan.ok)

@@ -6,10 +6,11 @@ wraps a task so that its pure ``evaluate`` runs the physics in MuJoCo C through
 ``jax.pure_callback``: the learners, studies and scripts run unchanged, jit and
 vmap included (a vmapped call reaches MuJoCo C as one batch of worlds).
 
-Only the physics crosses into the callback. The plan (DMP rollout, IK, servo
-targets) and the scoring of the recorded states are the task's own JAX
-functions, traced into the calling program; the callback gets the control
-sequences and returns the recorded states, and does numpy and MuJoCo C only.
+Only the physics crosses into the callback (``physics.CPhysics.run``). The plan
+(DMP rollout, IK, servo targets) and the scoring of the recorded states are the
+task's own JAX functions, traced into the calling program; the callback gets the
+control sequences and task parameters, returns the recorded states, and does
+numpy and MuJoCo C only.
 JAX called from inside a ``pure_callback`` can deadlock on the CPU (jax issue
 #24255; it hung two of our studies after hours), so nothing in it may call JAX.
 The physics is the same scene and control sequence as MJX's;
@@ -19,19 +20,16 @@ for CPU hosts only.
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
-
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import RolloutResult
 
 
 class CTask:
-    """A task whose ``evaluate`` simulates in MuJoCo C (``physics_c``)."""
+    """A task whose ``evaluate`` simulates in MuJoCo C (``evaluate_info_c``)."""
 
     def __init__(self, task):
-        if not hasattr(task, "physics_c"):
-            raise ValueError(f"task {task.name!r} has no MuJoCo C path (physics_c)")
+        if not hasattr(task, "evaluate_info_c"):
+            raise ValueError(f"task {task.name!r} has no MuJoCo C path")
         self._task = task
         self.backend = "c"
 
@@ -40,17 +38,7 @@ class CTask:
 
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
         """Pure (to JAX): (B, P), (B,) -> RolloutResult of (B,), by MuJoCo C."""
-        t = self._task
-        ctrl, diag, ok = jax.vmap(t._plan)(thetas)
-        T = ctrl.shape[-2]
-        shapes = tuple(
-            jax.ShapeDtypeStruct((*taus.shape, T, d), jnp.float32)
-            for d in t._recorded_dims()
-        )
-        recorded = jax.pure_callback(
-            t.physics_c, shapes, ctrl, taus, vmap_method="broadcast_all"
-        )
-        return jax.vmap(t._score_recorded)(*recorded, taus, diag, ok).result
+        return self._task.evaluate_info_c(thetas, taus).result
 
     def rollout(self, thetas, taus) -> RolloutResult:
         """Eager, checked: the wrapped task's MuJoCo C rollout."""

@@ -1,0 +1,184 @@
+"""The physics stage of an arm task: MuJoCo MJX or MuJoCo C behind one interface.
+
+An arm task (``arm_task.ArmTask``) evaluates a policy in three stages:
+
+    plan(theta)                  -> Plan          pure JAX: DMP, IK, servo targets
+    physics(ctrl, world)         -> Trajectory    MJX (traced) or MuJoCo C (numpy)
+    score(trajectory, world, plan) -> info        pure JAX: rewards, success
+
+``world = task.world(tau)`` is the task parameter in SI units (the one place a
+task converts its units); ``task.model_fields(world)`` names the per-world model
+fields it sets and ``task.initial_state(world)`` the state at t = 0. Both are
+written with plain arithmetic and indexing, so the same function runs on JAX
+arrays (MJX) and on numpy arrays (MuJoCo C, whose callback must not call JAX).
+
+A physics stage returns the state after every control period (each control is
+held for ``n_substeps`` physics steps) and knows nothing of rewards: a new way
+to score the same motion is a new ``score``, and a new simulator (MuJoCo Warp,
+say) is a new class with the ``run`` of these two.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from aicsm_jax._mjx import mjx
+from aicsm_jax._types import Array
+from aicsm_jax.tasks.c_rollout import FULLPHYSICS, CRollout, LRUCache
+
+# Per-world model fields: field name -> (index into the field, value).
+ModelFields = dict
+
+
+class Plan(NamedTuple):
+    """A policy's servo targets and what the plan measured (one world)."""
+
+    ctrl: Array  # (T, nu) actuator targets, one per control period
+    diagnostic: Array  # () the task's plan diagnostic (IK error m, limit excess rad)
+    ok: Array  # () bool: the plan is finite
+
+
+class Trajectory(NamedTuple):
+    """The state after every control period (one world: (T, n); a batch: (B, T, n))."""
+
+    qpos: Array  # (T, nq)
+    qvel: Array  # (T, nv)
+    sensordata: Array  # (T, nsensordata)
+
+
+class MJXPhysics:
+    """MuJoCo MJX in the JAX program: pure, jittable, one world per call.
+
+    Args:
+      mj_model: the scene (its solver options included).
+      n_substeps: physics steps per control period.
+      scan_unroll: ``unroll`` of the substep scan (``scene.PHYSICS_KEYS``).
+    """
+
+    def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, scan_unroll=1):
+        self.model = mjx.put_model(mj_model)
+        self.data0 = mjx.make_data(self.model)
+        self.n_substeps = int(n_substeps)
+        self.scan_unroll = int(scan_unroll)
+
+    def run(self, ctrl: Array, fields: ModelFields, qpos0, qvel0) -> Trajectory:
+        """Rolls out ctrl (T, nu) in the scene with ``fields`` set, from (qpos0, qvel0)."""
+        mx = self.model.replace(
+            **{k: getattr(self.model, k).at[i].set(v) for k, (i, v) in fields.items()}
+        )
+        d0 = self.data0.replace(
+            qpos=jnp.asarray(qpos0, ctrl.dtype),
+            qvel=jnp.asarray(qvel0, ctrl.dtype),
+            ctrl=ctrl[0],
+        )
+
+        def substep(d, _):
+            return mjx.step(mx, d), None
+
+        def control_step(d, u):
+            d = d.replace(ctrl=u)
+            d, _ = jax.lax.scan(
+                substep, d, None, length=self.n_substeps, unroll=self.scan_unroll
+            )
+            return d, Trajectory(d.qpos, d.qvel, d.sensordata)
+
+        _, traj = jax.lax.scan(control_step, d0, ctrl)
+        return traj
+
+
+class CPhysics:
+    """MuJoCo C (``mujoco.rollout`` on a thread pool) of a task's scene.
+
+    ``simulate`` is numpy and MuJoCo C only (it runs inside a
+    ``jax.pure_callback``, where calling JAX can deadlock on the CPU); ``run``
+    is that callback, pure to JAX. Models and initial states are built once per
+    task parameter (rounded to 1e-4 task units, LRU-cached): the model fields
+    from ``world(float(tau))`` (float64, as MuJoCo C holds them), the initial
+    state from ``world(np.float32(tau))`` (float32, as the JAX plan computes it,
+    so MJX and MuJoCo C start from the same state).
+
+    Args:
+      mj_model: the scene.
+      n_substeps: physics steps per control period.
+      world, model_fields, initial_state: the task's functions (module doc).
+    """
+
+    def __init__(
+        self,
+        mj_model: mujoco.MjModel,
+        n_substeps: int,
+        world: Callable,
+        model_fields: Callable,
+        initial_state: Callable,
+    ):
+        self.mj_model = mj_model
+        self._world = world
+        self._model_fields = model_fields
+        self._initial_state = initial_state
+        self.models = LRUCache()
+        self.rollout = CRollout(n_substeps, self.model, self._state0)
+
+    def model(self, tau: float) -> mujoco.MjModel:
+        """The MjModel for tau (task units), with the task's per-world fields set."""
+        return self.models.get_or_make(CRollout.key(tau), self._build_model)
+
+    def _build_model(self, tau: float) -> mujoco.MjModel:
+        m = copy.deepcopy(self.mj_model)
+        for name, (i, v) in self._model_fields(self._world(float(tau))).items():
+            getattr(m, name)[i] = v
+        return m
+
+    def _state0(self, tau: float) -> np.ndarray:
+        m = self.model(tau)
+        d = mujoco.MjData(m)
+        qpos, qvel = self._initial_state(self._world(np.float32(tau)))
+        d.qpos[:] = np.asarray(qpos, float)
+        d.qvel[:] = np.asarray(qvel, float)
+        state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
+        mujoco.mj_getState(m, d, state, FULLPHYSICS)
+        return state
+
+    def simulate(self, ctrl, taus, n_threads: int | None = None) -> Trajectory:
+        """Numpy in, numpy out (float64): ctrl (B, T, nu), taus (B,) task units."""
+        state, sens = self.rollout.run(ctrl, taus, n_threads)
+        nq, nv = self.mj_model.nq, self.mj_model.nv
+        return Trajectory(
+            state[..., 1 : 1 + nq], state[..., 1 + nq : 1 + nq + nv], sens
+        )
+
+    def _callback(self, ctrl, taus) -> Trajectory:
+        """``simulate`` for any leading batch shape, float32 (no JAX call)."""
+        ctrl = np.asarray(ctrl)
+        taus = np.asarray(taus)
+        lead = taus.shape
+        out = self.simulate(ctrl.reshape(-1, *ctrl.shape[-2:]), taus.reshape(-1))
+        return Trajectory(
+            *(
+                np.ascontiguousarray(x, np.float32).reshape(*lead, *x.shape[1:])
+                for x in out
+            )
+        )
+
+    def run(self, ctrl: Array, taus: Array) -> Trajectory:
+        """Pure (to JAX): ctrl (B, T, nu), taus (B,) -> Trajectory (B, T, ...).
+
+        Under ``vmap`` the batch reaches MuJoCo C as one call.
+        """
+        m = self.mj_model
+        T = ctrl.shape[-2]
+        shapes = Trajectory(
+            *(
+                jax.ShapeDtypeStruct((*taus.shape, T, n), jnp.float32)
+                for n in (m.nq, m.nv, m.nsensordata)
+            )
+        )
+        return jax.pure_callback(
+            self._callback, shapes, ctrl, taus, vmap_method="broadcast_all"
+        )
