@@ -211,15 +211,15 @@ def test_reward_terms_on_synthetic_paths(task):
 
 
 def test_another_distance_definition_needs_no_new_physics(monkeypatch):
-    """A definition of d added to DISTANCES scores the same recorded trajectory;
+    """A definition of d added to REWARD_FORMS scores the same recorded trajectory;
     the default is the thesis's (crossing, else closest approach)."""
 
     def closest(mon, sens, world):  # the closest approach over the whole episode
         d = jnp.min(jnp.sqrt(jnp.sum((sens[:, 0:3] - sens[:, 3:6]) ** 2, axis=-1)))
         return d, mon.crossed
 
-    monkeypatch.setitem(ball_in_cup.DISTANCES, "closest", closest)
-    alt = BallInCup(horizon=HORIZON, batch_mode="map", distance="closest")
+    monkeypatch.setitem(ball_in_cup.REWARD_FORMS, "closest", closest)
+    alt = BallInCup(horizon=HORIZON, batch_mode="map", reward_form="closest")
     default = BallInCup(horizon=HORIZON, batch_mode="map")
     into, short, qv = _synthetic_paths()
     traj = _recorded(alt, np.stack([into, short]), np.stack([qv, qv]))
@@ -230,8 +230,8 @@ def test_another_distance_definition_needs_no_new_physics(monkeypatch):
     np.testing.assert_allclose(a.ball_distance, want, rtol=1e-6)
     np.testing.assert_allclose(d.ball_distance, [0.03, np.hypot(0.1, 0.05)], atol=1e-4)
     assert float(a.ball_distance[0]) < float(d.ball_distance[0])  # it differs
-    with pytest.raises(ValueError, match="distance must be one of"):
-        BallInCup(horizon=HORIZON, distance="nope")
+    with pytest.raises(ValueError, match="reward_form must be one of"):
+        BallInCup(horizon=HORIZON, reward_form="nope")
 
 
 def test_world_is_the_one_unit_conversion(task):

@@ -35,10 +35,11 @@ vmaps the model over the string length on a GPU and ``lax.map``s on the CPU.
 MuJoCo C (``simulate_c``, ``rollout_c``, ``make_task(backend="c")``) runs the
 same plans: much faster on a CPU, and the reference of the MJX parity test.
 
-The distance d is one entry of ``DISTANCES`` (``BallInCup(distance=...)``): a
-function of the running terms and the recorded sensordata of the whole episode.
-Another definition (e.g. the closest approach, or the in-rim-plane distance at
-the crossing) is another entry; the plan and the physics stay as they are.
+The distance d is one entry of ``REWARD_FORMS`` (``BallInCup(reward_form=...)``):
+a function of the running terms and the recorded sensordata of the whole
+episode. Another reading of d (e.g. the closest approach, or the in-rim-plane
+distance at a crossing) is another entry; the plan and the physics stay as
+they are.
 """
 
 from __future__ import annotations
@@ -224,7 +225,7 @@ def _inside_cup(sens: Array) -> Array:
     return (h < 0) & (h > -CUP_DEPTH) & (lateral < CUP_INNER_RADIUS)
 
 
-def _rim_crossing(mon: _Monitor, sens: Array, world: BallInCupWorld):
+def _first_crossing(mon: _Monitor, sens: Array, world: BallInCupWorld):
     """d at the first downward rim crossing, else the closest approach (module doc).
 
     Returns (d (), crossed ()): the ball's distance, m, and whether it passed
@@ -235,8 +236,8 @@ def _rim_crossing(mon: _Monitor, sens: Array, world: BallInCupWorld):
 
 
 # Definitions of the ball's distance d: (running terms, recorded sensordata
-# (T, 9), world) -> (d (), crossed ()), m. "rim_crossing" is the thesis's.
-DISTANCES: dict[str, Callable] = {"rim_crossing": _rim_crossing}
+# (T, 9), world) -> (d (), crossed ()), m. "first_crossing" is the module doc's.
+REWARD_FORMS: dict[str, Callable] = {"first_crossing": _first_crossing}
 
 
 def _finish(mon: _Monitor, ball_d, crossed, last_sens: Array, plan: Plan):
@@ -271,7 +272,7 @@ class BallInCup(ArmTask):
       physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
         ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
         docs/scenes.md gives each one's measured effect.
-      distance: the definition of d, a key of ``DISTANCES``.
+      reward_form: the definition of d, a key of ``REWARD_FORMS``.
     """
 
     name = "ball_in_cup"
@@ -291,13 +292,15 @@ class BallInCup(ArmTask):
         map_batch_size: int | None = None,
         demo_via=DEMO_VIA,
         physics: dict | None = None,
-        distance: str = "rim_crossing",
+        reward_form: str = "first_crossing",
     ):
-        if distance not in DISTANCES:
+        if reward_form not in REWARD_FORMS:
             raise ValueError(
-                f"distance must be one of {sorted(DISTANCES)}, got {distance!r}"
+                f"reward_form must be one of {sorted(REWARD_FORMS)}, "
+                f"got {reward_form!r}"
             )
-        self._distance = DISTANCES[distance]
+        self.reward_form = reward_form
+        self._distance = REWARD_FORMS[reward_form]
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
         self._setup(
