@@ -75,12 +75,21 @@ class GPConfig:
       center_y: subtract the masked mean of each target column before
         regression and add it back in ``predict``, so one sample is predicted
         everywhere; the evidence is then that of the centred targets.
+      scale_y: also divide the centred targets by their masked standard
+        deviation (1 where it is 0) and scale predictions back, like
+        scikit-learn's ``normalize_y=True``; the evidence is then that of the
+        normalised targets, and the hyper-parameters are in their units (an
+        amplitude of 1 is the data's variance). Needs ``center_y`` and one
+        target column.
       jitter: added to the diagonal of the training covariance (scikit-learn's
         ``alpha``); not part of the predictive variance.
       n_steps: Adam steps per restart in ``fit``.
       n_restarts: restarts in ``fit``; restart 0 starts at ``init``.
       learning_rate: Adam's initial step (log units), cosine-decayed to 1 %.
       restart_spread: restarts 1.. start at ``init + U(-s, s)`` (log units).
+      polish_steps: L-BFGS steps (optax, zoom line search, clipped to the
+        bounds) from each restart's best Adam point; 0 for none. Adam alone
+        stops up to about 1 nat short of the evidence optimum on some data.
       fixed: names of ``GPParams`` fields that ``fit`` leaves at ``init``.
       *_bounds: (low, high) bounds of each log-parameter, as scikit-learn's
         default (1e-5, 1e5) in natural units.
@@ -90,11 +99,13 @@ class GPConfig:
     exponent: int = 2
     noise: bool = True
     center_y: bool = False
+    scale_y: bool = False
     jitter: float = 1e-6
     n_steps: int = 300
     n_restarts: int = 4
     learning_rate: float = 0.1
     restart_spread: float = 2.0
+    polish_steps: int = 0
     fixed: tuple[str, ...] = ()
     amplitude_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
     lengthscale_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
@@ -109,11 +120,15 @@ class GPConfig:
             )
         if not isinstance(self.exponent, int) or self.exponent < 1:
             raise ValueError(f"exponent must be an int >= 1, got {self.exponent!r}")
+        if self.polish_steps < 0:
+            raise ValueError(f"polish_steps must be >= 0, got {self.polish_steps}")
         if self.n_steps < 1 or self.n_restarts < 1:
             raise ValueError(
                 "n_steps and n_restarts must be >= 1, got "
                 f"{self.n_steps} and {self.n_restarts}"
             )
+        if self.scale_y and not self.center_y:
+            raise ValueError("scale_y needs center_y=True")
         bad = [f for f in self.fixed if f not in _FIELDS]
         if bad:
             raise ValueError(f"fixed must name fields of {_FIELDS}, got {bad}")
@@ -152,6 +167,7 @@ class GPPosterior(NamedTuple):
     chol: Array  # (M, M) lower Cholesky factor of the masked training covariance
     alpha: Array  # (M, k) K^-1 (Y - y_mean), zero on padded rows
     y_mean: Array  # (k,) subtracted target mean (zeros unless center_y)
+    y_scale: Array  # (k,) divisor of the centred targets (ones unless scale_y)
 
 
 def default_params(
@@ -226,6 +242,8 @@ def _check_data(cfg: GPConfig, X: Array, Y: Array, mask: Array) -> None:
         raise ValueError(f"Y must have shape ({X.shape[0]}, k), got {Y.shape}")
     if mask.shape != (X.shape[0],):
         raise ValueError(f"mask must have shape ({X.shape[0]},), got {mask.shape}")
+    if cfg.scale_y and Y.shape[1] != 1:
+        raise ValueError(f"scale_y needs one target column, got Y of shape {Y.shape}")
     if cfg.kind == "spatiotemporal" and X.shape[1] < 2:
         raise ValueError(
             f"spatiotemporal inputs need [task..., time] columns (d >= 2), got d={X.shape[1]}"
@@ -246,15 +264,21 @@ def _masked_cov(cfg: GPConfig, params: GPParams, X: Array, mask: Array) -> Array
     return K + jnp.diag(diag * m + (1.0 - m))
 
 
-def _centre(cfg: GPConfig, Y: Array, mask: Array) -> tuple[Array, Array]:
-    """Returns (masked, centred targets (M, k), subtracted mean (k,))."""
+def _centre(cfg: GPConfig, Y: Array, mask: Array) -> tuple[Array, Array, Array]:
+    """Returns (masked, normalised targets (M, k), their mean (k,), divisor (k,))."""
     m = mask.astype(Y.dtype)[:, None]
     Y = _clean(Y, mask)
+    n = jnp.maximum(jnp.sum(m), 1.0)
     if cfg.center_y:
-        y_mean = jnp.sum(Y * m, axis=0) / jnp.maximum(jnp.sum(m), 1.0)
+        y_mean = jnp.sum(Y * m, axis=0) / n
     else:
         y_mean = jnp.zeros(Y.shape[1], Y.dtype)
-    return (Y - y_mean) * m, y_mean
+    if cfg.scale_y:  # population std, as numpy's and scikit-learn's
+        var = jnp.sum(((Y - y_mean) * m) ** 2, axis=0) / n
+        y_scale = jnp.where(var > 0, jnp.sqrt(jnp.where(var > 0, var, 1.0)), 1.0)
+    else:
+        y_scale = jnp.ones(Y.shape[1], Y.dtype)
+    return (Y - y_mean) / y_scale * m, y_mean, y_scale
 
 
 @_jit
@@ -271,10 +295,10 @@ def posterior(
       mask: (M,) bool, rows that belong to the training set.
     """
     _check_data(cfg, X, Y, mask)
-    Yc, y_mean = _centre(cfg, Y, mask)
+    Yc, y_mean, y_scale = _centre(cfg, Y, mask)
     L = _linalg.cholesky(_masked_cov(cfg, params, X, mask))
     alpha = jsl.cho_solve((L, True), Yc)
-    return GPPosterior(params, _clean(X, mask), mask, L, alpha, y_mean)
+    return GPPosterior(params, _clean(X, mask), mask, L, alpha, y_mean, y_scale)
 
 
 @_jit_pred
@@ -292,11 +316,13 @@ def predict(
     params = post.params
     k_star = jax.vmap(kernel, in_axes=(None, None, None, 0))(cfg, params, x, post.X)
     k_star = k_star * post.mask.astype(k_star.dtype)
-    mean = k_star @ post.alpha + post.y_mean  # eq. (29)
+    mean = (k_star @ post.alpha) * post.y_scale + post.y_mean  # eq. (29)
     v = jsl.solve_triangular(post.chol, k_star, lower=True)
     var = jnp.maximum(kernel(cfg, params, x, x) - jnp.dot(v, v), 0.0)  # eq. (30)
     if include_noise and cfg.noise:
         var = var + jnp.exp(params.log_noise)
+    if cfg.scale_y:
+        var = var * post.y_scale[0] ** 2
     return mean, var
 
 
@@ -320,7 +346,7 @@ def log_marginal_likelihood(
     Williams eq. 2.30), with ``n`` the number of valid rows.
     """
     _check_data(cfg, X, Y, mask)
-    Yc, _ = _centre(cfg, Y, mask)
+    Yc, _, _ = _centre(cfg, Y, mask)
     L = _linalg.cholesky(_masked_cov(cfg, params, X, mask))
     alpha = jsl.cho_solve((L, True), Yc)
     n = jnp.sum(mask.astype(Y.dtype))
@@ -403,6 +429,29 @@ def fit(
         best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
         return best_p, jnp.where(better, v, best_v)
 
+    def polish(p0: GPParams, v0: Array) -> tuple[GPParams, Array]:
+        lbfgs = optax.lbfgs()
+        masked = lambda g: GPParams(
+            *(jnp.where(jnp.isfinite(gj) & fr, gj, 0.0) for gj, fr in zip(g, free))
+        )
+
+        def step(carry, _):
+            p, s, best_p, best_v = carry
+            v, g = vg(p)
+            g = masked(g)
+            u, s = lbfgs.update(g, s, p, value=v, grad=g, value_fn=loss)
+            p = clip_params(cfg, optax.apply_updates(p, u))
+            v = loss(p)
+            better = jnp.isfinite(v) & (v < best_v)
+            best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
+            return (p, s, best_p, jnp.where(better, v, best_v)), None
+
+        carry = (p0, lbfgs.init(p0), p0, v0)
+        (_, _, best_p, best_v), _ = jax.lax.scan(step, carry, None, cfg.polish_steps)
+        return best_p, best_v
+
     best_ps, best_vs = jax.vmap(run)(starts)
+    if cfg.polish_steps > 0:
+        best_ps, best_vs = jax.vmap(polish)(best_ps, best_vs)
     i = jnp.argmin(jnp.where(jnp.isfinite(best_vs), best_vs, jnp.inf))
     return jax.tree.map(lambda a: a[i], best_ps)

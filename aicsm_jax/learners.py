@@ -87,6 +87,10 @@ class LearnerConfig:
         (eq. 43 on eq. (41) rewards).
       gp_steps: Adam steps of each reward-GP evidence fit.
       gp_restarts: random restarts of each reward-GP fit.
+      gp_polish_steps: L-BFGS steps after each restart's Adam run
+        (``gp.GPConfig.polish_steps``).
+      gp_normalize: fit the reward GP to normalised rewards (zero mean, unit
+        variance; scikit-learn's ``normalize_y``), docs/design.md.
     """
 
     learner: LearnerKind = "active"
@@ -105,8 +109,10 @@ class LearnerConfig:
     n_regions: int = 3
     fit_csm_hyper: bool = False
     lr_model: Literal["exponential", "exponential_c0", "logistic"] = "exponential"
-    gp_steps: int = 100
-    gp_restarts: int = 2
+    gp_steps: int = 300
+    gp_restarts: int = 8
+    gp_polish_steps: int = 20
+    gp_normalize: bool = True
 
     def replace(self, **kw) -> LearnerConfig:
         return dataclasses.replace(self, **kw)
@@ -274,14 +280,10 @@ class Learner:
         self._model_reward = (
             "reward_exp" if cfg.lr_model == "logistic" else "reward_lin"
         )
-        self.reward_gp = gp.GPConfig(
-            kind="rbf",
-            noise=True,
-            center_y=True,
-            n_steps=cfg.gp_steps,
-            n_restarts=cfg.gp_restarts,
+        self.reward_gp = reward_gp_config(cfg)
+        self.dasilva_gp = dataclasses.replace(
+            self.reward_gp, kind="spatiotemporal", scale_y=False
         )
-        self.dasilva_gp = dataclasses.replace(self.reward_gp, kind="spatiotemporal")
         self.eisp_cfg = acquisition.EISPConfig(
             delta=cfg.delta, c_d=cfg.c_d, variant=cfg.eisp_variant
         )
@@ -564,6 +566,19 @@ class Learner:
         """Runs the whole budget of ``cfg.n_updates`` updates from a key."""
         _, hist = self.advance(self.init(key, learner_idx), self.cfg.n_updates, 0)
         return hist
+
+
+def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
+    """The reward GP R(tau; beta_R) of Algorithm 2, line 8, as ``cfg`` sets it."""
+    return gp.GPConfig(
+        kind="rbf",
+        noise=True,
+        center_y=True,
+        scale_y=cfg.gp_normalize,
+        n_steps=cfg.gp_steps,
+        n_restarts=cfg.gp_restarts,
+        polish_steps=cfg.gp_polish_steps,
+    )
 
 
 def make_run(task: Task, cfg: LearnerConfig):

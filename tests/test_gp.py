@@ -165,6 +165,34 @@ def test_center_y_matches_sklearn_on_centred_targets(x64):
     assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
 
 
+def test_scale_y_matches_sklearns_normalize_y_with_padding(x64):
+    """scale_y is scikit-learn's normalize_y: mean, std (noise included) and
+    evidence agree, and padded rows do not enter the mean or the std."""
+    X, Y = _data(seed=7)
+    y = 40.0 * Y[:, :1] - 300.0  # a reward-like scale
+    Xs = np.linspace(-4.0, 4.0, 9)[:, None]
+    _, p, k = _models("rbf")
+    cfg = gp.GPConfig(kind="rbf", jitter=ALPHA, center_y=True, scale_y=True)
+    ref = GaussianProcessRegressor(
+        k, alpha=ALPHA, optimizer=None, normalize_y=True
+    ).fit(X, y[:, 0])
+    m_ref, s_ref = ref.predict(Xs, return_std=True)
+    Xp = np.concatenate([X, np.full((3, 1), np.nan)])
+    yp = np.concatenate([y, np.full((3, 1), 1e6)])
+    mask = jnp.arange(15) < 12
+    args = jnp.asarray(Xp), jnp.asarray(yp), mask
+    post = gp.posterior(cfg, p, *args)
+    mean, var = gp.predict_batch(cfg, post, jnp.asarray(Xs), include_noise=True)
+    assert _rel(mean[:, 0], m_ref) < RTOL
+    assert _rel(np.sqrt(var), s_ref) < RTOL
+    lml = gp.log_marginal_likelihood(cfg, p, *args)
+    assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
+    with pytest.raises(ValueError, match="center_y"):
+        gp.GPConfig(scale_y=True)
+    with pytest.raises(ValueError, match="one target column"):
+        gp.posterior(cfg, p, jnp.asarray(X), jnp.asarray(Y), jnp.ones(12, bool))
+
+
 @pytest.mark.parametrize("kind", ["rbf", "dot"])
 def test_one_centred_sample_is_predicted_everywhere(kind):
     cfg = gp.GPConfig(kind=kind, center_y=True)

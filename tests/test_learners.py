@@ -145,7 +145,14 @@ def test_chunks_of_any_size_give_the_same_run(name):
 
 REFERENCE_FILE = Path(__file__).parent / "data" / "learner_reference.npz"
 REF_SMALL = LearnerConfig(
-    n_updates=10, n_init_updates=4, n_rollouts=8, n_best=8, gp_steps=30, gp_restarts=1
+    n_updates=10,
+    n_init_updates=4,
+    n_rollouts=8,
+    n_best=8,
+    gp_steps=30,
+    gp_restarts=1,
+    gp_normalize=False,  # the reward GP the reference was recorded with
+    gp_polish_steps=0,
 )
 REF_TINY = LearnerConfig(
     n_updates=5,
@@ -255,3 +262,50 @@ def test_joint_learner_refuses_configs_that_differ_elsewhere():
         Learner(TASK, SMALL, joint=(SMALL.replace(learner="random", delta=3),))
     with pytest.raises(ValueError, match="differ only"):
         Learner(TASK, SMALL, joint=(SMALL.replace(learner="dasilva"),))
+
+
+REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
+
+
+def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards():
+    """The active learner's reward-GP fit (its default settings, float32, the
+    inputs scaled to [-1, 1] as ``Learner._scaled`` does) reaches
+    scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
+    restarts) within 0.1 nats, on 20 eq. (44) reward vectors recorded from
+    ball-in-a-cup and basketball studies (not those the settings were chosen
+    on)."""
+    import warnings
+
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    from aicsm_jax import gp
+    from aicsm_jax.learners import reward_gp_config
+
+    cfg = reward_gp_config(LearnerConfig())
+    fit = jax.jit(lambda k, x, y, m: gp.fit(k, cfg, x, y, m))
+    lml = jax.jit(lambda p, x, y, m: gp.log_marginal_likelihood(cfg, p, x, y, m))
+    gaps = []
+    with np.load(REWARD_VECTORS) as z:
+        n = sum(k.startswith("y") for k in z.files)
+        data = [(z[f"tau{i}"], z[f"y{i}"]) for i in range(n)]
+    for i, (tau, y) in enumerate(data):
+        x = (2.0 * (tau - tau.min()) / (tau.max() - tau.min()) - 1.0)[:, None]
+        kern = C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(
+            1e-2, (1e-5, 1e5)
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # convergence warnings at bounds
+            ref = GaussianProcessRegressor(
+                kern,
+                alpha=cfg.jitter,
+                normalize_y=True,
+                n_restarts_optimizer=20,
+                random_state=0,
+            ).fit(x.astype(np.float64), y.astype(np.float64))
+        X, Y = jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32)[:, None]
+        m = jnp.ones(len(y), bool)
+        p = fit(jax.random.PRNGKey(i), X, Y, m)
+        gaps.append(ref.log_marginal_likelihood_value_ - float(lml(p, X, Y, m)))
+    assert max(gaps) < 0.1, np.round(gaps, 3)

@@ -33,6 +33,9 @@ from aicsm_jax.experiments.studies import (
     success_stats,
 )
 from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.learners import LearnerConfig as _LearnerConfig
+
+_LEARNER = _LearnerConfig()  # the learners' defaults
 
 NAME, SECTION = "ablation", "5.4 / 6"
 # Summary (6): fitting the CSM on the most recent sample of each of three
@@ -73,8 +76,8 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta) of the reference
     rollouts: int = 10  # PoWER rollouts per update
-    gp_steps: int = 100  # Adam steps per reward-GP fit
-    gp_restarts: int = 2  # restarts per reward-GP fit
+    gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
+    gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
     variants: tuple[str, ...] = tuple(VARIANTS)  # which variants to run
 

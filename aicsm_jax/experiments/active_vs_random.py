@@ -39,6 +39,9 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
+from aicsm_jax.learners import LearnerConfig as _LearnerConfig
+
+_LEARNER = _LearnerConfig()  # the learners' defaults
 
 NAME, SECTION = "active-vs-random", "5.4"
 THESIS = {
@@ -58,8 +61,8 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta)
     rollouts: int = 10  # PoWER rollouts per update
-    gp_steps: int = 100  # Adam steps per reward-GP fit
-    gp_restarts: int = 2  # restarts per reward-GP fit
+    gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
+    gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
     report_seeds: tuple[int, ...] = (5,)  # also report the first n seeds (thesis: 5)
 

@@ -36,6 +36,9 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
+from aicsm_jax.learners import LearnerConfig as _LearnerConfig
+
+_LEARNER = _LearnerConfig()  # the learners' defaults
 
 SECTIONS = {"random-optima": "5.1.2", "dasilva": "5.1.3"}
 # 5.1.2: 1 of 3 random orders succeeded; the fastest after 13 policy updates.
@@ -54,8 +57,8 @@ class Options(TaskOptions):
     to_optimum: int = 6  # PoWER updates per task ("to the optimum")
     tasks_learned: int = 8  # tasks learned after the initial one
     rollouts: int = 10  # PoWER rollouts per update
-    gp_steps: int = 100  # Adam steps per reward-GP fit
-    gp_restarts: int = 2  # restarts per reward-GP fit
+    gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
+    gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
 
 

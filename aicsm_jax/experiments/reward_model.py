@@ -35,7 +35,10 @@ from aicsm_jax.experiments.studies import (
     study_plan,
 )
 from aicsm_jax.learners import Learner
+from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 from aicsm_jax.study import seed_keys
+
+_LEARNER = _LearnerConfig()  # the learners' defaults
 
 NAME, SECTION = "reward-model", "5.3"
 THESIS: dict = {}  # 5.3 gives a figure, no number
@@ -48,8 +51,8 @@ class Options(TaskOptions):
     delta: int = 2  # PoWER updates per selected task (Delta)
     blocks: int = 4  # task blocks of Algorithm 2 before the snapshot
     rollouts: int = 10  # PoWER rollouts per update
-    gp_steps: int = 100  # Adam steps per reward-GP fit
-    gp_restarts: int = 2  # restarts per reward-GP fit
+    gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
+    gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
 
 
 PRESETS = {
