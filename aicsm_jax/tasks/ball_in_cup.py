@@ -84,18 +84,19 @@ PLANAR_JOINTS = ("A2", "A4", "A6")
 # (0.9 s) while the ball rises behind the cup, pull up and back under the ball
 # (1.2 s), give way to catch it (1.5 s) and come to rest (1.8 s). The shape was
 # found offline with MuJoCo C (a cross-entropy search for success around
-# tau = 35 cm); the demo is that motion with every offset scaled by 1.02, which
-# lands the ball for a 37 cm string and misses by about 14 cm at tau0 = 35 cm
-# (docs/scenes.md has the numbers).
+# tau = 35 cm). The demo is that motion with every offset scaled by 0.98: of
+# the scales 0.975, 0.980, ..., 0.995 the one that lands the ball closest to
+# the rim centre at tau0 = 35 cm (2 mm; it catches at 35 cm only,
+# docs/scenes.md), as the thesis's demonstration was recorded for tau0.
 DEMO_VIA = (
     (0.0, 0.0, 0.0),
-    (0.3, -0.226, -0.073),
-    (0.6, 0.069, 0.094),
-    (0.9, 0.237, -0.166),
-    (1.2, -0.055, 0.153),
-    (1.5, -0.019, 0.071),
-    (1.8, -0.161, 0.127),
-    (DEMO_DURATION, -0.161, 0.127),
+    (0.3, -0.2171, -0.0701),
+    (0.6, 0.0663, 0.0903),
+    (0.9, 0.2277, -0.1595),
+    (1.2, -0.0528, 0.147),
+    (1.5, -0.0183, 0.0682),
+    (1.8, -0.1547, 0.122),
+    (DEMO_DURATION, -0.1547, 0.122),
 )
 
 
@@ -122,6 +123,7 @@ class _Monitor(NamedTuple):
     prev_h: Array  # () its height above the rim plane, m
     crossed: Array  # () bool
     d_cross: Array  # () distance at the first downward crossing, m
+    d_last: Array  # () distance at the latest downward crossing, m
     d_min: Array  # () closest approach so far, m
     sum_v: Array  # () sum of |joint velocities| so far, rad/s
     bad: Array  # () bool: non-finite or exploding state seen
@@ -176,6 +178,7 @@ def _monitor_init(rel0: Array, h0: Array) -> _Monitor:
         prev_h=h0,
         crossed=jnp.zeros((), bool),
         d_cross=jnp.zeros((), rel0.dtype),
+        d_last=jnp.zeros((), rel0.dtype),
         d_min=jnp.sqrt(jnp.sum(rel0**2)),
         sum_v=jnp.zeros((), rel0.dtype),
         bad=jnp.zeros((), bool),
@@ -195,8 +198,9 @@ def _monitor_step(mon: _Monitor, sens: Array, qvel_arm: Array, tau_m: Array):
     axis = sens[6:9]
     h = jnp.dot(rel, axis)
     dist = jnp.sqrt(jnp.sum(rel**2))
-    down = (mon.prev_h > 0) & (h <= 0) & ~mon.crossed
-    s = mon.prev_h / jnp.where(down, mon.prev_h - h, 1.0)
+    down_any = (mon.prev_h > 0) & (h <= 0)
+    down = down_any & ~mon.crossed
+    s = mon.prev_h / jnp.where(down_any, mon.prev_h - h, 1.0)
     d_here = jnp.sqrt(jnp.sum((mon.prev_rel + s * (rel - mon.prev_rel)) ** 2))
     speed = jnp.max(jnp.abs(qvel_arm))
     finite = jnp.all(jnp.isfinite(sens)) & jnp.all(jnp.isfinite(qvel_arm))
@@ -210,6 +214,7 @@ def _monitor_step(mon: _Monitor, sens: Array, qvel_arm: Array, tau_m: Array):
         prev_h=h,
         crossed=mon.crossed | down,
         d_cross=jnp.where(down, d_here, mon.d_cross),
+        d_last=jnp.where(down_any, d_here, mon.d_last),
         d_min=jnp.minimum(mon.d_min, dist),
         sum_v=mon.sum_v + jnp.sum(jnp.abs(qvel_arm)),
         bad=mon.bad | bad,
@@ -235,16 +240,36 @@ def _first_crossing(mon: _Monitor, sens: Array, world: BallInCupWorld):
     return jnp.where(mon.crossed, mon.d_cross, mon.d_min), mon.crossed
 
 
+def _closest(mon: _Monitor, sens: Array, world: BallInCupWorld):
+    """d: the ball's closest approach to the rim centre over the episode."""
+    del sens, world
+    return mon.d_min, mon.crossed
+
+
+def _kober_peters(mon: _Monitor, sens: Array, world: BallInCupWorld):
+    """d in the rim plane where the ball last passed down through it (Kober and
+    Peters' reading, taken at the latest crossing), else the closest approach."""
+    del sens, world
+    return jnp.where(mon.crossed, mon.d_last, mon.d_min), mon.crossed
+
+
 # Definitions of the ball's distance d: (running terms, recorded sensordata
-# (T, 9), world) -> (d (), crossed ()), m. "first_crossing" is the module doc's.
-REWARD_FORMS: dict[str, Callable] = {"first_crossing": _first_crossing}
+# (T, 9), world) -> (d (), crossed ()), m; docs/thesis_ambiguities.md compares
+# them ("which d").
+REWARD_FORMS: dict[str, Callable] = {
+    "first_crossing": _first_crossing,
+    "closest": _closest,
+    "kober_peters": _kober_peters,
+}
 
 
-def _finish(mon: _Monitor, ball_d, crossed, last_sens: Array, plan: Plan):
+def _finish(
+    mon: _Monitor, ball_d, crossed, last_sens: Array, plan: Plan, cap: bool = False
+):
     """Returns the per-world BallInCupInfo from the running terms and d."""
     ik_error = plan.diagnostic
     result = scored(
-        ball_d + ik_error, mon.sum_v, mon.bad, plan.ok, _inside_cup(last_sens)
+        ball_d + ik_error, mon.sum_v, mon.bad, plan.ok, _inside_cup(last_sens), cap
     )
     diverged = result.diverged
     safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
@@ -272,7 +297,10 @@ class BallInCup(ArmTask):
       physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
         ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
         docs/scenes.md gives each one's measured effect.
-      reward_form: the definition of d, a key of ``REWARD_FORMS``.
+      reward_form: the definition of d, a key of ``REWARD_FORMS``
+        (docs/thesis_ambiguities.md, "which d").
+      cap_penalties: cap the distance at 2 m and a finite world's eq. (44)
+        reward at a diverged world's (``base.scored``).
     """
 
     name = "ball_in_cup"
@@ -293,6 +321,7 @@ class BallInCup(ArmTask):
         demo_via=DEMO_VIA,
         physics: dict | None = None,
         reward_form: str = "first_crossing",
+        cap_penalties: bool = False,
     ):
         if reward_form not in REWARD_FORMS:
             raise ValueError(
@@ -301,6 +330,7 @@ class BallInCup(ArmTask):
             )
         self.reward_form = reward_form
         self._distance = REWARD_FORMS[reward_form]
+        self.cap_penalties = bool(cap_penalties)
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
         self._setup(
@@ -433,4 +463,4 @@ class BallInCup(ArmTask):
 
         mon, _ = jax.lax.scan(step, mon0, (sens, qvel_arm))
         ball_d, crossed = self._distance(mon, sens, world)
-        return _finish(mon, ball_d, crossed, sens[-1], plan)
+        return _finish(mon, ball_d, crossed, sens[-1], plan, self.cap_penalties)

@@ -40,7 +40,12 @@ def rewards_from(distance: Array, sum_abs_vel: Array) -> tuple[Array, Array]:
 
 
 def scored(
-    distance: Array, sum_abs_vel: Array, bad: Array, plan_ok: Array, success: Array
+    distance: Array,
+    sum_abs_vel: Array,
+    bad: Array,
+    plan_ok: Array,
+    success: Array,
+    cap: bool = False,
 ) -> RolloutResult:
     """Returns one world's RolloutResult from its reward terms.
 
@@ -54,9 +59,17 @@ def scored(
       bad: () bool: a non-finite or exploding state was seen.
       plan_ok: () bool: the plan was finite.
       success: () bool: the task's success test on the episode.
+      cap: cap the distance at ``WORST_DISTANCE`` and a finite world's eq. (44)
+        reward at ``WORST_REWARD_LIN``, so that no finite policy scores below a
+        diverged one (eq. (41) follows as exp of the capped eq. (44) reward).
     """
     diverged = bad | ~plan_ok | ~jnp.isfinite(distance) | ~jnp.isfinite(sum_abs_vel)
+    if cap:
+        distance = jnp.minimum(distance, WORST_DISTANCE)
     r_exp, r_lin = rewards_from(distance, sum_abs_vel)
+    if cap:
+        r_lin = jnp.maximum(r_lin, WORST_REWARD_LIN)
+        r_exp = jnp.exp(r_lin)
     return RolloutResult(
         reward_exp=jnp.where(diverged, WORST_REWARD_EXP, r_exp),
         reward_lin=jnp.where(diverged, WORST_REWARD_LIN, r_lin),
