@@ -52,7 +52,7 @@ def make_power_curves(
     theta0: Array | None = None,
     sigma0: Array | None = None,
 ) -> Callable[[Array, Array], PowerCurves]:
-    """Returns jitted ``run(keys (U, B, 2), taus (B,)) -> PowerCurves``.
+    """Returns jitted ``run(keys (U, B, 2), taus (B,), thetas0=None) -> PowerCurves``.
 
     Args:
       task: a ``Task`` (its ``evaluate`` takes (n, P) policies and (n,) taus).
@@ -61,7 +61,8 @@ def make_power_curves(
       sigma0: () or (P,) exploration std; default the task's.
 
     ``keys[u, b]`` draws the exploration noise of run b's update u + 1; the
-    number of updates U is the keys' first axis.
+    number of updates U is the keys' first axis. ``thetas0`` (B, P), if given,
+    starts each run from its own policy instead of ``theta0``.
     """
     if cfg.n_params != task.n_params:
         raise ValueError(f"cfg.n_params must be {task.n_params}, got {cfg.n_params}")
@@ -71,11 +72,18 @@ def make_power_curves(
     )
     P, N = cfg.n_params, cfg.n_rollouts
 
-    def run(keys: Array, taus: Array) -> PowerCurves:
+    def run(keys: Array, taus: Array, thetas0: Array | None = None) -> PowerCurves:
         B = taus.shape[0]
-        st0 = power.init(cfg, theta0, sigma0)
-        st = jax.tree.map(lambda x: jnp.broadcast_to(x, (B, *x.shape)), st0)
-        ev0 = task.evaluate(jnp.broadcast_to(theta0, (B, P)), taus)
+        if thetas0 is None:
+            st0 = power.init(cfg, theta0, sigma0)
+            st = jax.tree.map(lambda x: jnp.broadcast_to(x, (B, *x.shape)), st0)
+            start = jnp.broadcast_to(theta0, (B, P))
+        else:
+            start = jnp.asarray(thetas0, jnp.float32)
+            if start.shape != (B, P):
+                raise ValueError(f"thetas0 must have shape {(B, P)}, got {start.shape}")
+            st = jax.vmap(lambda th: power.init(cfg, th, sigma0))(start)
+        ev0 = task.evaluate(start, taus)
 
         def step(st, ks):  # ks (B, 2): this update's key of every run
             thetas = jax.vmap(lambda k, s: power.sample(k, cfg, s))(ks, st)
@@ -91,7 +99,7 @@ def make_power_curves(
             return jnp.concatenate([first[None], rest])
 
         return PowerCurves(
-            theta=cat(jnp.broadcast_to(theta0, (B, P)), ths),
+            theta=cat(start, ths),
             reward_exp=cat(ev0.reward_exp, evs.reward_exp),
             reward_lin=cat(ev0.reward_lin, evs.reward_lin),
             success=cat(ev0.success, evs.success),
