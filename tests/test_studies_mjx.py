@@ -1,6 +1,10 @@
 """Tiny studies of every learner on the MJX tasks: they run, write, and plot.
 
 Short horizons and 2 seeds keep this CPU-sized; the physics is the real scene.
+Each study compiles an MJX learner, about 10 minutes on a 2-core CPU, so they
+are ``slow`` (``pytest -m slow``). The default run covers the same learners on
+MuJoCo C (tests/test_c_backend.py) and MJX against MuJoCo C
+(tests/test_mjx_parity.py).
 """
 
 import numpy as np
@@ -22,6 +26,7 @@ TINY = LearnerConfig(
 )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "task,learner",
     [
