@@ -132,6 +132,7 @@ def summarise(means, args, wall_s: float, device: str) -> dict:
         "success_within_updates": within,
         "fraction_success_within": frac,
         "median_first_success": float(np.median(firsts)) if firsts else None,
+        "success_fraction_per_update": success.mean(axis=1).round(4).tolist(),
         "mean_policy": {
             "reward_exp": np.asarray(means.reward_exp, float).tolist(),
             "reward_lin": np.asarray(means.reward_lin, float).tolist(),
