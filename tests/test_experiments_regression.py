@@ -3,7 +3,10 @@
 
 The records in ``tests/data/experiments_regression/`` were written by this file
 (``python tests/test_experiments_regression.py``) from the code as it was
-before the move. The computed numbers (rewards, success rates, updates, fitted
+before the move, and written again when the reward GP's defaults changed
+(normalised targets, 8 restarts, an L-BFGS polish): that changed the active
+and da Silva learners' numbers only; every random-order and PoWER number
+stayed as recorded. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with
