@@ -11,7 +11,7 @@ speed setting is kept only where MJX still runs MuJoCo C's physics.
 
 Tolerance: 1 mm over the first 0.5 s (the ball swings on a taut string, no
 contact) and 5 mm over the whole 2.5 s episode (string slack and taut again,
-ball-cup contacts for 37 cm). The difference is float32 rounding (about 1e-7 m
+ball-cup contacts: the demo catches at 35 cm). The difference is float32 rounding (about 1e-7 m
 on positions of order 1 m) carried by the dynamics; measured on a 2-core x86
 CPU it stayed below 1e-5 m for the whole episode, so the bounds leave two
 orders of magnitude for other CPUs and XLA versions while staying far below
@@ -27,7 +27,7 @@ import pytest
 from aicsm_jax.tasks.ball_in_cup import BallInCup
 from aicsm_jax.tasks.physics import Trajectory
 
-TAUS = (35.0, 37.0)  # a near miss and a catch (ball-cup contacts)
+TAUS = (35.0, 37.0)  # the demo catches at 35 cm (ball-cup contacts), misses at 37
 
 
 @pytest.fixture(scope="module", params=["default", "fast"])
