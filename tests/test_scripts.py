@@ -536,7 +536,8 @@ MATH = {"dmp", "power", "gp", "csm", "learning_rate", "acquisition"}
 
 
 @pytest.mark.parametrize(
-    "name", ["thesis_experiments", "power_tau0", "results_report", "bench"]
+    "name",
+    ["thesis_experiments", "power_tau0", "results_report", "bench", "reward_forms"],
 )
 def test_scripts_use_the_package_not_its_math_modules(name):
     import ast
@@ -551,3 +552,36 @@ def test_scripts_use_the_package_not_its_math_modules(name):
         elif isinstance(node, ast.Import):
             used |= {a.name.split(".")[1] for a in node.names if "." in a.name}
     assert not used & MATH, used & MATH
+
+
+def test_reward_forms_judges_cells_and_order_as_the_criteria_say():
+    """K1 (>= 75 % of the seeds improve eq. (44) by >= 0.5 or succeed) and K2
+    (at each string length every success above every failure) on curves whose
+    verdicts are known."""
+    rf = _load("reward_forms")
+    taus = np.array([29.0, 30.0], np.float32)
+    S = 4  # seeds; runs: start x tau x seed
+    taus_b = np.tile(np.repeat(taus, S), 2)
+    start_b = np.repeat(np.arange(2), 2 * S)
+    seed_b = np.tile(np.arange(S), 4)
+    B = len(taus_b)
+    r = np.full((3, B), -10.0)
+    ok = np.zeros((3, B), bool)
+    # demo at 29: 3 of 4 seeds gain 0.6 -> passes; demo at 30: 2 of 4 -> fails.
+    r[-1, :3] = -9.4
+    r[-1, 4:6] = -9.4
+    # tau0 policy at 29: all succeed at the end, and a success at 29 scores
+    # below a failure (-10 < -9.4): one violated string length.
+    ok[-1, 8:12] = True
+    curves = SimpleNamespace(reward_lin=r, success=ok, distance=np.zeros((3, B)))
+    out = rf.judge(curves, taus_b, start_b, seed_b, taus)
+    passes = {(c["start"], c["tau"]): c["passes"] for c in out["cells"]}
+    assert passes == {
+        ("demo", 29.0): True,
+        ("demo", 30.0): False,
+        ("tau0_policy", 29.0): True,
+        ("tau0_policy", 30.0): False,
+    }
+    assert out["k1_cells_passing"] == 2 and not out["k1_holds"]
+    assert out["k2_taus_compared"] == 1 and out["k2_taus_with_violation"] == 1
+    assert out["k2"][0]["tau"] == 29.0
