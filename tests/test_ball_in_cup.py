@@ -173,7 +173,13 @@ def _synthetic_paths():
     return into, short, qv
 
 
-def test_reward_terms_on_synthetic_paths(task):
+@pytest.fixture(scope="module")
+def first_crossing_task():
+    return BallInCup(horizon=HORIZON, batch_mode="map", reward_form="first_crossing")
+
+
+def test_reward_terms_on_synthetic_paths(first_crossing_task):
+    task = first_crossing_task
     into, short, qv = _synthetic_paths()
     traj = _recorded(task, np.stack([into, short]), np.stack([qv, qv]))
     taus = jnp.asarray([35.0, 35.0])
@@ -210,28 +216,64 @@ def test_reward_terms_on_synthetic_paths(task):
     assert np.all(np.asarray(bad.result.distance) == WORST_DISTANCE)
 
 
-def test_another_distance_definition_needs_no_new_physics(monkeypatch):
-    """A definition of d added to REWARD_FORMS scores the same recorded trajectory;
-    the default is the thesis's (crossing, else closest approach)."""
+def _twice_down_path():
+    """Up beside the cup, down through the rim plane 15 cm off the axis, up
+    again and down 2 cm off the axis: first crossing 15 cm, last 2 cm."""
+    t = np.linspace(0.0, 1.0, 201)
+    z = 0.1 * np.sin(2 * np.pi * 2 * t - np.pi / 2) + 0.05  # two rises above 0
+    x = np.where(t < 0.5, 0.15, 0.02)
+    return _synthetic(np.stack([x, z], 1))
 
-    def closest(mon, sens, world):  # the closest approach over the whole episode
-        d = jnp.min(jnp.sqrt(jnp.sum((sens[:, 0:3] - sens[:, 3:6]) ** 2, axis=-1)))
-        return d, mon.crossed
 
-    monkeypatch.setitem(ball_in_cup.REWARD_FORMS, "closest", closest)
-    alt = BallInCup(horizon=HORIZON, batch_mode="map", reward_form="closest")
-    default = BallInCup(horizon=HORIZON, batch_mode="map")
+def test_reward_forms_score_the_same_recording_as_numpy_says():
+    """Each reading of d (docs/thesis_ambiguities.md) on recorded paths whose
+    answers are known: the closest approach, the first and the last downward
+    crossing (interpolated), and the closest approach when it never crosses."""
     into, short, qv = _synthetic_paths()
-    traj = _recorded(alt, np.stack([into, short]), np.stack([qv, qv]))
-    taus = jnp.asarray([35.0, 35.0])
-    a = alt._score_batch(traj, taus, _plans(2))
-    d = default._score_batch(traj, taus, _plans(2))
-    want = [np.linalg.norm(s[:, 0:3] - s[:, 3:6], axis=1).min() for s in (into, short)]
-    np.testing.assert_allclose(a.ball_distance, want, rtol=1e-6)
-    np.testing.assert_allclose(d.ball_distance, [0.03, np.hypot(0.1, 0.05)], atol=1e-4)
-    assert float(a.ball_distance[0]) < float(d.ball_distance[0])  # it differs
+    twice = _twice_down_path()
+    qv2 = np.zeros((twice.shape[0], 7), np.float32)
+    closest = [
+        np.linalg.norm(p[:, 0:3] - p[:, 3:6], axis=1).min() for p in (into, short)
+    ]
+    want = {
+        "first_crossing": ([0.03, np.hypot(0.1, 0.05)], 0.15),
+        "closest": (
+            closest,
+            np.linalg.norm(twice[:, 0:3] - twice[:, 3:6], axis=1).min(),
+        ),
+        "kober_peters": ([0.03, np.hypot(0.1, 0.05)], 0.02),
+    }
+    assert set(ball_in_cup.REWARD_FORMS) == set(want)
+    for form, (d_two, d_twice) in want.items():
+        task = BallInCup(horizon=HORIZON, batch_mode="map", reward_form=form)
+        traj = _recorded(task, np.stack([into, short]), np.stack([qv, qv]))
+        info = task._score_batch(traj, jnp.asarray([35.0, 35.0]), _plans(2))
+        np.testing.assert_allclose(info.ball_distance, d_two, atol=1e-4, err_msg=form)
+        traj = _recorded(task, twice[None], qv2[None])
+        info = task._score_batch(traj, jnp.asarray([35.0]), _plans(1))
+        np.testing.assert_allclose(
+            info.ball_distance, [d_twice], atol=2e-3, err_msg=form
+        )
+    assert BallInCup(horizon=HORIZON).reward_form == "closest"
     with pytest.raises(ValueError, match="reward_form must be one of"):
         BallInCup(horizon=HORIZON, reward_form="nope")
+
+
+def test_capped_penalties_keep_finite_policies_above_diverged_ones(task):
+    """With the caps (the default) a plan clamped by 5 m scores d = 2 m and an
+    eq. (44) reward no lower than a diverged world's; without them it scored
+    far below."""
+    into, short, qv = _synthetic_paths()
+    traj = _recorded(task, np.stack([into, short]), np.stack([qv, qv]))
+    taus = jnp.asarray([35.0, 35.0])
+    capped = task._score_batch(traj, taus, _plans(2, ik_error=5.0)).result
+    assert task.cap_penalties
+    np.testing.assert_allclose(capped.distance, [WORST_DISTANCE] * 2)
+    assert np.all(np.asarray(capped.reward_lin) >= base.WORST_REWARD_LIN)
+    assert not np.any(np.asarray(capped.diverged))
+    raw = BallInCup(horizon=HORIZON, batch_mode="map", cap_penalties=False)
+    r = raw._score_batch(traj, taus, _plans(2, ik_error=5.0)).result
+    assert np.all(np.asarray(r.reward_lin) < base.WORST_REWARD_LIN)
 
 
 def test_world_is_the_one_unit_conversion(task):
@@ -251,20 +293,20 @@ def test_world_is_the_one_unit_conversion(task):
     assert np.count_nonzero(dz) == 1 and np.max(dz) == pytest.approx(0.01, abs=1e-6)
 
 
-def test_demo_close_at_tau0_and_smooth_in_tau(full_task):
-    """Full 2.5 s episodes on MuJoCo C (MJX agrees: tests/test_mjx_parity.py)."""
+def test_demo_catches_at_tau0_and_is_smooth_in_tau(full_task):
+    """Full 2.5 s episodes on MuJoCo C (MJX agrees: tests/test_mjx_parity.py).
+    The demonstration was recorded for tau0, as the thesis's was."""
     thetas = np.tile(full_task.demo_theta(), (N_WORLDS, 1))
     info = full_task.rollout_info_c(thetas, full_task.tau_values)
     d = np.asarray(info.result.distance)
     i0 = int(np.argmin(np.abs(full_task.tau_values - full_task.tau0)))
-    assert not bool(info.result.success[i0])
-    assert 0.05 < d[i0] < 0.2
+    assert bool(info.result.success[i0]) and d[i0] < 0.03
+    assert int(np.sum(np.asarray(info.result.success))) == 1  # only at tau0
     assert np.all(np.asarray(info.ik_error) < 1e-3)
-    # Neighbouring string lengths (1 cm apart) move d by at most 12 cm (the
-    # demo's d(tau) is V-shaped, about 6 cm per cm on its flanks, up to 10 cm
-    # across its tip; a demo whose first rise falls short of the rim for some
-    # strings jumps by 20 cm and more).
-    assert np.max(np.abs(np.diff(d))) < 0.12
+    # d (closest approach) falls towards tau0 from both ends: V-shaped, 3-5 cm
+    # per cm on its flanks, so every string length has a slope to follow.
+    assert np.all(np.diff(d[: i0 + 1]) < 0) and np.all(np.diff(d[i0:]) > 0)
+    assert np.max(np.abs(np.diff(d))) < 0.06
 
 
 def test_cup_follows_the_plan(full_task):
@@ -279,8 +321,11 @@ def test_cup_follows_the_plan(full_task):
     assert qpos.shape == (full_task.n_control + 1, full_task.mj_model.nq)
 
 
-def test_power_learns_tau0_from_the_demo(full_task):
-    """PoWER (MuJoCo C rollouts) from the demo reaches success within 10 updates."""
+def test_power_learns_a_string_length_the_demo_misses(full_task):
+    """PoWER (MuJoCo C rollouts) from the demo, which misses at 33 cm by 9 cm,
+    reaches success there within 10 updates (the demo catches at tau0 only;
+    measured with 16 seeds: all succeed by update 10)."""
+    tau = 33.0
     n_seeds, n_rollouts = 2, 12
     cfg = power.PowerConfig(n_params=40, n_rollouts=n_rollouts, n_best=10, memory=100)
     theta0 = jnp.asarray(full_task.demo_theta())
@@ -290,7 +335,7 @@ def test_power_learns_tau0_from_the_demo(full_task):
     first = [None] * n_seeds
     for it in range(11):
         means = np.stack([np.asarray(s.theta) for s in states])
-        ok = np.asarray(full_task.rollout_c(means, np.full(n_seeds, 35.0)).success)
+        ok = np.asarray(full_task.rollout_c(means, np.full(n_seeds, tau)).success)
         first = [f if f is not None or not o else it for f, o in zip(first, ok)]
         if all(f is not None for f in first):
             break
@@ -299,7 +344,7 @@ def test_power_learns_tau0_from_the_demo(full_task):
             keys[i], k = jax.random.split(keys[i])
             samples.append(np.asarray(power.sample(k, cfg, states[i])))
         res = full_task.rollout_c(
-            np.concatenate(samples), np.full(n_seeds * n_rollouts, 35.0)
+            np.concatenate(samples), np.full(n_seeds * n_rollouts, tau)
         )
         ret = np.asarray(res.reward_exp).reshape(n_seeds, n_rollouts)
         states = [
@@ -307,7 +352,7 @@ def test_power_learns_tau0_from_the_demo(full_task):
             for s, x, r in zip(states, samples, ret)
         ]
     assert first[0] is not None and first[1] is not None, first
-    assert max(first) <= 10
+    assert 1 <= min(first) and max(first) <= 10
 
 
 def _load_script(name):

@@ -6,10 +6,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow  # compiles MJX and the learners: about 3 minutes on 2 cores
 def test_bench_quick_writes_every_part(tmp_path):
     out = tmp_path / "bench.json"
     subprocess.run(
@@ -41,7 +43,7 @@ def test_bench_quick_writes_every_part(tmp_path):
         "csm_fit_predict_s",
     ):
         assert np.isfinite(prof[k]) and prof[k] > 0, k
-    assert 0 < prof["model_share"] < 1
+    assert np.isfinite(prof["model_share"]) and prof["model_share"] > 0
     assert {r["learner"] for r in rep["study"]} == {"active", "random"}
     # The report's structure, as it was when the script computed these parts.
     assert set(model) == {

@@ -114,7 +114,7 @@ def test_cli_rollout_prints_json(capsys):
     )
     out = capsys.readouterr().out
     res = json.loads(out[out.index("{") :])
-    assert res["tau"] == 35.0 and res["success"] is False  # the demo misses at tau0
+    assert res["tau"] == 35.0 and res["success"] is True  # the demo catches at tau0
     assert 0.0 < res["reward_exp"] < 1.0
     with pytest.raises(SystemExit, match="tau must lie"):
         cli.main(["rollout", "--task", "ball_in_cup", "--tau", "50", "--backend", "c"])

@@ -10,13 +10,17 @@ by exact planar inverse kinematics that keeps the cup upright
 
 Rewards (both forms from one rollout, ``base.rewards_from``):
 
-* d: the distance between the ball's centre and the rim centre where the ball
-  first passes down through the rim plane (linear interpolation between the
-  two control steps that bracket the crossing); if it never does, its closest
-  approach to the rim centre over the episode. A target outside the arm's
+* d (default ``reward_form="closest"``): the closest approach of the ball's
+  centre to the rim centre over the episode. ``"first_crossing"`` takes the
+  distance where the ball first passes down through the rim plane (linear
+  interpolation between the two control steps that bracket the crossing),
+  ``"kober_peters"`` where it last does; both fall back to the closest
+  approach when it never does. docs/thesis_ambiguities.md ("which d") says
+  why the default is the closest approach. A target outside the arm's
   workspace or joint limits is clamped (``planar_ik``) and its largest clamp
   distance e (m) is added: the reward's distance is ``d + e``
-  (``RolloutResult.distance``).
+  (``RolloutResult.distance``), capped at 2 m, and a finite world's eq. (44)
+  reward is never below a diverged world's (``cap_penalties``).
 * sum v: sum over the control steps (100 Hz) of the absolute joint velocities
   of all seven joints (rad/s).
 * success: the ball's centre is inside the cup (below the rim plane, above the
@@ -37,9 +41,8 @@ same plans: much faster on a CPU, and the reference of the MJX parity test.
 
 The distance d is one entry of ``REWARD_FORMS`` (``BallInCup(reward_form=...)``):
 a function of the running terms and the recorded sensordata of the whole
-episode. Another reading of d (e.g. the closest approach, or the in-rim-plane
-distance at a crossing) is another entry; the plan and the physics stay as
-they are.
+episode. Another reading of d is another entry; the plan and the physics stay
+as they are.
 """
 
 from __future__ import annotations
@@ -320,8 +323,8 @@ class BallInCup(ArmTask):
         map_batch_size: int | None = None,
         demo_via=DEMO_VIA,
         physics: dict | None = None,
-        reward_form: str = "first_crossing",
-        cap_penalties: bool = False,
+        reward_form: str = "closest",
+        cap_penalties: bool = True,
     ):
         if reward_form not in REWARD_FORMS:
             raise ValueError(
