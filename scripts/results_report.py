@@ -303,6 +303,11 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"error: no results folder {d}")
     results = load_results(dirs)
     text = build_report(results, docs, dirs if len(dirs) > 1 else dirs[0])
+    # A hand-written note before the summary (what the runs predate), if any.
+    preface = docs / "results_preface.md"
+    if preface.is_file() and "\n## Summary" in text:
+        head, tail = text.split("\n## Summary", 1)
+        text = head + "\n" + preface.read_text().strip() + "\n\n## Summary" + tail
     # Hand-written reading of the numbers, kept across regenerations.
     notes = docs / "results_discussion.md"
     if notes.is_file():
