@@ -88,8 +88,10 @@ class GPConfig:
       learning_rate: Adam's initial step (log units), cosine-decayed to 1 %.
       restart_spread: restarts 1.. start at ``init + U(-s, s)`` (log units).
       polish_steps: L-BFGS steps (optax, zoom line search, clipped to the
-        bounds) from each restart's best Adam point; 0 for none. Adam alone
-        stops up to about 1 nat short of the evidence optimum on some data.
+        bounds) from each restart's best Adam point; 0 (the default) for none.
+        Off in the learners: with it their EISP turned NaN after a few blocks
+        on the toy task (cause not found yet), although the fit alone reached
+        scikit-learn's optimum within 0.1 nats on 20 recorded reward vectors.
       fixed: names of ``GPParams`` fields that ``fit`` leaves at ``init``.
       *_bounds: (low, high) bounds of each log-parameter, as scikit-learn's
         default (1e-5, 1e5) in natural units.

@@ -88,7 +88,7 @@ class LearnerConfig:
       gp_steps: Adam steps of each reward-GP evidence fit.
       gp_restarts: random restarts of each reward-GP fit.
       gp_polish_steps: L-BFGS steps after each restart's Adam run
-        (``gp.GPConfig.polish_steps``).
+        (``gp.GPConfig.polish_steps``); 0, see there.
       gp_normalize: fit the reward GP to normalised rewards (zero mean, unit
         variance; scikit-learn's ``normalize_y``), docs/design.md.
     """
@@ -111,7 +111,7 @@ class LearnerConfig:
     lr_model: Literal["exponential", "exponential_c0", "logistic"] = "exponential"
     gp_steps: int = 300
     gp_restarts: int = 8
-    gp_polish_steps: int = 20
+    gp_polish_steps: int = 0
     gp_normalize: bool = True
 
     def replace(self, **kw) -> LearnerConfig:

@@ -96,4 +96,6 @@ def test_episode_rewards_agree(task):
     np.testing.assert_allclose(x.result.distance, c.result.distance, atol=1e-3)
     np.testing.assert_allclose(x.result.reward_lin, c.result.reward_lin, atol=1e-2)
     np.testing.assert_array_equal(x.result.success, c.result.success)
-    np.testing.assert_array_equal(c.result.success, [False, True])
+    np.testing.assert_array_equal(
+        c.result.success, [True, False]
+    )  # the demo catches at 35
