@@ -4,7 +4,7 @@
 The records in ``tests/data/experiments_regression/`` were written by this file
 (``python tests/test_experiments_regression.py``) from the code as it was
 before the move, and written again when the reward GP's defaults changed
-(normalised targets, 8 restarts, an L-BFGS polish): that changed the active
+(normalised targets, 8 restarts): that changed the active
 and da Silva learners' numbers; the random-order ones moved by at most
 1.2e-7 (one float32 ulp) and every PoWER number
 stayed as recorded. The computed numbers (rewards, success rates, updates, fitted
