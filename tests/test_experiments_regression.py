@@ -4,10 +4,9 @@
 The records in ``tests/data/experiments_regression/`` were written by this file
 (``python tests/test_experiments_regression.py``) from the code as it was
 before the move, and written again when the reward GP's defaults changed
-(normalised targets, 8 restarts): that changed the active
-and da Silva learners' numbers; the random-order ones moved by at most
-1.2e-7 (one float32 ulp) and every PoWER number
-stayed as recorded. The computed numbers (rewards, success rates, updates, fitted
+(normalised targets, 8 restarts): against the records made before the move,
+the da Silva learner's choices changed, every other history moved by at most
+1.2e-7 (one float32 ulp). The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with
