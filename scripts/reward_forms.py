@@ -71,7 +71,7 @@ def keys_for(seed0: int, seeds: np.ndarray, tags: np.ndarray, n_updates: int):
     return power_curves.fold_in_keys(ks, n_updates)
 
 
-def judge(curves, taus_b, start_b, seed_b, taus) -> dict:
+def judge(curves, taus_b, start_b, taus) -> dict:
     """K1 cells, K2 order statistics and success curves of phase B."""
     r = np.asarray(curves.reward_lin)  # (U+1, B)
     ok = np.asarray(curves.success)
@@ -194,7 +194,7 @@ def main(argv=None) -> int:
         tags = 1 + 100 * start_b + np.searchsorted(taus, taus_b)
         kb = keys_for(a.seed, seed_b, tags.astype(np.int32), a.updates)
         cb = run_a(kb, jnp.asarray(taus_b), jnp.asarray(start))
-        out = judge(cb, taus_b, start_b, seed_b, taus)
+        out = judge(cb, taus_b, start_b, taus)
         out.update(
             form=form,
             cap_penalties=cap,

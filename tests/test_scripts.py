@@ -563,7 +563,6 @@ def test_reward_forms_judges_cells_and_order_as_the_criteria_say():
     S = 4  # seeds; runs: start x tau x seed
     taus_b = np.tile(np.repeat(taus, S), 2)
     start_b = np.repeat(np.arange(2), 2 * S)
-    seed_b = np.tile(np.arange(S), 4)
     B = len(taus_b)
     r = np.full((3, B), -10.0)
     ok = np.zeros((3, B), bool)
@@ -574,7 +573,7 @@ def test_reward_forms_judges_cells_and_order_as_the_criteria_say():
     # below a failure (-10 < -9.4): one violated string length.
     ok[-1, 8:12] = True
     curves = SimpleNamespace(reward_lin=r, success=ok, distance=np.zeros((3, B)))
-    out = rf.judge(curves, taus_b, start_b, seed_b, taus)
+    out = rf.judge(curves, taus_b, start_b, taus)
     passes = {(c["start"], c["tau"]): c["passes"] for c in out["cells"]}
     assert passes == {
         ("demo", 29.0): True,
