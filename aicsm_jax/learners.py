@@ -73,7 +73,9 @@ class LearnerConfig:
       eisp_variant: eq. (38) ``"as_written"`` (Delta R(tau), the default) or
         ``"candidate"`` (Delta R(tau_c)); docs/thesis_ambiguities.md.
       n_rollouts: PoWER rollouts per update (N of Algorithm 1).
-      n_best: PoWER importance sampler: best n of all rollouts on the task.
+      n_best: PoWER importance sampler: best n of the rollouts it ranks.
+      power_reuse: the sampler ranks all rollouts of the current task's block
+        (True) or only the current update's N (False; ``power.PowerConfig``).
       sigma_scale: multiplies the task's ``exploration_std()``.
       sigma_decay: PoWER exploration decay per update (1 = fixed).
       csm_kernel: ``"gpdmp"`` (squared dot product) or ``"rbf"``.
@@ -102,6 +104,7 @@ class LearnerConfig:
     eisp_variant: Literal["as_written", "candidate"] = "as_written"
     n_rollouts: int = 10
     n_best: int = 10
+    power_reuse: bool = True
     sigma_scale: float = 1.0
     sigma_decay: float = 1.0
     csm_kernel: Literal["gpdmp", "rbf"] = "gpdmp"
@@ -266,6 +269,7 @@ class Learner:
                 cfg.n_best, cfg.n_rollouts * max(cfg.block_updates, cfg.n_init_updates)
             ),
             sigma_decay=cfg.sigma_decay,
+            reuse=cfg.power_reuse,
         )
         self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
         self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)

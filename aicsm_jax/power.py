@@ -11,7 +11,8 @@ sampler), and move to their return-weighted mean (line 5):
 Choices (each one a resolved ambiguity of the thesis text):
 
 * The importance sampler ranks every rollout ever made, not only the N of this
-  iteration (as Kober & Peters' reference code does). The memory is a
+  iteration (as Kober & Peters' reference code does); ``reuse=False`` ranks
+  only this iteration's N. The memory is a
   fixed-capacity keep-best buffer of M rollouts, sorted by return, best first;
   on a tie the newer rollout ranks first. Only its first ``n_best`` entries enter
   the update; a larger M only keeps more history for inspection.
@@ -49,8 +50,11 @@ class PowerConfig:
     Attributes:
       n_params: P, size of theta.
       n_rollouts: N, rollouts sampled per iteration.
-      n_best: rollouts of all iterations the update uses (importance sampler).
+      n_best: rollouts the update uses (importance sampler).
       memory: M, capacity of the keep-best rollout memory, >= n_best.
+      reuse: True ranks the rollouts of all iterations so far (the memory);
+        False only this iteration's N ("best n << N per iteration", the
+        thesis's wording; the memory then holds only the last iteration).
       sigma_decay: factor applied to sigma after every update, > 0.
       min_sigma: floor of sigma after decay, >= 0.
     """
@@ -61,6 +65,7 @@ class PowerConfig:
     memory: int = 200
     sigma_decay: float = 1.0
     min_sigma: float = 0.0
+    reuse: bool = True
 
     def __post_init__(self):
         for name in ("n_params", "n_rollouts", "n_best", "memory"):
@@ -69,6 +74,13 @@ class PowerConfig:
                 raise TypeError(f"{name} must be an int, got {v!r}")
             if v < 1:
                 raise ValueError(f"{name} must be >= 1, got {v}")
+        if not isinstance(self.reuse, bool):
+            raise TypeError(f"reuse must be a bool, got {self.reuse!r}")
+        if not self.reuse and self.n_best > self.n_rollouts:
+            raise ValueError(
+                f"without reuse n_best must be <= n_rollouts, got "
+                f"n_best={self.n_best}, n_rollouts={self.n_rollouts}"
+            )
         if self.n_best > self.memory:
             raise ValueError(
                 f"n_best must be <= memory, got n_best={self.n_best}, "
@@ -222,7 +234,8 @@ def _update(
     # they win ties under the stable sort).
     cand_theta = jnp.concatenate([thetas, state.mem_theta])
     cand_return = jnp.concatenate([r, state.mem_return])
-    cand_valid = jnp.concatenate([jnp.ones_like(r, bool), state.mem_valid])
+    old_valid = state.mem_valid if cfg.reuse else jnp.zeros_like(state.mem_valid)
+    cand_valid = jnp.concatenate([jnp.ones_like(r, bool), old_valid])
     rank_key = jnp.where(cand_valid, cand_return, -jnp.inf)
     order = jnp.argsort(-rank_key, stable=True)[: cfg.memory]
     mem_theta = cand_theta[order]

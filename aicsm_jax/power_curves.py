@@ -32,17 +32,21 @@ class PowerCurves(NamedTuple):
     diverged: Array  # (U+1, B) bool
 
 
-def config(task, n_updates: int, n_rollouts: int, n_best: int) -> power.PowerConfig:
+def config(
+    task, n_updates: int, n_rollouts: int, n_best: int, reuse: bool = True
+) -> power.PowerConfig:
     """PoWER settings for ``n_updates`` updates of ``n_rollouts`` on ``task``.
 
     The memory holds every rollout of the run (it only keeps history; the
-    update uses the best ``n_best`` of the rollouts made so far).
+    update uses the best ``n_best`` of the rollouts made so far, or with
+    ``reuse=False`` of the current update's).
     """
     return power.PowerConfig(
         n_params=task.n_params,
         n_rollouts=n_rollouts,
         n_best=n_best,
         memory=max(n_best, n_rollouts * n_updates),
+        reuse=reuse,
     )
 
 

@@ -54,6 +54,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--tau0-updates", type=int, default=10, help="phase A updates")
     p.add_argument("--rollouts", type=int, default=10)
     p.add_argument("--n-best", type=int, default=10)
+    p.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="PoWER ranks only each update's rollouts (power.PowerConfig.reuse)",
+    )
     p.add_argument("--taus", type=float, nargs="*", default=None, help="default grid")
     p.add_argument("--horizon", type=float, default=None)
     p.add_argument("--no-cap", action="store_true", help="uncapped penalties")
@@ -175,7 +180,11 @@ def main(argv=None) -> int:
         start_b = np.repeat(np.arange(2), K * S)
         B = len(taus_b)
         cfg = power_curves.config(
-            task, max(a.updates, a.tau0_updates), a.rollouts, a.n_best
+            task,
+            max(a.updates, a.tau0_updates),
+            a.rollouts,
+            a.n_best,
+            reuse=not a.no_reuse,
         )
         # On MJX phase A uses phase B's batch size so both share one program.
         B_a = B if a.backend == "mjx" else S
@@ -205,6 +214,7 @@ def main(argv=None) -> int:
             tau0_updates=a.tau0_updates,
             rollouts=a.rollouts,
             n_best=a.n_best,
+            reuse=not a.no_reuse,
             horizon=task.horizon,
             tau0_success_curve=success_tau0.round(4).tolist(),
             tau0_seeds=B_a,

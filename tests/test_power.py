@@ -14,12 +14,15 @@ def _cfg(**kw) -> power.PowerConfig:
     return power.PowerConfig(**base)
 
 
-def _reference_run(theta0, batches, n_best, memory):
-    """Algorithm 1, lines 4-5, written out: rank all rollouts so far, best first."""
+def _reference_run(theta0, batches, n_best, memory, reuse=True):
+    """Algorithm 1, lines 4-5, written out: rank all rollouts so far (or, without
+    reuse, this iteration's), best first."""
     theta = np.asarray(theta0, np.float64)
     seen = []  # (return, -order, theta): newer wins ties
     thetas_out = []
     for k, (thetas, returns) in enumerate(batches):
+        if not reuse:
+            seen = []
         for i, (th, r) in enumerate(zip(thetas, returns, strict=True)):
             seen.append((float(r), k * len(returns) - i, np.asarray(th)))
         seen.sort(key=lambda e: (-e[0], -e[1]))
@@ -52,6 +55,31 @@ def test_update_matches_reference():
     assert bool(state.mem_valid.all())
     np.testing.assert_allclose(state.mem_return, ref_kept, rtol=1e-6)
     assert int(state.iteration) == 4
+
+
+def test_update_without_reuse_ranks_only_this_iterations_rollouts():
+    cfg = _cfg(n_best=2, reuse=False)
+    rng = np.random.default_rng(1)
+    theta0 = rng.normal(size=3).astype(np.float32)
+    state = power.init(cfg, theta0, 0.5)
+    # Returns fall over the iterations: with reuse the first batch's rollouts
+    # would stay the best ones; without it each update uses its own batch.
+    batches = [
+        (
+            rng.normal(size=(4, 3)).astype(np.float32),
+            (rng.uniform(size=4) / (1 + 10 * k)).astype(np.float32),
+        )
+        for k in range(4)
+    ]
+    ref, _ = _reference_run(theta0, batches, 2, cfg.memory, reuse=False)
+    ref_reuse, _ = _reference_run(theta0, batches, 2, cfg.memory, reuse=True)
+    assert not np.allclose(ref[-1], ref_reuse[-1], atol=1e-3)
+    for (thetas, returns), want in zip(batches, ref, strict=True):
+        state = power.update(cfg, state, jnp.asarray(thetas), jnp.asarray(returns))
+        np.testing.assert_allclose(state.theta, want, rtol=1e-5, atol=1e-6)
+    assert int(state.mem_valid.sum()) == 4  # only the last iteration's rollouts
+    with pytest.raises(ValueError, match="without reuse n_best must be <= n_rollouts"):
+        _cfg(n_best=5, reuse=False)
 
 
 def test_first_update_with_fewer_rollouts_than_n_best():
