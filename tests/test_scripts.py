@@ -206,6 +206,12 @@ def test_active_vs_random_studies_and_stats(results):
         ]
         cens = [np.where(np.isfinite(f), f, p.updates + 1.0) for f in first]
         assert b["mann_whitney_updates"] == pytest.approx(stats.mann_whitney_u(*cens))
+        # censored statistics: log-rank and Kaplan-Meier of the same seeds
+        assert b["logrank"] == pytest.approx(stats.logrank(*first, p.updates))
+        assert b["km_median"]["active"] == stats.km_median(first[0], p.updates)
+        after = b["after_init_updates"]["active"]
+        assert after["n_seeds"] == int(k)
+        assert after["censored_at"] == p.updates - b["n_init_updates"] + 1
     assert "Fig. 22" in res["figures"]
     # how the seeds end, and where each group practised
     oc = res["numbers"]["outcomes"]
@@ -217,8 +223,9 @@ def test_active_vs_random_studies_and_stats(results):
         share = np.asarray(oc[learner]["practised_share"]["all"])
         assert share.shape == (len(h["tau_values"]),)
         assert share.sum() == pytest.approx(1.0)
-    png = results / "active-vs-random" / "toy" / res["figures"]["outcomes"]
-    assert png.read_bytes()[:8] == PNG_MAGIC
+    for fig in ("outcomes", "kaplan_meier"):
+        png = results / "active-vs-random" / "toy" / res["figures"][fig]
+        assert png.read_bytes()[:8] == PNG_MAGIC
 
 
 def test_reanalyse_reuses_the_studies_and_keeps_the_record(results, capsys):

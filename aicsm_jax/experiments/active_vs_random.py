@@ -1,9 +1,13 @@
 """5.4: Algorithm 2 (active) vs random task order (Figs. 22-23).
 
 Two learner studies on the same seeds; updates to success on every task
-parameter, the random learner's success rate where the active one succeeds,
-bootstrap intervals, a Mann-Whitney test on the updates and a permutation test
-on the skill performance, and how the seeds end (where each group practised).
+parameter (right-censored at the budget: Kaplan-Meier curves, their medians
+with intervals and a log-rank test; counted with and without the initial
+updates on tau0), the random learner's success rate where the active one
+succeeds and at the thesis's update, the spread of 5-seed subsamples (the
+thesis's run count), bootstrap intervals, a Mann-Whitney test on the updates
+and a permutation test on the skill performance, and how the seeds end (where
+each group practised).
 """
 
 from __future__ import annotations
@@ -51,6 +55,8 @@ THESIS = {
     "random_success_pct": {"ball_in_cup": 75.0, "basketball": 80.0},
 }
 LEARNERS = ("active", "random")
+THESIS_RUNS = 5  # the thesis averages 5 runs per learner
+N_SUBSAMPLES = 2000  # random subsamples of THESIS_RUNS seeds
 STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
 
 
@@ -103,11 +109,52 @@ def compute(task, o: Options, out: Path) -> dict:
 
 
 # ------------------------------------------------------------------- analysis
-def compare(results: dict, n: int, U: int) -> dict:
+def subsample_spread(
+    fa: np.ndarray, sr_rand: np.ndarray, U: int, k: int = THESIS_RUNS
+) -> dict | None:
+    """What k-seed runs of ours would report: 95 % ranges over random k-subsets.
+
+    Args:
+      fa: (n,) the active learner's updates to success (inf: never).
+      sr_rand: (n,) random order's success rate (%) at the thesis's update.
+
+    The active median counts "never" as U + 1 (reported as None beyond U).
+    """
+    n = fa.size
+    if n <= k:
+        return None
+    rng = np.random.default_rng(0)
+    idx = np.stack([rng.choice(n, k, replace=False) for _ in range(N_SUBSAMPLES)])
+    med = np.median(censor(fa, U)[idx], axis=1)
+    rate = sr_rand[idx].mean(axis=1)
+    lo_m, hi_m = np.quantile(med, [0.025, 0.975])
+    return {
+        "k": k,
+        "n_subsamples": N_SUBSAMPLES,
+        "active_median_range": [None if v > U else float(v) for v in (lo_m, hi_m)],
+        "random_rate_at_thesis_update_range_pct": [
+            float(v) for v in np.quantile(rate, [0.025, 0.975])
+        ],
+    }
+
+
+def compare(
+    results: dict, n: int, U: int, n_init: int = 0, task_name: str = ""
+) -> dict:
     """The statistics of 5.4 over the first n seeds of both studies."""
     fa = updates_to_success(results["active"]["success_rate"][:n])
     fr = updates_to_success(results["random"]["success_rate"][:n])
     sa, sr_ = success_stats(fa, U), success_stats(fr, U)
+    th_u = THESIS["active_updates"].get(task_name)
+    sr_th = (
+        100 * np.asarray(results["random"]["success_rate"][:n, min(th_u, U) - 1])
+        if th_u
+        else None
+    )
+    after_init = {  # updates counted from the end of the initial run on tau0
+        k: success_stats(np.maximum(f - n_init, 0.0), U - n_init)
+        for k, f in (("active", fa), ("random", fr))
+    }
     m = sa["median"]
     at = math.ceil(m) if m is not None else U
     sr_rand = 100 * np.asarray(results["random"]["success_rate"][:n, at - 1])
@@ -138,6 +185,32 @@ def compare(results: dict, n: int, U: int) -> dict:
             ]
             for k in results
         },
+        "kaplan_meier": {
+            "active": stats.kaplan_meier(fa, U),
+            "random": stats.kaplan_meier(fr, U),
+        },
+        "km_median": {
+            "active": stats.km_median(fa, U),
+            "random": stats.km_median(fr, U),
+        },
+        "logrank": stats.logrank(fa, fr, U),
+        "at_full_success_at_last_update_pct": {
+            k: 100
+            * float(
+                np.mean(np.asarray(results[k]["success_rate"][:n, -1]) >= 1.0 - 1e-6)
+            )
+            for k in LEARNERS
+        },
+        "n_init_updates": int(n_init),
+        "after_init_updates": after_init,
+        "thesis_update": th_u,
+        "random_success_rate_at_thesis_update_pct": (
+            None if sr_th is None else float(sr_th.mean())
+        ),
+        "random_success_rate_at_thesis_update_ci": (
+            None if sr_th is None else stats.bootstrap_ci(sr_th, np.mean)
+        ),
+        "subsamples": None if sr_th is None else subsample_spread(fa, sr_th, U),
     }
 
 
@@ -182,7 +255,9 @@ def analyse(task, o: Options, results: dict) -> dict:
     subsets = sorted({int(n) for n in o.report_seeds if 1 <= int(n) < S} | {S})
     n_init = init_updates(o, task.name)
     return {
-        "by_seed_count": {str(n): compare(results, n, U) for n in subsets},
+        "by_seed_count": {
+            str(n): compare(results, n, U, int(n_init), task.name) for n in subsets
+        },
         "n_updates": U,
         "outcomes": outcome_analysis(results, int(n_init)),
     }
@@ -263,6 +338,9 @@ def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
         "outcomes": save_figure(
             outcome_figure(n["outcomes"], task.name, S), out / "outcomes.png"
         ),
+        "kaplan_meier": save_figure(
+            km_figure(big, task.name, S, int(o.updates)), out / "kaplan_meier.png"
+        ),
     }
 
 
@@ -298,7 +376,30 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
             ),
         ]
     big = n["by_seed_count"][str(S)]
+    sub = big.get("subsamples")
+    if sub:  # could a 5-run study of ours have reported the thesis's numbers?
+        comps += [
+            comparison(
+                f"active: median updates to success, range of {sub['k']}-seed "
+                f"subsamples of our {S} seeds (95 %)",
+                th_u,
+                big["active"]["median"],
+                sub["active_median_range"],
+                "updates",
+                "lower",
+            ),
+            comparison(
+                f"random: success rate over tau at the thesis's update "
+                f"{big['thesis_update']}, range of {sub['k']}-seed subsamples (95 %)",
+                th_r,
+                big["random_success_rate_at_thesis_update_pct"],
+                sub["random_rate_at_thesis_update_range_pct"],
+                "%",
+                "neutral",
+            ),
+        ]
     mw, perm = big["mann_whitney_updates"], big["permutation_sp_at_update"]
+    lr, kmm = big["logrank"], big["km_median"]
     faster = mw["p"] < 0.05 and mw["p_x_greater"] < 0.5  # fewer updates to success
     sp_worse = perm["p"] < 0.05 and perm["stat"] < 0  # lower SP at that update
     std = big["sp_std_over_seeds_mean"]
@@ -316,6 +417,24 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
             f"(permutation p = {perm['p']:.3g})",
         ),
         claim(
+            "active learning succeeds on every tau earlier than random order "
+            "(5.4, log-rank)",
+            None
+            if S < MIN_SEEDS_FOR_TESTS
+            else bool(
+                lr["p"] < 0.01
+                and _km_earlier(
+                    big["kaplan_meier"]["active"],
+                    big["kaplan_meier"]["random"],
+                    int(o.updates),
+                )
+            ),
+            f"log-rank p = {lr['p']:.3g} over {S} seeds per learner; "
+            f"Kaplan-Meier median: active {kmm['active']['median']} "
+            f"(95 % CI {kmm['active']['ci']}), random {kmm['random']['median']} "
+            f"(95 % CI {kmm['random']['ci']}); 'None' is beyond the budget",
+        ),
+        claim(
             "active learning has smaller variance over runs (5.4)",
             None if S < MIN_SEEDS_FOR_TESTS else bool(std["active"] < std["random"]),
             f"std of SP over seeds, averaged over updates: active "
@@ -329,6 +448,58 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
         f"(thesis {th_r}); Mann-Whitney p = {mw['p']:.3g}"
     )
     return comps, cls, summary
+
+
+def _km_step(km: dict, t: float) -> float:
+    """Kaplan-Meier survival at update t (1 before the first success)."""
+    s = 1.0
+    for ti, si in zip(km["t"], km["survival"]):
+        if ti <= t:
+            s = si
+    return s
+
+
+def _km_earlier(km_a: dict, km_r: dict, U: int) -> bool:
+    """Active's survival is at or below random's at every update, and below at
+    some update: it succeeds earlier, not only differently."""
+    a = [_km_step(km_a, t) for t in range(1, U + 1)]
+    r = [_km_step(km_r, t) for t in range(1, U + 1)]
+    return all(x <= y + 1e-12 for x, y in zip(a, r)) and any(
+        x < y for x, y in zip(a, r)
+    )
+
+
+def km_figure(big: dict, task_name: str, n_seeds: int, U: int):
+    """Kaplan-Meier: share of seeds that have succeeded on every tau, by update."""
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for k, color in (("active", "tab:blue"), ("random", "0.45")):
+        km = big["kaplan_meier"][k]
+        t = [0.0, *km["t"], float(U)]
+        f = [0.0, *(1 - np.asarray(km["survival"])), 1 - (km["survival"] or [1])[-1]]
+        lo = [0.0, *(1 - np.asarray(km["high"])), 1 - (km["high"] or [1])[-1]]
+        hi = [0.0, *(1 - np.asarray(km["low"])), 1 - (km["low"] or [1])[-1]]
+        ax.step(t, 100 * np.asarray(f), where="post", color=color, label=k)
+        ax.fill_between(
+            t,
+            100 * np.asarray(lo),
+            100 * np.asarray(hi),
+            step="post",
+            color=color,
+            alpha=0.2,
+        )
+    ax.set_xlabel("policy updates (the initial ones on tau0 included)")
+    ax.set_ylabel("seeds with success on every tau (%)")
+    ax.set_xlim(0, U)
+    ax.set_ylim(-2, 102)
+    ax.set_title(
+        f"{task_name}: Kaplan-Meier, {n_seeds} seeds per learner, 95 % bands; "
+        f"log-rank p = {big['logrank']['p']:.2g}",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
 
 
 def _rollouts(results: dict) -> int:

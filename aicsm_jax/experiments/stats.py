@@ -10,6 +10,7 @@ as a count (``success_stats`` keeps the older reading, never = budget + 1).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -146,7 +147,10 @@ def kaplan_meier(first: np.ndarray, budget: int) -> dict:
     if not ok.any():
         return {"t": [], "survival": [], "low": [], "high": []}
     sf = stats.ecdf(censored(first, budget)).sf
-    ci = sf.confidence_interval(0.95, method="log-log")
+    with warnings.catch_warnings():
+        # Undefined where the survival is 0 or 1; those ends are set below.
+        warnings.filterwarnings("ignore", "The confidence interval is undefined")
+        ci = sf.confidence_interval(0.95, method="log-log")
     keep = np.isin(sf.quantiles, np.unique(first[ok]))
     return {
         "t": sf.quantiles[keep].tolist(),
