@@ -51,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import acquisition, csm, gp, learning_rate, power
+from aicsm_jax import acquisition, csm, gp, learning_rate, policy_search, power
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import Task
 
@@ -76,6 +76,12 @@ class LearnerConfig:
       n_best: PoWER importance sampler: best n of the rollouts it ranks.
       power_reuse: the sampler ranks all rollouts of the current task's block
         (True) or only the current update's N (False; ``power.PowerConfig``).
+      policy_search: the policy search of every update, one of
+        ``policy_search.NAMES``: ``"power"`` (Algorithm 1) or an evolution
+        strategy of evosax (``"sep_cma_es"``, ``"cma_es"``, ``"pgpe"``), which
+        samples ``n_rollouts`` per update from ``sigma_scale`` times the task's
+        exploration std; ``n_best``, ``power_reuse`` and ``sigma_decay`` are
+        PoWER's alone.
       sigma_scale: multiplies the task's ``exploration_std()``.
       sigma_decay: PoWER exploration decay per update (1 = fixed).
       csm_kernel: ``"gpdmp"`` (squared dot product) or ``"rbf"``.
@@ -105,6 +111,7 @@ class LearnerConfig:
     n_rollouts: int = 10
     n_best: int = 10
     power_reuse: bool = True
+    policy_search: Literal["power", "sep_cma_es", "cma_es", "pgpe"] = "power"
     sigma_scale: float = 1.0
     sigma_decay: float = 1.0
     csm_kernel: Literal["gpdmp", "rbf"] = "gpdmp"
@@ -144,6 +151,7 @@ class LearnerConfig:
         for name in ("delta", "dasilva_task_updates", "n_rollouts", "n_best"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        policy_search.check_name(self.policy_search, self.n_rollouts)
 
     @property
     def block_updates(self) -> int:
@@ -178,7 +186,7 @@ class LearnerState(NamedTuple):
     block_end: Array  # () int32, update index at which the current task's block ends
     task_idx: Array  # () int32, index into tau_eval of the task being practised
     n_blocks: Array  # () int32, task blocks finished after the initial one
-    power: power.PowerState
+    power: policy_search.PolicySearchState  # PoWER's or an ES's (its .theta)
     db: csm.Database
     lr: learning_rate.LRParams
     init_rewards: Array  # (n_init + 1,) eq. (44) reward at tau0 after each update
@@ -271,6 +279,8 @@ class Learner:
             sigma_decay=cfg.sigma_decay,
             reuse=cfg.power_reuse,
         )
+        # The policy search of every update: PoWER's config itself, or an ES's.
+        self.search_cfg = policy_search.config(cfg.policy_search, self.power_cfg)
         self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
         self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)
         # Section 5.2: the logistic model (eq. 43, d = best reward on tau0) goes
@@ -344,7 +354,7 @@ class Learner:
             block_end=jnp.int32(self.cfg.n_init_updates),
             task_idx=jnp.int32(self.idx0),
             n_blocks=jnp.int32(0),
-            power=power.init(self.power_cfg, self.theta_demo, self.sigma0),
+            power=policy_search.init(self.search_cfg, self.theta_demo, self.sigma0),
             db=csm.empty_database(self.csm_cfg, self.task.n_params),
             lr=learning_rate.LRParams(
                 a=jnp.float32(1.0),
@@ -427,7 +437,11 @@ class Learner:
             csm.fit(k_csm, self.csm_cfg, s.db),
             self.tau_eval[idx_new][None],
         )
-        return idx_new, eisp_new, power.init(self.power_cfg, theta_start, self.sigma0)
+        return (
+            idx_new,
+            eisp_new,
+            policy_search.init(self.search_cfg, theta_start, self.sigma0),
+        )
 
     def _step(self, s: LearnerState, u: Array) -> tuple[LearnerState, History]:
         """One policy update; ``u`` is its index, the same for every seed.
@@ -459,7 +473,7 @@ class Learner:
         # Its rollouts run here at a block's first update; later in the block the
         # previous update's physics call ran them (they depend only on its policy).
         def fresh(_):
-            thetas = power.sample(k_sample, self.power_cfg, pw)
+            thetas = policy_search.sample(k_sample, self.search_cfg, pw)
             res = self.task.evaluate(thetas, jnp.full((N,), tau))
             return thetas, res.reward_exp
 
@@ -469,11 +483,11 @@ class Learner:
             lambda _: (s.next_thetas, s.next_reward),
             None,
         )
-        pw = power.update(self.power_cfg, pw, thetas, reward)
+        pw = policy_search.update(self.search_cfg, pw, thetas, reward)
 
         # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
         # committed to D when the block ends.
-        db_prov = csm.add(s.db, tau[None], pw.theta)
+        db_prov = csm.add(s.db, tau[None], policy_search.mean(pw))
         end = u + 1 == block_end
         db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
 
@@ -488,7 +502,7 @@ class Learner:
             return ev, jnp.zeros_like(s.next_thetas), jnp.zeros_like(s.next_reward)
 
         def eval_and_next(_):
-            th_next = power.sample(k_sample_next, self.power_cfg, pw)
+            th_next = policy_search.sample(k_sample_next, self.search_cfg, pw)
             if not self.fuse_physics:
                 ev = self.task.evaluate(theta_csm, self.tau_eval)
                 nxt = self.task.evaluate(th_next, jnp.full((N,), tau))

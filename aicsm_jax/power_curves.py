@@ -1,7 +1,9 @@
-"""PoWER from a start policy on given task parameters, many runs as one batch.
+"""PoWER (or another policy search) from a start policy on given task
+parameters, many runs as one batch.
 
-Item b of a batch runs Algorithm 1 (``power.init / sample / update``) on the
-task parameter taus[b] from the start policy (by default the task's
+Item b of a batch runs a policy search (``policy_search.init / sample /
+update``: Algorithm 1 for a ``power.PowerConfig``, else an evolution strategy)
+on the task parameter taus[b] from the start policy (by default the task's
 demonstration, with the task's exploration std). Per update all B * N
 exploratory rollouts go to the task in one ``evaluate`` call, then the B mean
 policies in another; their results are the learning curves of thesis 5.2 and
@@ -17,12 +19,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from aicsm_jax import power
+from aicsm_jax import policy_search, power
 from aicsm_jax._types import Array
 
 
 class PowerCurves(NamedTuple):
-    """Mean policy before the first (index 0) and after each PoWER update."""
+    """Mean policy before the first (index 0) and after each update."""
 
     theta: Array  # (U+1, B, P) policy parameters
     reward_exp: Array  # (U+1, B) eq. (41)
@@ -33,26 +35,34 @@ class PowerCurves(NamedTuple):
 
 
 def config(
-    task, n_updates: int, n_rollouts: int, n_best: int, reuse: bool = True
-) -> power.PowerConfig:
+    task,
+    n_updates: int,
+    n_rollouts: int,
+    n_best: int,
+    reuse: bool = True,
+    search: str = "power",
+) -> policy_search.PolicySearchConfig:
     """PoWER settings for ``n_updates`` updates of ``n_rollouts`` on ``task``.
 
     The memory holds every rollout of the run (it only keeps history; the
     update uses the best ``n_best`` of the rollouts made so far, or with
-    ``reuse=False`` of the current update's).
+    ``reuse=False`` of the current update's). ``search`` names another policy
+    search of ``policy_search.NAMES`` with the same population (PoWER's
+    settings do not apply to it).
     """
-    return power.PowerConfig(
+    cfg = power.PowerConfig(
         n_params=task.n_params,
         n_rollouts=n_rollouts,
         n_best=n_best,
         memory=max(n_best, n_rollouts * n_updates),
         reuse=reuse,
     )
+    return policy_search.config(search, cfg)
 
 
 def make_power_curves(
     task,
-    cfg: power.PowerConfig,
+    cfg: policy_search.PolicySearchConfig,
     theta0: Array | None = None,
     sigma0: Array | None = None,
 ) -> Callable[[Array, Array], PowerCurves]:
@@ -60,7 +70,7 @@ def make_power_curves(
 
     Args:
       task: a ``Task`` (its ``evaluate`` takes (n, P) policies and (n,) taus).
-      cfg: PoWER settings; ``cfg.n_params`` must be the task's.
+      cfg: the policy search (``config``); ``cfg.n_params`` must be the task's.
       theta0: (P,) start policy; default the task's demonstration.
       sigma0: () or (P,) exploration std; default the task's.
 
@@ -79,23 +89,24 @@ def make_power_curves(
     def run(keys: Array, taus: Array, thetas0: Array | None = None) -> PowerCurves:
         B = taus.shape[0]
         if thetas0 is None:
-            st0 = power.init(cfg, theta0, sigma0)
+            st0 = policy_search.init(cfg, theta0, sigma0)
             st = jax.tree.map(lambda x: jnp.broadcast_to(x, (B, *x.shape)), st0)
             start = jnp.broadcast_to(theta0, (B, P))
         else:
             start = jnp.asarray(thetas0, jnp.float32)
             if start.shape != (B, P):
                 raise ValueError(f"thetas0 must have shape {(B, P)}, got {start.shape}")
-            st = jax.vmap(lambda th: power.init(cfg, th, sigma0))(start)
+            st = jax.vmap(lambda th: policy_search.init(cfg, th, sigma0))(start)
         ev0 = task.evaluate(start, taus)
 
         def step(st, ks):  # ks (B, 2): this update's key of every run
-            thetas = jax.vmap(lambda k, s: power.sample(k, cfg, s))(ks, st)
+            thetas = jax.vmap(lambda k, s: policy_search.sample(k, cfg, s))(ks, st)
             res = task.evaluate(thetas.reshape(B * N, P), jnp.repeat(taus, N))
-            st = jax.vmap(lambda s, th, r: power.update(cfg, s, th, r))(
+            st = jax.vmap(lambda s, th, r: policy_search.update(cfg, s, th, r))(
                 st, thetas, res.reward_exp.reshape(B, N)
             )
-            return st, (st.theta, task.evaluate(st.theta, taus))
+            theta = jax.vmap(policy_search.mean)(st)
+            return st, (theta, task.evaluate(theta, taus))
 
         _, (ths, evs) = jax.lax.scan(step, st, keys)
 
