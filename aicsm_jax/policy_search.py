@@ -28,17 +28,19 @@ The evolution strategies, as we set them up:
 * Start and exploration. Each searches the scaled space
   ``y = (theta - theta0) / sigma0`` from y = 0 with unit step size (CMA-ES:
   sigma = 1, C = I; PGPE: std = 1 per coordinate). So the first population is
-  ``theta0 + sigma0 * z``, z ~ N(0, I): exactly PoWER's first exploration, with
-  a per-parameter sigma0 (a task's ``exploration_std()``) for every method,
-  and CMA-ES adapts its covariance relative to it.
+  ``theta0 + sigma0 * z``, z ~ N(0, I): the distribution of PoWER's first
+  exploration (PGPE draws it in antithetic pairs), with a per-parameter sigma0
+  (a task's ``exploration_std()``) for every method, and CMA-ES adapts its
+  covariance relative to it.
 * PGPE's mean moves by plain gradient steps (``optax.sgd``, learning rate
   ``pgpe_lr``) along its estimate from centred ranks; a step scales with
   PGPE's std, so it shrinks as the std does. evosax's default, ClipUp, moves
-  at a fixed speed set for problems of unit scale: on the 40-D quadratic of
-  the tests it circled the optimum at the distance it started from.
+  at a fixed speed: on the 40-D quadratic of the tests, with its speed scaled
+  to sigma0, it circled the optimum about as far away as it started
+  (docs/design.md, "Policy search").
 * The learner restarts a method at every task block (``init`` from the CSM's
-  policy), as Algorithm 2 restarts PoWER: evolution paths and PGPE's momentum
-  do not carry across tasks.
+  policy), as Algorithm 2 restarts PoWER: evolution paths, step sizes and
+  PGPE's stds do not carry across tasks.
 
 evosax is an optional dependency (the ``es`` extra); choosing an evolution
 strategy without it raises ImportError naming the extra.

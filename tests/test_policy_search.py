@@ -1,6 +1,8 @@
 """The policy-search interface: PoWER through it is PoWER, the evolution
 strategies converge, transforms, and the learner and power curves with an ES."""
 
+import dataclasses
+import json
 import sys
 
 import jax
@@ -201,3 +203,46 @@ def test_power_curves_take_an_es():
     assert cur.theta.shape == (9, 2, TOY.n_params)
     r = np.asarray(cur.reward_exp)
     assert np.all(r[-1] > r[0]), r
+
+
+def test_ablation_variants_pair_each_es_with_its_power_counterpart():
+    from aicsm_jax.experiments import ablation
+
+    o = ablation.PRESETS["small"]
+    for es in ps.ES_NAMES:
+        assert ablation.counterpart(f"search={es}") == ablation.BASELINE
+        assert ablation.counterpart(f"random+search={es}") == "random"
+    assert ablation.counterpart("delta=1") is None
+    o = dataclasses.replace(o, variants=("random+search=pgpe", "search=pgpe"))
+    assert ablation.variants(o) == [
+        "baseline",
+        "random",
+        "random+search=pgpe",
+        "search=pgpe",
+    ]
+    assert len(ablation.plan(TOY, o)) == 4 * 3
+
+
+def test_ablation_runs_power_vs_es_at_toy_size(tmp_path):
+    from aicsm_jax.experiments import cli as xcli
+    from aicsm_jax.study import load_config
+
+    argv = ["ablation", "--task", "toy", "--scale", "small", "--seeds", "2"]
+    argv += ["--variants", "random+search=sep_cma_es", "--out", str(tmp_path)]
+    args = xcli.build_parser().parse_args(argv)
+    args.argv, args.no_compile_cache = argv, True
+    assert xcli.main(args) == 0
+    out = tmp_path / "ablation" / "toy"
+    res = json.loads((out / "result.json").read_text())
+    rows = res["numbers"]["variants"]
+    assert list(rows) == ["baseline", "random", "random+search=sep_cma_es"]
+    es = rows["random+search=sep_cma_es"]
+    assert es["vs_power"]["variant"] == "random"
+    assert 0 <= es["vs_power"]["permutation_final_sp"]["p"] <= 1
+    assert "vs_power" not in rows["random"]
+    learner = load_config(out / "random+search_sep_cma_es")["spec"]["learner"]
+    assert learner["policy_search"] == "sep_cma_es"
+    assert learner["learner"] == "random"
+    assert load_config(out / "random")["spec"]["learner"]["policy_search"] == "power"
+    # the ES's study is not PoWER's
+    assert es["final_sp_mean"] != rows["random"]["final_sp_mean"]

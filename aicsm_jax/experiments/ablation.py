@@ -1,8 +1,14 @@
 """Ablation: the thesis's hand-made choices, each varied alone from Algorithm 2's.
 
-Every variant is an active-learner study with one ``LearnerConfig`` field
-changed; the reference is the learner as configured by default ("default"),
-which is active-vs-random's active study when that one has the same settings.
+Every variant is a learner study with ``LearnerConfig`` fields changed; the
+reference is the active learner as configured by default ("default"), which is
+active-vs-random's active study when that one has the same settings (and the
+"random" variant its random study).
+
+The policy search: ``search=NAME`` runs the active learner with the evolution
+strategy NAME instead of PoWER, ``random+search=NAME`` the random order; each
+is compared with the reference and with its PoWER counterpart ("default" or
+"random", run with it).
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax import policy_search
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
@@ -52,7 +59,21 @@ VARIANTS = {
     "c_d=-0.01": {"c_d": -0.01},
     "c_d=-1": {"c_d": -1.0},
     "lr=eq45": {"lr_model": "exponential_c0"},
+    "random": {"learner": "random"},
 }
+# The policy search (aicsm_jax.policy_search): each evolution strategy with the
+# active learner and with random order.
+for _es in policy_search.ES_NAMES:
+    VARIANTS[f"search={_es}"] = {"policy_search": _es}
+    VARIANTS[f"random+search={_es}"] = {"learner": "random", "policy_search": _es}
+
+
+def counterpart(v: str) -> str | None:
+    """The PoWER variant of a ``search=`` variant (same settings), else None."""
+    kw = dict(VARIANTS[v])
+    if kw.pop("policy_search", "power") == "power":
+        return None
+    return next(u for u, ukw in VARIANTS.items() if ukw == kw)
 
 
 def describe(learner: dict) -> str:
@@ -104,17 +125,22 @@ PRESETS = {
 
 
 def variants(o: Options) -> list[str]:
-    """The variants to run, the reference first; unknown names are refused."""
+    """The variants to run, the reference first and each ``search=`` variant's
+    PoWER counterpart before it; unknown names are refused."""
     vs = list(o.variants)
     bad = [v for v in vs if v not in VARIANTS]
     if bad:
         raise SystemExit(f"error: unknown variants {bad}; choose from {list(VARIANTS)}")
-    return vs if BASELINE in vs else [BASELINE, *vs]
+    out = [BASELINE]
+    for v in vs:
+        u = counterpart(v)
+        out += [x for x in (u, v) if x is not None and x not in out]
+    return out
 
 
 def plan(task, o: Options) -> list:
     """Sequential batches of every variant's study (the reference first)."""
-    n = len([v for v in o.variants if v != BASELINE]) + 1
+    n = len(variants(o))
     one = study_plan(
         int(o.seeds), len(task.tau_values), int(o.rollouts), int(o.updates)
     )
@@ -128,14 +154,15 @@ def folder(out: Path, v: str) -> Path:
 # ---------------------------------------------------------------- computation
 def compute(task, o: Options, out: Path) -> dict:
     """Every variant's study (run, resumed, loaded or reused), keyed by name."""
-    reuse = [out.parent.parent / "active-vs-random" / task.name / "active"]
+    avr = out.parent.parent / "active-vs-random" / task.name
+    reuse = {BASELINE: [avr / "active"], "random": [avr / "random"]}
     res = {}
     for v in variants(o):
         kw = {"learner": "active", "delta": int(o.delta), "n_updates": int(o.updates)}
         kw.update(VARIANTS[v])
         cfg = learner_config(o, task.name, **kw)
         res[v] = run_or_load(
-            make_spec(task.name, cfg, o), folder(out, v), reuse if v == BASELINE else []
+            make_spec(task.name, cfg, o), folder(out, v), reuse.get(v, [])
         )
     return res
 
@@ -165,6 +192,17 @@ def analyse(task, o: Options, res: dict) -> dict:
             row["permutation_final_sp_vs_baseline"] = stats.permutation_test(
                 sp, base_sp
             )
+        u = counterpart(v)
+        if u is not None:  # the same learner with PoWER
+            first_u = updates_to_success(res[u]["success_rate"])
+            sp_u = np.asarray(res[u]["sp_exp"])[:, -1]
+            row["vs_power"] = {
+                "variant": u,
+                "mann_whitney": stats.mann_whitney_u(
+                    censor(first, U), censor(first_u, U)
+                ),
+                "permutation_final_sp": stats.permutation_test(sp, sp_u),
+            }
         rows[v] = row
     return {"variants": rows, "n_updates": U, "n_seeds": int(o.seeds)}
 
