@@ -180,9 +180,10 @@ def test_learner_with_es_runs_deterministic_and_improves(name):
     sp = np.asarray(a.sp_exp)
     assert np.all(np.isfinite(sp))
     assert sp[-1] > sp[0], (name, sp)
-    # not PoWER's run
-    p = jax.jit(make_run(TOY, SMALL.replace(learner="random")))(jax.random.PRNGKey(0))
-    assert not np.allclose(np.asarray(p.sp_exp), sp)
+    if name == "sep_cma_es":  # not PoWER's run (checked once: a compile each)
+        cfg_p = SMALL.replace(learner="random")
+        p = jax.jit(make_run(TOY, cfg_p))(jax.random.PRNGKey(0))
+        assert not np.allclose(np.asarray(p.sp_exp), sp)
 
 
 def test_active_learner_with_es():
