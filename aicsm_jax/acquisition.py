@@ -12,7 +12,11 @@ expected improvements in skill performance; :func:`select` picks the best
   GP's data and average the change of the posterior mean over the task grid.
 
 Task parameters are in the task's own units (cm for both thesis tasks); c_d is
-in 1 / unit^2, so c_d = -0.1 assumes cm.
+in 1 / unit^2, so c_d = -0.1 assumes cm. A task parameter may be a vector
+(k >= 1): the grid is (K, k), |tau - tau_c|^2 is the squared Euclidean distance
+in task units, and c_d may instead give one constant per dimension (for
+dimensions in different units, or to scale each by its grid spacing);
+docs/thesis_ambiguities.md, "Task parameters in several dimensions".
 """
 
 from __future__ import annotations
@@ -42,7 +46,10 @@ class EISPConfig:
     Attributes:
       delta: Delta, policy updates run on the selected task (5.4: 2).
       c_d: similarity constant of eq. (38), 1 / (task unit)^2 (thesis: -0.1 in
-        cm). Must be <= 0 so the gain decays with distance.
+        cm). Must be <= 0 so the gain decays with distance. A float weighs
+        the squared Euclidean distance; a tuple of k floats weighs each
+        dimension of a k-dimensional tau by its own constant,
+        ``exp(sum_j c_d[j] (tau_j - tau_c,j)^2)``.
       variant: which improvement eq. (38) spreads. ``as_written`` (the
         default): Delta R(tau), each task's own improvement, as eq. (38) is
         printed; it reproduces the thesis's 5.4 on both tasks. ``candidate``:
@@ -56,7 +63,7 @@ class EISPConfig:
     """
 
     delta: float = 2.0
-    c_d: float = -0.1
+    c_d: float | tuple[float, ...] = -0.1
     variant: Variant = "as_written"
     nonnegative: bool = True
 
@@ -67,7 +74,12 @@ class EISPConfig:
             )
         if not self.delta > 0:
             raise ValueError(f"delta must be > 0 policy updates, got {self.delta}")
-        if not self.c_d <= 0:
+        if isinstance(self.c_d, (tuple, list, np.ndarray)):
+            c = tuple(float(v) for v in np.asarray(self.c_d, float).reshape(-1))
+            if len(c) < 1 or np.ndim(self.c_d) != 1:
+                raise ValueError(f"c_d must be a float or 1-D, got {self.c_d}")
+            object.__setattr__(self, "c_d", c)
+        if not np.all(np.asarray(self.c_d) <= 0):
             raise ValueError(
                 f"c_d must be <= 0 (gain decays with distance), got {self.c_d}"
             )
@@ -141,11 +153,20 @@ def eisp_learning_rate(
     if lo_np is not None and hi_np is not None and not np.all(hi_np > lo_np):
         raise ValueError(f"need tau_high > tau_low, got {hi_np} and {lo_np}")
     volume = jnp.prod(hi - lo)
+    per_dim = isinstance(cfg.c_d, tuple)
+    if per_dim and len(cfg.c_d) != taus.shape[1]:
+        raise ValueError(
+            f"c_d has {len(cfg.c_d)} entries but tau has {taus.shape[1]} dimensions"
+        )
 
     dr = predicted_improvement(cfg, lr_cfg, lr_params, r_model)  # (K,) Delta R(tau)
 
     def one(tau_c: Array, dr_c: Array) -> Array:
-        w = jnp.exp(cfg.c_d * jnp.sum((taus - tau_c) ** 2, axis=-1))  # (K,)
+        if per_dim:
+            c_d = jnp.asarray(cfg.c_d, taus.dtype)
+            w = jnp.exp(jnp.sum(c_d * (taus - tau_c) ** 2, axis=-1))  # (K,)
+        else:
+            w = jnp.exp(cfg.c_d * jnp.sum((taus - tau_c) ** 2, axis=-1))  # (K,)
         # eq. (38): r(tau; S_{t+1}) - R(tau) = Delta R(.) exp(c_d |tau - tau_c|^2)
         gain = (dr if cfg.variant == "as_written" else dr_c) * w
         return jnp.sum(gain) / volume  # eq. (39)

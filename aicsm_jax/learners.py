@@ -164,7 +164,7 @@ class History(NamedTuple):
     success_rate: Array  # (U,) fraction of tau_eval where the CSM succeeds
     reward_exp: Array  # (U, K) CSM reward per task parameter, eq. (41)
     reward_lin: Array  # (U, K) CSM reward per task parameter, eq. (44)
-    task: Array  # (U,) task parameter practised in this update
+    task: Array  # (U,) or (U, k) task parameter practised in this update
     eisp: Array  # (U, K) last acquisition values (zeros before the first choice)
     lr_params: Array  # (U, 3) learning-rate model (a, b, c) in force
     rollouts: Array  # (U,) cumulative rollouts spent (PoWER + evaluation)
@@ -185,7 +185,7 @@ class LearnerState(NamedTuple):
     r_exp: Array  # (K,) latest CSM evaluation, eq. (41)
     r_lin: Array  # (K,) latest CSM evaluation, eq. (44)
     eisp: Array  # (K,) latest acquisition values
-    obs_x: Array  # (C, 2) da Silva observations: (tau scaled, time)
+    obs_x: Array  # (C, k + 1) da Silva observations: (tau scaled, time)
     obs_y: Array  # (C,) their eq. (44) rewards
     obs_mask: Array  # (C,) bool
     rollouts: Array  # () int32 cumulative rollouts
@@ -245,19 +245,42 @@ class Learner:
                     f"{cfg.learner!r} in {diff or ['the block schedule']}"
                 )
         taus = np.asarray(task.tau_values, dtype=np.float32)
-        self.tau_eval = jnp.asarray(taus)  # (K,)
+        if taus.ndim not in (1, 2) or taus.shape[0] < 1 or 0 in taus.shape:
+            raise ValueError(
+                f"tau_values must have shape (K,) or (K, k), got {taus.shape}"
+            )
+        # A task with a scalar tau keeps (K,) grids and (U,) task records, and
+        # every expression of the scalar path as it was (bit-identical runs);
+        # a vector tau (k >= 1 columns) goes through the (K, k) path.
+        self.vector_tau = taus.ndim == 2
+        self.tau_dim = int(taus.shape[1]) if self.vector_tau else 1
+        self.tau_eval = jnp.asarray(taus)  # (K,) or (K, k)
         self.n_tasks = int(taus.shape[0])
-        idx0 = np.flatnonzero(np.isclose(taus, task.tau0))
+        if self.vector_tau:
+            self._tau_lo = _task_bound(task, "tau_low", self.tau_dim)
+            self._tau_hi = _task_bound(task, "tau_high", self.tau_dim)
+            tau0 = np.asarray(task.tau0, np.float32)
+            if tau0.shape != (self.tau_dim,):
+                raise ValueError(
+                    f"tau0 must have shape ({self.tau_dim},), got {tau0.shape}"
+                )
+            idx0 = np.flatnonzero(np.all(np.isclose(taus, tau0), axis=1))
+        else:
+            idx0 = np.flatnonzero(np.isclose(taus, task.tau0))
         if idx0.size != 1:
             raise ValueError(f"tau0 = {task.tau0} must be one of tau_values {taus}")
         self.idx0 = int(idx0[0])
         self.capacity = cfg.n_updates + 2
+        if self.vector_tau:
+            bounds = tuple(self._tau_lo.tolist()), tuple(self._tau_hi.tolist())
+        else:
+            bounds = float(task.tau_low), float(task.tau_high)
         self.csm_cfg = csm.CSMConfig(
             kernel=cfg.csm_kernel,
             selection=cfg.selection,
             n_regions=cfg.n_regions,
-            tau_low=float(task.tau_low),
-            tau_high=float(task.tau_high),
+            tau_low=bounds[0],
+            tau_high=bounds[1],
             capacity=self.capacity,
             fit_hyper=cfg.fit_csm_hyper,
         )
@@ -303,14 +326,34 @@ class Learner:
 
     # -- helpers ---------------------------------------------------------------
     def _scaled(self, tau: Array) -> Array:
-        """Task parameter scaled to [-1, 1] (inputs of the reward GPs)."""
-        lo, hi = self.task.tau_low, self.task.tau_high
+        """Task parameter scaled to [-1, 1] (inputs of the reward GPs).
+
+        Per dimension for a vector tau (..., k).
+        """
+        if self.vector_tau:
+            lo, hi = jnp.asarray(self._tau_lo), jnp.asarray(self._tau_hi)
+        else:
+            lo, hi = self.task.tau_low, self.task.tau_high
         return 2.0 * (tau - lo) / (hi - lo) - 1.0
+
+    def _as_vec(self, tau: Array) -> Array:
+        """One task parameter, () or (k,), as the (k,) vector the CSM takes."""
+        return tau if self.vector_tau else tau[None]
+
+    def _as_grid(self, taus: Array) -> Array:
+        """Task parameters, (n,) or (n, k), as the (n, k) grid the GPs take."""
+        return taus if self.vector_tau else taus[:, None]
+
+    def _repeat(self, tau: Array, n: int) -> Array:
+        """One task parameter for a batch of n rollouts: (n,) or (n, k)."""
+        if self.vector_tau:
+            return jnp.broadcast_to(tau, (n, self.tau_dim))
+        return jnp.full((n,), tau)
 
     def csm_thetas(self, key: Array, db: csm.Database) -> Array:
         """(K, P) policies of the CSM fitted on ``db`` for every task of tau_eval."""
         model = csm.fit(key, self.csm_cfg, db)
-        return jax.vmap(lambda t: csm.predict(self.csm_cfg, model, t[None]))(
+        return jax.vmap(lambda t: csm.predict(self.csm_cfg, model, self._as_vec(t)))(
             self.tau_eval
         )
 
@@ -356,7 +399,7 @@ class Learner:
             r_exp=res.reward_exp,
             r_lin=res.reward_lin,
             eisp=jnp.zeros(K),
-            obs_x=jnp.zeros((cap, 2)),
+            obs_x=jnp.zeros((cap, self.tau_dim + 1)),
             obs_y=jnp.zeros(cap),
             obs_mask=jnp.zeros(cap, bool),
             rollouts=jnp.int32(K),
@@ -380,7 +423,7 @@ class Learner:
     def _choose_active(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
         """Algorithm 2, lines 7-13: reward GP R(tau), EISP (eqs. 36-39), eq. (40)."""
         K = self.n_tasks
-        x = self._scaled(self.tau_eval)[:, None]
+        x = self._as_grid(self._scaled(self.tau_eval))
         y = (s.r_exp if self._model_reward == "reward_exp" else s.r_lin)[:, None]
         mask = jnp.ones(K, bool)
         params = gp.fit(key, self.reward_gp, x, y, mask)
@@ -390,17 +433,20 @@ class Learner:
             self.eisp_cfg,
             self.lr_cfg,
             s.lr,
-            self.tau_eval[:, None],
+            self._as_grid(self.tau_eval),
             mu[:, 0],
-            self.task.tau_low,
-            self.task.tau_high,
+            *(
+                (self._tau_lo, self._tau_hi)
+                if self.vector_tau
+                else (self.task.tau_low, self.task.tau_high)
+            ),
         )
         return acquisition.select(eisp), eisp
 
     def _choose_dasilva(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
         """da Silva et al. 2014: spatio-temporal reward GP over (tau, time), eqs. 1-4."""
         params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
-        x = self._scaled(self.tau_eval)[:, None]
+        x = self._as_grid(self._scaled(self.tau_eval))
         eisp = acquisition.eisp_dasilva(
             self.dasilva_gp,
             params,
@@ -425,7 +471,7 @@ class Learner:
         theta_start = csm.predict(
             self.csm_cfg,
             csm.fit(k_csm, self.csm_cfg, s.db),
-            self.tau_eval[idx_new][None],
+            self._as_vec(self.tau_eval[idx_new]),
         )
         return idx_new, eisp_new, power.init(self.power_cfg, theta_start, self.sigma0)
 
@@ -460,7 +506,7 @@ class Learner:
         # previous update's physics call ran them (they depend only on its policy).
         def fresh(_):
             thetas = power.sample(k_sample, self.power_cfg, pw)
-            res = self.task.evaluate(thetas, jnp.full((N,), tau))
+            res = self.task.evaluate(thetas, self._repeat(tau, N))
             return thetas, res.reward_exp
 
         thetas, reward = jax.lax.cond(
@@ -473,7 +519,7 @@ class Learner:
 
         # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
         # committed to D when the block ends.
-        db_prov = csm.add(s.db, tau[None], pw.theta)
+        db_prov = csm.add(s.db, self._as_vec(tau), pw.theta)
         end = u + 1 == block_end
         db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
 
@@ -491,11 +537,11 @@ class Learner:
             th_next = power.sample(k_sample_next, self.power_cfg, pw)
             if not self.fuse_physics:
                 ev = self.task.evaluate(theta_csm, self.tau_eval)
-                nxt = self.task.evaluate(th_next, jnp.full((N,), tau))
+                nxt = self.task.evaluate(th_next, self._repeat(tau, N))
                 return ev, th_next, nxt.reward_exp
             res = self.task.evaluate(
                 jnp.concatenate([theta_csm, th_next]),
-                jnp.concatenate([self.tau_eval, jnp.full((N,), tau)]),
+                jnp.concatenate([self.tau_eval, self._repeat(tau, N)]),
             )
             ev = jax.tree.map(lambda x: x[:K], res)
             return ev, th_next, res.reward_exp[K:]
@@ -512,7 +558,9 @@ class Learner:
         # da Silva's observations: the reward of each learned task, at its time.
         slot = s.n_blocks
         obs_x = s.obs_x.at[slot].set(
-            jnp.stack([self._scaled(tau), s.n_blocks.astype(jnp.float32)])
+            jnp.concatenate([self._scaled(tau), s.n_blocks.astype(jnp.float32)[None]])
+            if self.vector_tau
+            else jnp.stack([self._scaled(tau), s.n_blocks.astype(jnp.float32)])
         )
         obs_y = s.obs_y.at[slot].set(ev.reward_lin[task_idx])
         obs_mask = s.obs_mask.at[slot].set(True)
@@ -570,6 +618,14 @@ class Learner:
         """Runs the whole budget of ``cfg.n_updates`` updates from a key."""
         _, hist = self.advance(self.init(key, learner_idx), self.cfg.n_updates, 0)
         return hist
+
+
+def _task_bound(task: Task, name: str, k: int) -> np.ndarray:
+    """A vector task's ``tau_low`` or ``tau_high`` as (k,) float32; checks it."""
+    v = np.asarray(getattr(task, name), np.float32)
+    if v.shape != (k,):
+        raise ValueError(f"{name} must have shape ({k},), got {v.shape}")
+    return v
 
 
 def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:

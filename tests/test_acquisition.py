@@ -1,5 +1,6 @@
 """Tests of aicsm_jax.acquisition: both EISP sweeps against independent references."""
 
+import math
 import warnings
 
 import jax
@@ -376,3 +377,54 @@ def test_exponential_eisp_does_not_depend_on_b():
     ]
     np.testing.assert_allclose(e[0], e[1], rtol=1e-4)
     np.testing.assert_allclose(e[2], e[1], rtol=1e-4)
+
+
+# ------------------------------------------------- task parameters in 2-D
+
+
+def _np_eisp_2d(grid, R, a, b, delta, c_d, variant, lo, hi):
+    """Eqs. (36)-(39) for eq. (45) (c = 0) on a (K, 2) grid, written out per
+    coordinate: the weight is exp(c1 dx^2 + c2 dy^2) with c_d = (c1, c2)."""
+    t = b - np.log(-R) / a  # eq. (36)
+    dR = -np.exp(-a * (t + delta - b)) - R  # eq. (37)
+    c1, c2 = c_d
+    vol = (hi[0] - lo[0]) * (hi[1] - lo[1])  # eq. (39)'s tau_max - tau_min in 2-D
+    out = np.zeros(len(R))
+    for kc in range(len(R)):
+        for i in range(len(R)):
+            dx, dy = grid[i, 0] - grid[kc, 0], grid[i, 1] - grid[kc, 1]
+            w = math.exp(c1 * dx * dx + c2 * dy * dy)
+            out[kc] += (dR[i] if variant == "as_written" else dR[kc]) * w
+    return out / vol
+
+
+@pytest.mark.parametrize("variant", ["as_written", "candidate"])
+@pytest.mark.parametrize("c_d", [-0.1, (-0.05, -0.4)])
+def test_eisp_on_a_product_grid_matches_numpy(variant, c_d):
+    from aicsm_jax.tasks.grid import product_grid
+
+    grid = product_grid([120.0, 122.0, 124.0, 126.0], [135.0, 136.0, 137.0])
+    R = -(0.5 + 0.02 * (grid[:, 0] - 123.0) ** 2 + 0.3 * (grid[:, 1] - 135.0))
+    lo, hi = grid.min(0), grid.max(0)
+    cfg = acq.EISPConfig(variant=variant, c_d=c_d)
+    got = acq.eisp_learning_rate(cfg, lr.eq45(), P45, grid, R, lo, hi)
+    cc = (c_d, c_d) if np.isscalar(c_d) else c_d
+    ref = _np_eisp_2d(
+        grid.astype(float), R.astype(float), 0.5, 1.0, 2.0, cc, variant, lo, hi
+    )
+    assert got.shape == (12,)
+    np.testing.assert_allclose(got, ref, rtol=1e-5)
+    # neighbours share gains: the weights are not all ~0 or ~1 on this grid
+    assert np.ptp(np.asarray(got)) > 0
+
+
+def test_per_dimension_c_d_checks():
+    with pytest.raises(ValueError, match="c_d must be <= 0"):
+        acq.EISPConfig(c_d=(-0.1, 0.2))
+    cfg = acq.EISPConfig(c_d=[-0.1, -0.2])
+    assert cfg.c_d == (-0.1, -0.2)  # stored as a tuple: the config stays hashable
+    hash(cfg)
+    grid = np.zeros((3, 3))
+    grid[:, 0] = [0.0, 1.0, 2.0]
+    with pytest.raises(ValueError, match="2 entries but tau has 3"):
+        acq.eisp_learning_rate(cfg, lr.eq45(), P45, grid, -np.ones(3), 0.0, 2.0)

@@ -239,3 +239,41 @@ def test_front_doors_raise_clear_errors():
     assert jax.jit(csm.predict, static_argnums=0)(
         cfg, model, jnp.array([44.0])
     ).shape == (4,)
+
+
+# ------------------------------------------------- task parameters in 2-D
+
+
+def truth2(t):
+    """(..., 3) policy parameters, exactly quadratic in tau = (x, y) (cm)."""
+    t = np.asarray(t, float)
+    x, y = (t[..., 0] - 180.0) / 60.0, (t[..., 1] - 145.0) / 10.0
+    return np.stack([1 + x - 0.5 * y + 0.3 * x * y, x**2 - y**2, 2 * y**2 + 0.2], -1)
+
+
+def test_gpdmp_in_two_dimensions_reproduces_a_quadratic_from_a_3x3_grid():
+    """(sigma0^2 + x . x')^2 on 2-D inputs spans the 6 quadratic monomials, so
+    the regions of a 3 x 3 grid (one sample each) determine a 2-D quadratic:
+    off-grid predictions match it; with the RBF kernel they do not."""
+    from aicsm_jax.tasks.grid import product_grid
+
+    grid = product_grid([120.0, 180.0, 240.0], [135.0, 145.0, 155.0])
+    # an old, wrong sample in the first cell is superseded by the newer one
+    samples = [(grid[0], truth2(grid[0]) + 5.0)] + [(g, truth2(g)) for g in grid]
+    test = np.random.default_rng(0).uniform([120, 135], [240, 155], (20, 2))
+    errs = {}
+    for kernel in ("gpdmp", "rbf"):
+        cfg = csm.CSMConfig(
+            tau_low=(120.0, 135.0), tau_high=(240.0, 155.0), capacity=12, kernel=kernel
+        )
+        db = csm.empty_database(cfg, 3)
+        for t, th in samples:
+            db = csm.add(db, t, th, cfg)
+        mask = np.asarray(csm.selection_mask(cfg, db))
+        assert mask.sum() == 9 and not mask[0]  # one per cell, the newest
+        model = csm.fit(jax.random.key(0), cfg, db)
+        pred = csm.predict_batch(cfg, model, test)
+        assert pred.shape == (20, 3)
+        errs[kernel] = np.max(np.abs(np.asarray(pred) - truth2(test)))
+    assert errs["gpdmp"] < 2e-3, errs
+    assert errs["rbf"] > 10 * errs["gpdmp"], errs

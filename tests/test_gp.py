@@ -347,3 +347,59 @@ def test_cholesky_loop_matches_lapack_batched_and_differentiated(x64):
     assert np.isnan(np.asarray(_cholesky_loop(-a[0]))).any()
     x = jax.vmap(spd_solve)(a, jnp.ones((5, 12)))
     np.testing.assert_allclose(np.einsum("bij,bj->bi", a, x), 1.0, rtol=1e-10)
+
+
+# ------------------------------------------------------ inputs in two dimensions
+
+
+@pytest.mark.parametrize("kind", ["rbf", "dot"])
+def test_two_dimensional_inputs_match_sklearn(x64, kind):
+    """Posterior mean, std and evidence with (M, 2) inputs, as a 2-D task
+    parameter gives the reward GP and the CSM."""
+    X, Y = _data(seed=11, n=15, d=2)
+    Xs = np.random.default_rng(12).uniform(-3.0, 3.0, (10, 2))
+    cfg, p, k = _models(kind, d=2)
+    ref = GaussianProcessRegressor(k, alpha=ALPHA, optimizer=None).fit(X, Y)
+    m_ref, s_ref = ref.predict(Xs, return_std=True)
+    mask = jnp.ones(15, bool)
+    post = gp.posterior(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    mean, var_n = gp.predict_batch(cfg, post, jnp.asarray(Xs), include_noise=True)
+    assert mean.shape == (10, 2)
+    assert _rel(mean, m_ref) < RTOL
+    assert _rel(np.sqrt(var_n), s_ref[:, 0]) < RTOL
+    lml = gp.log_marginal_likelihood(cfg, p, jnp.asarray(X), jnp.asarray(Y), mask)
+    assert _rel(lml, ref.log_marginal_likelihood_value_) < RTOL
+
+
+def test_two_dimensional_reward_gp_fit_reaches_sklearn(x64):
+    """The learners' reward GP (normalised targets) on a 5 x 5 grid of scaled
+    task parameters: our evidence fit reaches scikit-learn's optimum (to 0.01
+    nats), and the
+    fitted mean agrees with scikit-learn's at that optimum."""
+    g = np.linspace(-1.0, 1.0, 5)
+    X = np.stack(np.meshgrid(g, g, indexing="ij"), -1).reshape(-1, 2)
+    rng = np.random.default_rng(4)
+    y = -3.0 * (X[:, 0] - 0.2) ** 2 - X[:, 1] ** 2 + 0.05 * rng.normal(size=25)
+    ref = GaussianProcessRegressor(
+        C(1.0) * RBF(1.0) + WhiteKernel(0.01),
+        alpha=ALPHA,
+        normalize_y=True,
+        n_restarts_optimizer=3,
+        random_state=0,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(X, y)
+    cfg = gp.GPConfig(kind="rbf", jitter=ALPHA, center_y=True, scale_y=True)
+    args = jnp.asarray(X), jnp.asarray(y[:, None]), jnp.ones(25, bool)
+    ours = gp.fit(jax.random.key(0), cfg, *args)
+    lml = float(gp.log_marginal_likelihood(cfg, ours, *args))
+    lml_ref = ref.log_marginal_likelihood_value_
+    assert lml >= lml_ref - 0.01  # nats; Adam ends within 1e-3 of L-BFGS-B here
+    # at scikit-learn's optimum the two posteriors are the same function
+    th = np.exp(ref.kernel_.theta)  # amplitude, lengthscale, noise
+    p = gp.default_params(cfg, amplitude=th[0], lengthscale=th[1], noise=th[2])
+    post = gp.posterior(cfg, p, *args)
+    Xs = np.random.default_rng(6).uniform(-1.0, 1.0, (8, 2))
+    mean, _ = gp.predict_batch(cfg, post, jnp.asarray(Xs))
+    assert _rel(mean[:, 0], ref.predict(Xs)) < RTOL

@@ -311,3 +311,87 @@ def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards():
     # (raw rewards with 100 steps x 2 restarts: up to 148 nats).
     gaps = np.asarray(gaps)
     assert np.sum(gaps < 0.1) >= 16 and gaps.max() < 1.0, np.round(gaps, 3)
+
+
+# ------------------------------------------------- task parameters in 2-D
+
+TASK2 = ToyTask(n_params=4, k=2)  # 5 x 5 product grid over [29, 43]^2 cm
+SMALL2 = SMALL.replace(n_updates=12, gp_steps=20)
+
+
+@pytest.fixture(scope="module")
+def history2():
+    """Active, random and da Silva on the 2-D toy task, 2 seeds each."""
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    out = {}
+    for name in ("active", "random", "dasilva"):
+        cfg = SMALL2.replace(learner=name, dasilva_task_updates=2)
+        learner = Learner(TASK2, cfg)
+        out[name] = (learner, cfg, jax.jit(jax.vmap(learner.run))(keys))
+    return out
+
+
+@pytest.mark.parametrize("name", ["active", "random", "dasilva"])
+def test_two_dimensional_task_runs_on_its_grid(history2, name):
+    learner, cfg, h = history2[name]
+    U, K = cfg.n_updates, len(TASK2.tau_values)
+    assert learner.vector_tau and learner.tau_dim == 2
+    assert h.task.shape == (2, U, 2) and h.reward_exp.shape == (2, U, K)
+    for leaf in jax.tree.leaves(h):
+        assert np.all(np.isfinite(np.asarray(leaf, np.float64))), name
+    task = np.asarray(h.task)
+    np.testing.assert_array_equal(
+        task[:, : cfg.n_init_updates],
+        np.broadcast_to(TASK2.tau0, (2, cfg.n_init_updates, 2)),
+    )
+    # every practised task parameter is a point of the grid
+    grid = np.asarray(TASK2.tau_values)
+    d = np.abs(task[..., None, :] - grid).max(-1).min(-1)
+    assert np.all(d == 0)
+    # each block practises one task; the two seeds do not choose alike
+    blocks = task[:, cfg.n_init_updates :].reshape(2, -1, cfg.block_updates, 2)
+    assert np.all(blocks == blocks[:, :, :1])
+    assert np.any(task[0] != task[1])
+    sp = np.asarray(h.sp_exp)
+    assert np.all(sp[:, -1] > sp[:, 0]), sp
+
+
+def test_two_dimensional_active_learner_chooses_by_eisp(history2):
+    _, cfg, h = history2["active"]
+    u = cfg.n_init_updates
+    for s in range(2):
+        eisp = np.asarray(h.eisp[s, u])
+        assert np.any(eisp != 0)
+        np.testing.assert_array_equal(
+            np.asarray(h.task[s, u]), TASK2.tau_values[int(np.argmax(eisp))]
+        )
+
+
+def test_two_dimensional_learner_matches_its_csm_and_task():
+    """The CSM's evaluation in the history is the task's reward of the CSM
+    fitted on the database, with (k,) task parameters throughout."""
+    cfg = SMALL2.replace(learner="random")
+    learner = Learner(TASK2, cfg)
+    state, _ = jax.jit(lambda k: learner.advance(learner.init(k), 8, 0))(
+        jax.random.PRNGKey(1)
+    )
+    assert state.db.taus.shape == (learner.capacity, 2)
+    assert learner.csm_cfg.d == 2 and learner.csm_cfg.tau_low == (29.0, 29.0)
+    n = int(np.asarray(state.db.valid).sum())
+    assert n >= 2  # the initial block and at least one more
+    thetas = learner.csm_thetas(jax.random.PRNGKey(0), state.db)
+    res = TASK2.evaluate(thetas, jnp.asarray(TASK2.tau_values))
+    np.testing.assert_allclose(res.reward_exp, state.r_exp, rtol=1e-5, atol=1e-7)
+
+
+def test_vector_task_checks():
+    with pytest.raises(ValueError, match="tau0 = "):
+        Learner(ToyTask(n_params=4, k=2, tau0=(30.0, 30.0)), SMALL2)
+    with pytest.raises(ValueError, match=r"shape \(K, 3\), got \(25, 2\)"):
+        ToyTask(n_params=4, k=3, tau_values=TASK2.tau_values)
+    with pytest.raises(ValueError, match=r"shape \(B, 2\)"):
+        TASK2.rollout(np.zeros(4), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="must lie in"):
+        TASK2.rollout(np.zeros(4), np.array([35.0, 50.0]))
+    r = TASK2.rollout(np.zeros(4), TASK2.tau_values[:3])
+    assert r.reward_exp.shape == (3,)

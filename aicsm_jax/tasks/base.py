@@ -120,11 +120,14 @@ class Task(Protocol):
 def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
     """Validates shapes and ranges before anything is traced.
 
-    Returns the inputs as (B, n_params) and (B,) float32 arrays.
+    Returns the inputs as (B, n_params) and (B,) float32 arrays; for a task
+    whose ``tau_values`` is (K, k) (a vector task parameter), (B, k).
 
     Raises:
       ValueError: with what was expected and what came.
     """
+    if np.ndim(task.tau_values) == 2:
+        return _check_inputs_vector(task, thetas, taus)
     thetas = np.asarray(thetas, dtype=np.float32)
     taus = np.asarray(taus, dtype=np.float32)
     if thetas.ndim == 1:
@@ -156,6 +159,44 @@ def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
     if np.any(bad):
         raise ValueError(
             f"{task.name}: tau must lie in [{task.tau_low:g}, {task.tau_high:g}] "
+            f"{task.units}, got {taus[bad].tolist()}"
+        )
+    return thetas, taus
+
+
+def _check_inputs_vector(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
+    """``check_inputs`` for a k-dimensional tau: (B, P) and (B, k) float32."""
+    k = np.shape(task.tau_values)[1]
+    thetas = np.asarray(thetas, dtype=np.float32)
+    taus = np.asarray(taus, dtype=np.float32)
+    if thetas.ndim == 1:
+        thetas = thetas[None]
+    if taus.ndim == 1:
+        taus = taus[None]
+    if thetas.ndim != 2 or thetas.shape[1] != task.n_params:
+        raise ValueError(
+            f"{task.name}: policy parameters must have shape (B, {task.n_params}), "
+            f"got {thetas.shape}"
+        )
+    if taus.ndim != 2 or taus.shape[1] != k:
+        raise ValueError(f"{task.name}: tau must have shape (B, {k}), got {taus.shape}")
+    if taus.shape[0] == 1 and thetas.shape[0] > 1:
+        taus = np.repeat(taus, thetas.shape[0], axis=0)
+    if thetas.shape[0] == 1 and taus.shape[0] > 1:
+        thetas = np.repeat(thetas, taus.shape[0], axis=0)
+    if taus.shape[0] != thetas.shape[0]:
+        raise ValueError(
+            f"{task.name}: got {thetas.shape[0]} policies but {taus.shape[0]} task "
+            "parameters"
+        )
+    if not np.all(np.isfinite(thetas)):
+        raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
+    lo = np.asarray(task.tau_low, np.float32)
+    hi = np.asarray(task.tau_high, np.float32)
+    bad = np.any((taus < lo - 1e-6) | (taus > hi + 1e-6) | ~np.isfinite(taus), axis=1)
+    if np.any(bad):
+        raise ValueError(
+            f"{task.name}: tau must lie in [{lo.tolist()}, {hi.tolist()}] "
             f"{task.units}, got {taus[bad].tolist()}"
         )
     return thetas, taus

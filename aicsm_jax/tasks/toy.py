@@ -5,6 +5,11 @@ theta*(tau) = a + b u + c u^2 with u the task parameter scaled to [-1, 1]. A
 policy's miss distance grows with its distance to theta*(tau), so the task has
 the structure the thesis relies on (similar tasks have similar optimal
 policies) without a simulator. Rewards follow eqs. (41) and (44).
+
+With a vector task parameter (``tau_values`` of shape (K, k), or ``k`` >= 2
+for the default product grid) the optimum is
+theta*(tau) = a + sum_j (b_j u_j + c_j u_j^2) + e u_1 u_2 (the cross term for
+k >= 2), a quadratic in the k scaled coordinates u_j.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import numpy as np
 
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import RolloutResult, check_inputs, rewards_from
+from aicsm_jax.tasks.grid import product_grid
 
 
 class ToyTask:
@@ -22,21 +28,38 @@ class ToyTask:
 
     Args:
       n_params: policy size P.
-      tau_values: evaluation grid (defaults to the ball-in-a-cup grid 29..43 cm).
+      tau_values: evaluation grid, (K,) for a scalar tau or (K, k) for a
+        vector one (defaults to the ball-in-a-cup grid 29..43 cm, or with
+        ``k`` >= 2 to the product of k copies of 29, 32.5, ..., 43 cm).
+      tau0: the initial task parameter, () or (k,) (default: the median of
+        each column, which lies on the default grids).
       seed: seed of the fixed coefficients a, b, c.
       scale: metres of miss per unit of RMS parameter error.
       success_distance: a miss below this (m) is a success.
+      k: dimensions of tau for the default grid; None or 1 is the scalar task
+        (inferred from ``tau_values`` when that is given).
     """
 
     def __init__(
         self,
         n_params: int = 8,
         tau_values=None,
-        tau0: float | None = None,
+        tau0=None,
         seed: int = 0,
         scale: float = 0.1,
         success_distance: float = 0.03,
+        k: int | None = None,
     ):
+        if k is not None and (int(k) != k or k < 1):
+            raise ValueError(f"k must be an integer >= 1, got {k!r}")
+        vector = (k is not None and k > 1) or (
+            tau_values is not None and np.ndim(tau_values) == 2
+        )
+        if vector:
+            self._init_vector(n_params, tau_values, tau0, seed, scale, k)
+            self.success_distance = float(success_distance)
+            self._evaluate = jax.jit(self.evaluate)
+            return
         tau_values = np.arange(29.0, 44.0) if tau_values is None else tau_values
         self.name = "toy"
         self.units = "cm"
@@ -53,8 +76,54 @@ class ToyTask:
         self._offset = rng.normal(size=n_params).astype(np.float32)
         self._evaluate = jax.jit(self.evaluate)
 
+    def _init_vector(self, n_params, tau_values, tau0, seed, scale, k) -> None:
+        if tau_values is None:
+            tau_values = product_grid(*[np.linspace(29.0, 43.0, 5)] * int(k))
+        taus = np.asarray(tau_values, dtype=np.float32)
+        if (
+            taus.ndim != 2
+            or taus.shape[0] < 1
+            or (k is not None and taus.shape[1] != k)
+        ):
+            raise ValueError(
+                f"tau_values must have shape (K, {k or 'k'}), got {taus.shape}"
+            )
+        kd = taus.shape[1]
+        self.name = "toy"
+        self.units = "cm"
+        self.tau_values = taus
+        self.tau_low = taus.min(axis=0)
+        self.tau_high = taus.max(axis=0)
+        if np.any(self.tau_high <= self.tau_low):
+            raise ValueError(f"every column of tau_values must vary, got {taus}")
+        t0 = np.median(taus, axis=0) if tau0 is None else tau0
+        self.tau0 = np.asarray(t0, np.float32)
+        if self.tau0.shape != (kd,):
+            raise ValueError(f"tau0 must have shape ({kd},), got {self.tau0.shape}")
+        self.n_params = int(n_params)
+        self.scale = float(scale)
+        rng = np.random.default_rng(seed)
+        # rows: a, b_1..b_k, c_1..c_k, e (the u_1 u_2 cross term)
+        coef = rng.normal(size=(2 + 2 * kd, n_params)).astype(np.float32)
+        coef[1 + kd : 1 + 2 * kd] *= 0.5
+        coef[-1] *= 0.5 if kd > 1 else 0.0
+        self._coef = coef
+        self._offset = rng.normal(size=n_params).astype(np.float32)
+
     def optimum(self, tau: Array) -> Array:
-        """(P,) optimal policy for one task parameter."""
+        """(P,) optimal policy for one task parameter, () or (k,)."""
+        if np.ndim(self.tau_values) == 2:
+            kd = self.tau_values.shape[1]
+            lo, hi = jnp.asarray(self.tau_low), jnp.asarray(self.tau_high)
+            u = 2.0 * (tau - lo) / (hi - lo) - 1.0  # (k,)
+            c = jnp.asarray(self._coef)
+            cross = u[0] * u[1] if kd > 1 else 0.0
+            return (
+                c[0]
+                + u @ c[1 : 1 + kd]
+                + (u**2) @ c[1 + kd : 1 + 2 * kd]
+                + (cross * c[-1])
+            )
         u = 2.0 * (tau - self.tau_low) / (self.tau_high - self.tau_low) - 1.0
         a, b, c = jnp.asarray(self._coef)
         return a + b * u + c * u**2
@@ -76,7 +145,7 @@ class ToyTask:
         )
 
     def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
-        """Pure: (B, P) policies, (B,) task parameters -> RolloutResult of (B,)."""
+        """Pure: (B, P) policies, (B,) or (B, k) task parameters -> (B,) results."""
         return jax.vmap(self._one)(thetas, taus)
 
     def rollout(self, thetas, taus) -> RolloutResult:
