@@ -7,7 +7,7 @@ from importlib import metadata
 
 from aicsm_jax.tasks.base import RolloutResult, Task, check_inputs
 
-TASK_NAMES = ("ball_in_cup", "basketball", "toy")
+TASK_NAMES = ("ball_in_cup", "basketball", "basketball2d", "toy")
 
 
 def _check_mujoco_pair() -> None:
@@ -40,7 +40,8 @@ def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
     """Returns the task called ``name`` built with ``kwargs``.
 
     Args:
-      name: ``ball_in_cup``, ``basketball`` or ``toy``.
+      name: ``ball_in_cup``, ``basketball``, ``basketball2d`` (basket
+        distance x height, a 2-D task parameter) or ``toy``.
       backend: ``mjx`` (MuJoCo MJX in the JAX program; fast on a GPU) or ``c``
         (MuJoCo C through a callback; fast on a CPU), for the MuJoCo tasks.
 
@@ -66,6 +67,10 @@ def _make(name: str, **kwargs) -> Task:
         from aicsm_jax.tasks.basketball import Basketball
 
         return Basketball(**kwargs)
+    if name == "basketball2d":
+        from aicsm_jax.tasks.basketball2d import Basketball2D
+
+        return Basketball2D(**kwargs)
     if name == "toy":
         from aicsm_jax.tasks.toy import ToyTask
 

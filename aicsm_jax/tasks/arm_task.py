@@ -44,6 +44,7 @@ class ArmTask:
 
     plan_diagnostic = "plan_diagnostic"
     units_per_si = 100.0  # task units (cm) per SI unit (m)
+    tau_dim = 0  # 0: tau is a scalar; k: a (k,) vector (tau_values (K, k))
 
     def _setup(
         self,
@@ -122,6 +123,7 @@ class ArmTask:
             self.world,
             self.model_fields,
             self.initial_state,
+            tau_dim=self.tau_dim,
         )
         self._info_jit = jax.jit(self.evaluate_info)
         self._trajectory_jit = jax.jit(lambda th, ta: self._one_world(th, ta)[1])

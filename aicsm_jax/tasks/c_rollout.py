@@ -100,8 +100,11 @@ class CRollout:
         self._lock = threading.Lock()
 
     @staticmethod
-    def key(tau: float) -> float:
-        return round(float(tau), 4)
+    def key(tau) -> float | tuple[float, ...]:
+        """The cache key of a task parameter: a float, or a tuple for a vector."""
+        if np.ndim(tau) == 0:
+            return round(float(tau), 4)
+        return tuple(round(float(v), 4) for v in np.ravel(tau))
 
     def state0(self, tau: float) -> np.ndarray:
         """The initial state for tau, built once (read-only view)."""
@@ -136,11 +139,15 @@ class CRollout:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Rolls out ctrl (B, n_control, nu) from each tau's initial state.
 
+        ``taus`` is (B,), or (B, k) for a vector task parameter.
+
         Returns (state, sensordata) at the end of every control step:
         (B, n_control, nstate) and (B, n_control, nsensordata).
         """
         ctrl = np.asarray(ctrl, float)
-        keys = [self.key(t) for t in np.asarray(taus, float).reshape(-1)]
+        taus = np.asarray(taus, float)
+        rows = taus.reshape(-1) if taus.ndim <= 1 else taus.reshape(taus.shape[0], -1)
+        keys = [self.key(t) for t in rows]
         if ctrl.ndim != 3 or ctrl.shape[0] != len(keys):
             raise ValueError(
                 f"ctrl must be (B, n_control, nu) with B = {len(keys)} task "

@@ -108,6 +108,8 @@ class CPhysics:
       mj_model: the scene.
       n_substeps: physics steps per control period.
       world, model_fields, initial_state: the task's functions (module doc).
+      tau_dim: 0 for a scalar task parameter (taus (B,)), k for a vector one
+        (taus (B, k); the cache key is then a tuple).
     """
 
     def __init__(
@@ -117,8 +119,10 @@ class CPhysics:
         world: Callable,
         model_fields: Callable,
         initial_state: Callable,
+        tau_dim: int = 0,
     ):
         self.mj_model = mj_model
+        self._tau_shape = (int(tau_dim),) if tau_dim else ()
         self._world = world
         self._model_fields = model_fields
         self._initial_state = initial_state
@@ -131,14 +135,16 @@ class CPhysics:
 
     def _build_model(self, tau: float) -> mujoco.MjModel:
         m = copy.deepcopy(self.mj_model)
-        for name, (i, v) in self._model_fields(self._world(float(tau))).items():
+        tau = np.asarray(tau, float) if self._tau_shape else float(tau)
+        for name, (i, v) in self._model_fields(self._world(tau)).items():
             getattr(m, name)[i] = v
         return m
 
     def _state0(self, tau: float) -> np.ndarray:
         m = self.model(tau)
         d = mujoco.MjData(m)
-        qpos, qvel = self._initial_state(self._world(np.float32(tau)))
+        tau32 = np.asarray(tau, np.float32) if self._tau_shape else np.float32(tau)
+        qpos, qvel = self._initial_state(self._world(tau32))
         d.qpos[:] = np.asarray(qpos, float)
         d.qvel[:] = np.asarray(qvel, float)
         state = np.empty(mujoco.mj_stateSize(m, FULLPHYSICS))
@@ -146,7 +152,7 @@ class CPhysics:
         return state
 
     def simulate(self, ctrl, taus, n_threads: int | None = None) -> Trajectory:
-        """Numpy in, numpy out (float64): ctrl (B, T, nu), taus (B,) task units."""
+        """Numpy in, numpy out (float64): ctrl (B, T, nu), taus (B,) or (B, k)."""
         state, sens = self.rollout.run(ctrl, taus, n_threads)
         nq, nv = self.mj_model.nq, self.mj_model.nv
         return Trajectory(
@@ -157,8 +163,10 @@ class CPhysics:
         """``simulate`` for any leading batch shape, float32 (no JAX call)."""
         ctrl = np.asarray(ctrl)
         taus = np.asarray(taus)
-        lead = taus.shape
-        out = self.simulate(ctrl.reshape(-1, *ctrl.shape[-2:]), taus.reshape(-1))
+        lead = taus.shape[: taus.ndim - len(self._tau_shape)]
+        out = self.simulate(
+            ctrl.reshape(-1, *ctrl.shape[-2:]), taus.reshape(-1, *self._tau_shape)
+        )
         return Trajectory(
             *(
                 np.ascontiguousarray(x, np.float32).reshape(*lead, *x.shape[1:])
@@ -167,7 +175,7 @@ class CPhysics:
         )
 
     def run(self, ctrl: Array, taus: Array) -> Trajectory:
-        """Pure (to JAX): ctrl (B, T, nu), taus (B,) -> Trajectory (B, T, ...).
+        """Pure (to JAX): ctrl (B, T, nu), taus (B,) or (B, k) -> Trajectory (B, T, ...).
 
         Under ``vmap`` the batch reaches MuJoCo C as one call.
         """
@@ -175,7 +183,7 @@ class CPhysics:
         T = ctrl.shape[-2]
         shapes = Trajectory(
             *(
-                jax.ShapeDtypeStruct((*taus.shape, T, n), jnp.float32)
+                jax.ShapeDtypeStruct((*ctrl.shape[:-2], T, n), jnp.float32)
                 for n in (m.nq, m.nv, m.nsensordata)
             )
         )
