@@ -336,7 +336,7 @@ class Learner:
             lo, hi = self.task.tau_low, self.task.tau_high
         return 2.0 * (tau - lo) / (hi - lo) - 1.0
 
-    def _as_vec(self, tau: Array) -> Array:
+    def tau_vector(self, tau: Array) -> Array:
         """One task parameter, () or (k,), as the (k,) vector the CSM takes."""
         return tau if self.vector_tau else tau[None]
 
@@ -353,7 +353,7 @@ class Learner:
     def csm_thetas(self, key: Array, db: csm.Database) -> Array:
         """(K, P) policies of the CSM fitted on ``db`` for every task of tau_eval."""
         model = csm.fit(key, self.csm_cfg, db)
-        return jax.vmap(lambda t: csm.predict(self.csm_cfg, model, self._as_vec(t)))(
+        return jax.vmap(lambda t: csm.predict(self.csm_cfg, model, self.tau_vector(t)))(
             self.tau_eval
         )
 
@@ -471,7 +471,7 @@ class Learner:
         theta_start = csm.predict(
             self.csm_cfg,
             csm.fit(k_csm, self.csm_cfg, s.db),
-            self._as_vec(self.tau_eval[idx_new]),
+            self.tau_vector(self.tau_eval[idx_new]),
         )
         return idx_new, eisp_new, power.init(self.power_cfg, theta_start, self.sigma0)
 
@@ -519,7 +519,7 @@ class Learner:
 
         # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
         # committed to D when the block ends.
-        db_prov = csm.add(s.db, self._as_vec(tau), pw.theta)
+        db_prov = csm.add(s.db, self.tau_vector(tau), pw.theta)
         end = u + 1 == block_end
         db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
 

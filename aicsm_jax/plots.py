@@ -191,7 +191,8 @@ def tasks_practised_figure(results: Sequence[dict]):
     """Returns the figure of how many seeds practised each tau in each update.
 
     One panel per study, on one colour scale (0 to the largest count), with a
-    colour bar.
+    colour bar. For a vector task parameter ((K, k) grid) the rows are the
+    grid's points in its order (their index).
     """
     _check_results(results)
     n = len(results)
@@ -202,6 +203,8 @@ def tasks_practised_figure(results: Sequence[dict]):
     )
     for ax, r, c in zip(axes[0], results, counts):
         taus = np.asarray(r["tau_values"])
+        if taus.ndim == 2:  # a vector tau: one row per grid point, by index
+            taus = np.arange(len(taus), dtype=float)
         step = _step(taus)
         im = ax.imshow(
             c,
@@ -214,7 +217,10 @@ def tasks_practised_figure(results: Sequence[dict]):
             extent=(0.5, c.shape[1] + 0.5, taus[0] - 0.5 * step, taus[-1] + 0.5 * step),
         )
         update_axis(ax)
-        ax.set_ylabel(tau_label(r["meta"]["spec"]["task"]))
+        if np.ndim(r["tau_values"]) == 2:
+            ax.set_ylabel("task parameter (grid index)")
+        else:
+            ax.set_ylabel(tau_label(r["meta"]["spec"]["task"]))
         ax.set_title(_label(r["meta"]), fontsize=9)
     cbar = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
     cbar.set_label("seeds practising it")
@@ -230,7 +236,10 @@ def _check_results(results: Sequence[dict]) -> None:
 def _practised(r: dict) -> np.ndarray:
     """(K, U) number of seeds that practised tau_values[k] in update u."""
     taus = np.asarray(r["tau_values"], float)
-    task = np.asarray(r["task"], float)  # (S, U)
+    task = np.asarray(r["task"], float)  # (S, U), or (S, U, k) for a vector tau
+    if taus.ndim == 2:
+        same = np.isclose(task[None], taus[:, None, None, :]).all(axis=-1)
+        return same.sum(axis=1)
     return np.isclose(task[None], taus[:, None, None]).sum(axis=1)
 
 

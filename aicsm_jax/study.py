@@ -586,7 +586,9 @@ def csm_database(learner: Learner, state) -> csm.Database:
     """
 
     def one(s):
-        prov = csm.add(s.db, learner.tau_eval[s.task_idx][None], s.power.theta)
+        prov = csm.add(
+            s.db, learner.tau_vector(learner.tau_eval[s.task_idx]), s.power.theta
+        )
         committed = s.update == s.block_end
         return jax.tree.map(lambda a, b: jnp.where(committed, a, b), s.db, prov)
 

@@ -123,3 +123,16 @@ def test_tasks_practised_has_a_colour_bar_on_one_scale(results):
     # Every seed practises exactly one task parameter per update.
     np.testing.assert_array_equal(np.asarray(counts).sum(axis=0), 3)
     plt.close(fig)
+
+
+def test_tasks_practised_with_a_two_dimensional_tau(tmp_path):
+    """A (K, 2) grid: one row per grid point, counts of (S, U, 2) task records."""
+    grid = np.array([[120.0, 135.0], [120.0, 155.0], [240.0, 135.0]])
+    r = _results("active", n_seeds=2, n_updates=3)
+    r["tau_values"] = grid
+    r["task"] = grid[np.array([[0, 0, 2], [0, 1, 2]])]  # (2, 3, 2)
+    counts = plots._practised(r)
+    np.testing.assert_array_equal(counts, [[2, 1, 0], [0, 1, 0], [0, 0, 2]])
+    fig = plots.tasks_practised_figure([r])
+    assert fig.axes[0].get_ylabel() == "task parameter (grid index)"
+    plt.close(fig)
