@@ -85,7 +85,9 @@ class Task(Protocol):
 
     Attributes:
       name: ``"ball_in_cup"``, ``"basketball"``, ...
-      tau_values: (K,) evaluation grid tau_eval in task units (cm).
+      tau_values: (K,) evaluation grid tau_eval in task units (cm); (K, k)
+        for a vector task parameter (then tau_low, tau_high and tau0 are (k,)
+        and ``evaluate`` takes (B, k) task parameters).
       tau_low, tau_high: the admissible range of tau (task units).
       tau0: the thesis's initial task parameter.
       n_params: size of a policy parameter vector.
