@@ -18,6 +18,19 @@ from pathlib import Path
 import numpy as np
 
 TASKS = ["ball_in_cup", "basketball", "toy"]
+TASK_HELP = (
+    "a built-in task (ball_in_cup, basketball, toy) or a user task "
+    "'package.module:factory' (importable from the current folder or PYTHONPATH; "
+    "called with the task flags, aicsm_jax.tasks.protocol)"
+)
+
+
+def task_arg(text: str) -> str:
+    """An argparse type: a built-in task name or ``package.module:factory``."""
+    from aicsm_jax.experiments.common import task_arg as parse
+
+    return parse(text)
+
 
 # LearnerConfig fields whose flags predate the generated ones: the old name is
 # kept (and shown first), the field's own name works too.
@@ -194,11 +207,11 @@ def _task_kwargs(args) -> dict:
         _fail(str(e))
 
 
-def _make_task(name: str, kwargs: dict):
-    from aicsm_jax.tasks import make_task
+def _make_task(name, kwargs: dict):
+    from aicsm_jax.tasks import load_task
 
     try:
-        return make_task(name, **kwargs)
+        return load_task(name, **kwargs)
     except (ValueError, TypeError) as e:
         _fail(str(e))
 
@@ -249,6 +262,7 @@ def compile_cache(path: str | None = None) -> None:
 def cmd_run(args) -> int:
     from aicsm_jax.analysis import updates_to_success
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
+    from aicsm_jax.tasks import TaskError
 
     try:
         cfg = _learner_config(args)
@@ -275,7 +289,7 @@ def cmd_run(args) -> int:
             force=args.force,
             progress=None if args.quiet else "bar",
         )
-    except (ResultsError, FileExistsError, ValueError) as e:
+    except (ResultsError, FileExistsError, ValueError, TaskError) as e:
         _fail(str(e))
     except OSError as e:
         _fail(f"cannot write the study into --out {args.out}: {e}")
@@ -373,13 +387,15 @@ def cmd_export(args) -> int:
 
 
 def cmd_rollout(args) -> int:
+    from aicsm_jax.tasks import protocol
+
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
-        res = task.rollout(theta[None], np.array([args.tau], np.float32))
+        res = protocol.rollout(task, theta[None], np.array([args.tau], np.float32))
     except ValueError as e:
         _fail(str(e))
-    out = {k: np.asarray(v)[0].item() for k, v in res._asdict().items()}
+    out = {k: np.asarray(getattr(res, k))[0].item() for k in protocol.RESULT_FIELDS}
     out.update(task=args.task, tau=args.tau, policy=args.policy)
     print(json.dumps(out, indent=2))
     return 0
@@ -396,9 +412,11 @@ def cmd_render(args) -> int:
         task = _make_task(args.task, _task_kwargs(args))
         theta = _load_policy(task, args.policy)
     from aicsm_jax import render
+    from aicsm_jax.tasks import protocol
     from aicsm_jax.tasks.base import check_inputs
 
     try:
+        protocol.require(task, RENDER_NEEDS, "rendering")
         check_inputs(task, theta[None], np.array([args.tau], np.float32))
         paths = render.render_task(
             task, theta, args.tau, args.out, n_frames=args.frames
@@ -410,6 +428,10 @@ def cmd_render(args) -> int:
     for p in paths:
         print(p)
     return 0
+
+
+# What render.render_task uses of a task (optional capabilities, not protocol).
+RENDER_NEEDS = ("qpos_trajectory", "c_model|mj_model", "rollout_c")
 
 
 def _study_policy(args):
@@ -426,6 +448,11 @@ def _study_policy(args):
     spec = StudySpec.from_json(res["meta"]["spec"])
     if spec.task == "toy":
         _fail("the study's task is 'toy', which has no scene to render")
+    if isinstance(spec.task, dict):
+        _fail(
+            f"the study ran a task object ({spec.task_name!r}), which the command "
+            "line cannot rebuild; render it from Python (aicsm_jax.render)"
+        )
     kw = {k: v for k, v in spec.task_kwargs.items() if k != "backend"}
     if args.horizon is not None:
         kw["horizon"] = args.horizon
@@ -465,7 +492,11 @@ def build_parser() -> argparse.ArgumentParser:
         "stderr.",
     )
     r.add_argument(
-        "--task", choices=TASKS, default="ball_in_cup", help="(default: ball_in_cup)"
+        "--task",
+        type=task_arg,
+        default="ball_in_cup",
+        metavar="TASK",
+        help=f"{TASK_HELP} (default: ball_in_cup)",
     )
     r.add_argument("--seeds", type=int, default=2, help="independent runs (default: 2)")
     r.add_argument(
@@ -528,7 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.set_defaults(fn=cmd_export)
 
     ro = sub.add_parser("rollout", help="evaluate one policy on one task parameter")
-    ro.add_argument("--task", choices=TASKS, required=True)
+    ro.add_argument("--task", type=task_arg, required=True, help=TASK_HELP)
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)

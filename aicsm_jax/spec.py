@@ -11,10 +11,12 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.tasks import TASK_NAMES, protocol
 
 FORMAT_VERSION = 1
 SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
@@ -25,7 +27,16 @@ class StudySpec:
     """What a study runs.
 
     Attributes:
-      task: task name (``ball_in_cup``, ``basketball``, ``toy``).
+      task: a built-in task name (``ball_in_cup``, ``basketball``, ``toy``), a
+        user task's factory ``"package.module:factory"`` (called with
+        ``task_kwargs``), or a task object meeting the protocol
+        (``aicsm_jax.tasks.protocol``; then ``task_kwargs`` stays empty). A
+        name or factory string is recorded as it is; of a task object
+        ``to_json`` records ``{"name", "type", "config"}``
+        (``protocol.spec_record``: ``config`` is its ``config()`` or
+        ``to_json()`` dict, where it has one), which the fingerprint hashes;
+        a resumed study whose record differs is refused. ``from_json`` keeps
+        that record, which names the task but cannot rebuild it.
       learner: the learner's settings.
       n_seeds: independent runs.
       seed: base seed; run i uses ``jax.random.fold_in(PRNGKey(seed), i)``.
@@ -40,7 +51,7 @@ class StudySpec:
         separate study of that learner would write them.
     """
 
-    task: str
+    task: Any  # str (a name or "module:factory"), a task object, or its record
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     n_seeds: int = 2
     seed: int = 0
@@ -50,7 +61,11 @@ class StudySpec:
     learners: tuple = ()
 
     def to_json(self) -> dict:
-        d = dataclasses.asdict(self)
+        if isinstance(self.task, str | dict):
+            d = dataclasses.asdict(self)
+        else:  # a task object is recorded, never copied (asdict deep-copies)
+            d = dataclasses.asdict(dataclasses.replace(self, task=""))
+            d["task"] = protocol.spec_record(self.task)
         if not self.learners:  # a single study's spec (and fingerprint) as before
             del d["learners"]
         return d
@@ -109,6 +124,7 @@ class StudySpec:
                 f"seed must lie in [0, 2**32 - 1] = [0, {SEED_LIMIT - 1}], "
                 f"got {self.seed}"
             )
+        self._check_task()
         self.learner.validate()
         for c in self.learners:
             if isinstance(c, LearnerConfig):
@@ -119,6 +135,33 @@ class StudySpec:
                 raise ValueError(  # noqa: TRY004
                     f"learners must be learner names or LearnerConfigs, got {c!r}"
                 )
+
+    def _check_task(self) -> None:
+        """The form of ``task`` (the task itself is checked when it is built)."""
+        if not isinstance(self.task_kwargs, dict):
+            msg = f"task_kwargs must be a dict, got {self.task_kwargs!r}"
+            raise ValueError(msg)  # noqa: TRY004 - check() raises ValueError
+        if isinstance(self.task, str):
+            if protocol.is_factory(self.task):
+                protocol.check_factory_name(self.task)
+            elif self.task not in TASK_NAMES:
+                raise ValueError(
+                    f"task must be one of {list(TASK_NAMES)} or "
+                    f"'package.module:factory', got {self.task!r}"
+                )
+        elif isinstance(self.task, dict):
+            if "name" not in self.task:
+                raise ValueError(f"a recorded task object has a name, got {self.task}")
+        elif self.task_kwargs:
+            raise ValueError(
+                f"task_kwargs {sorted(self.task_kwargs)} go with a task name or "
+                "'module:factory', not with a task object (it is built already)"
+            )
+
+    @property
+    def task_name(self) -> str:
+        """The task's name (of an object or its record) or the string given."""
+        return protocol.task_label(self.task)
 
 
 def normal_json(obj):

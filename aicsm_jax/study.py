@@ -58,7 +58,7 @@ from aicsm_jax.machine import (
 )
 from aicsm_jax.progress import StudyProgress, update_metrics
 from aicsm_jax.spec import FORMAT_VERSION, StudySpec, fingerprint, normal_json
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import load_task
 
 # The CSM database of each seed, saved in results.npz: Database field -> key.
 DB_KEYS = {
@@ -211,7 +211,9 @@ def run_study(
     study. It returns ``{name: histories}``.
 
     Args:
-      spec: what to run.
+      spec: what to run. Its ``task`` is a built-in name, a
+        ``"package.module:factory"`` or any object meeting the task protocol
+        (``aicsm_jax.tasks.protocol``), checked before anything is built.
       out_dir: folder for config, checkpoint and results (None: nothing written).
         It is locked for the life of the study: a second study on it fails.
       resume: continue the study in ``out_dir`` from its last finished chunk.
@@ -232,6 +234,9 @@ def run_study(
     Raises:
       ValueError: settings that cannot run (seed outside [0, 2**32), a joint
         study whose configs differ outside ``learners.JOINT_FIELDS``, ...).
+      TaskError: a task that cannot be loaded or does not meet the protocol
+        (``protocol.TaskTypeError`` is a TypeError, ``TaskValueError`` a
+        ValueError), with the attribute and what was expected.
       ResultsError: resuming a folder whose config differs or whose files are
         unreadable, from another study, or missing (unless ``force``); a study
         too large for memory; ``StudyBusyError`` if another study holds the
@@ -241,7 +246,7 @@ def run_study(
         study is built).
     """
     spec.check()
-    label = f"{spec.task}/{'+'.join(c.learner for c in spec.configs())}"
+    label = f"{spec.task_name}/{'+'.join(c.learner for c in spec.configs())}"
     report = StudyProgress(progress, spec.learner.n_updates, label)
     out = Path(out_dir) if out_dir is not None else None
     folders = [] if out is None else [out / n for n in spec.parts()]
@@ -416,7 +421,7 @@ def _histories(chunks: list[dict]) -> dict:
 
 def _run_locked(spec, out, resume, report, devices, callback, force, check_memory):
     _check_folder(out, resume, force, report)
-    task = make_task(spec.task, **spec.task_kwargs)
+    task = load_task(spec.task, **spec.task_kwargs)
     learner = Learner(task, spec.learner)
     runner = _Runner(learner, spec.n_seeds, spec.batch_mode, devices)
     if check_memory:
@@ -459,7 +464,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
     for f in folders.values():
         _check_folder(f, resume, force, report)
     cfgs = spec.configs()
-    task = make_task(spec.task, **spec.task_kwargs)
+    task = load_task(spec.task, **spec.task_kwargs)
     learner = Learner(task, cfgs[0], joint=cfgs[1:])  # refuses configs that differ
     S, L = spec.n_seeds, len(parts)
     runner = _Runner(learner, L * S, spec.batch_mode, devices)

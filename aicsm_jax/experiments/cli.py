@@ -12,8 +12,8 @@ import dataclasses
 import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
-from aicsm_jax.experiments.common import COMMON
-from aicsm_jax.tasks import TASK_NAMES
+from aicsm_jax.experiments.common import COMMON, task_arg
+from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
 HELPS = {
@@ -40,9 +40,11 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     p.add_argument(
         "--task",
         nargs="+",
-        choices=TASK_NAMES,
+        type=task_arg,
         default=["ball_in_cup"],
-        help="one or more tasks (each gets OUT/<experiment>/<task>/)",
+        metavar="TASK",
+        help=f"one or more tasks of {list(TASK_NAMES)} or user tasks "
+        "'package.module:factory' (each gets OUT/<experiment>/<task name>/)",
     )
     p.add_argument(
         "--scale",
@@ -176,7 +178,10 @@ def main(args: argparse.Namespace) -> int:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)
         for name, t in plan:
-            est = runner.plan_experiment(name, t, args)
+            try:
+                est = runner.plan_experiment(name, t, args)
+            except TaskError as e:
+                raise SystemExit(f"error: {e}") from None
             for k in total:
                 total[k] += est[k]
         print(
@@ -188,8 +193,11 @@ def main(args: argparse.Namespace) -> int:
             f"{total['programs']} programs to compile (not included)"
         )
         return 0
-    for t in dict.fromkeys(args.task):
-        runner.run_shared_power(t, args)
-    for name, t in plan:
-        runner.run_experiment(name, t, args)
+    try:
+        for t in dict.fromkeys(args.task):
+            runner.run_shared_power(t, args)
+        for name, t in plan:
+            runner.run_experiment(name, t, args)
+    except TaskError as e:  # a user task that cannot be loaded or is no task
+        raise SystemExit(f"error: {e}") from None
     return 0

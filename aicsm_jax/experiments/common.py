@@ -21,7 +21,7 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
-from aicsm_jax.tasks import make_task, scene
+from aicsm_jax.tasks import TASK_NAMES, load_task, protocol, scene
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
@@ -73,7 +73,8 @@ def task_kwargs(name: str, o) -> dict:
     """The ``make_task`` keyword arguments of the task options ``o``.
 
     Args:
-      name: the task's name.
+      name: the task's name (a user task's ``module:factory`` gets those of a
+        MuJoCo task: ``horizon``, ``physics``, ``backend`` where given).
       o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
         ``physics``, ``toy_params``), e.g. parsed command-line flags.
 
@@ -107,15 +108,67 @@ def kwargs_key(kw: dict) -> str:
 
 
 _TASKS: dict[tuple, Any] = {}
+# A user task's name -> the "package.module:factory" that made it, and back.
+_SOURCES: dict[str, str] = {}
+_NAMES: dict[str, str] = {}
+
+
+def task_arg(text: str) -> str:
+    """An argparse type: a built-in task name or ``package.module:factory``."""
+    import argparse
+
+    if text in TASK_NAMES:
+        return text
+    if protocol.is_factory(text):
+        try:
+            protocol.check_factory_name(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return text
+    raise argparse.ArgumentTypeError(
+        f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
+        f"got {text!r}"
+    )
 
 
 def get_task(name: str, o: TaskOptions):
-    """The task of these options, made once per process."""
+    """The task of these options, made once per process.
+
+    ``name`` is a built-in task or ``"package.module:factory"`` (called with
+    ``task_kwargs(name, o)``: ``horizon``, ``physics`` and ``backend`` where
+    given); a user task's studies name its factory (``task_source``) and its
+    folders its ``name`` (``task_folder``).
+
+    Raises:
+      TaskError: a task that cannot be loaded or does not meet the protocol.
+      ValueError: two factories whose tasks have the same name.
+    """
     kw = task_kwargs(name, o)
     key = (name, kwargs_key(kw))
     if key not in _TASKS:
-        _TASKS[key] = make_task(name, **kw)
+        task = load_task(name, **kw)
+        if protocol.is_factory(name):
+            if _SOURCES.setdefault(task.name, name) != name:
+                raise ValueError(
+                    f"the tasks of {_SOURCES[task.name]!r} and {name!r} are both "
+                    f"named {task.name!r}; their folders would be the same"
+                )
+            _NAMES[name] = task.name
+        _TASKS[key] = task
     return _TASKS[key]
+
+
+def task_source(task_name: str) -> str:
+    """What a study's spec names for the task called ``task_name`` (``get_task``):
+    the built-in name, or the factory that made the user task of that name."""
+    return _SOURCES.get(task_name, task_name)
+
+
+def task_folder(name: str) -> str:
+    """The folder ``OUT/<experiment>/<folder>`` of the ``--task`` value ``name``:
+    the task's ``name`` (the built-in name, or a user task's once ``get_task``
+    has made it)."""
+    return _NAMES.get(name, name)
 
 
 def steps_per_rollout(task) -> int:

@@ -27,6 +27,7 @@ from aicsm_jax.experiments.common import (
     jsonable,
     own_fields,
     steps_per_rollout,
+    task_folder,
     task_kwargs,
     write_json,
 )
@@ -164,7 +165,7 @@ def reuses_active_study(name: str, task_name: str, args) -> bool:
     if name not in ("reward-model", "ablation"):
         return False
     o, a = resolve_options(name, args), resolve_options("active-vs-random", args)
-    path = Path(args.out) / "active-vs-random" / task_name / "result.json"
+    path = Path(args.out) / "active-vs-random" / task_folder(task_name) / "result.json"
     if args.exp != "all" and not path.exists():
         return False
     if _learner_fields(o) != _learner_fields(a) or int(a.seeds) < int(o.seeds):
@@ -194,7 +195,7 @@ def run_shared_power(task_name: str, args) -> None:
     """Runs csm-optima's and learning-rate's PoWER of a task as one batch."""
     shared = shared_power_taus(task_name, args)
     done = all(
-        (Path(args.out) / e / task_name / "result.json").exists()
+        (Path(args.out) / e / task_folder(task_name) / "result.json").exists()
         for e in (csm_optima.NAME, learning_rate.NAME)
     )
     if shared is not None and not done:
@@ -265,8 +266,8 @@ def run_experiment(name: str, task_name: str, args) -> dict:
     """Runs one experiment on one task and writes its folder; returns result.json."""
     e = REGISTRY[name]
     o = resolve_options(name, args)
-    out = Path(args.out) / name / task_name
     task = get_task(task_name, o)
+    out = Path(args.out) / name / task_folder(task_name)
     cmd = equivalent_command(name, task_name, o, args.out, args.scale)
     config = config_of(o, task_name)
     path = out / "result.json"

@@ -9,7 +9,7 @@ import numpy as np
 
 from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
-from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs
+from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs, task_source
 from aicsm_jax.learners import LearnerConfig
 
 # The study arrays an experiment reads (the first seeds and updates of a
@@ -59,7 +59,9 @@ def default_chunk(n_updates: int) -> int:
 
 
 def make_spec(task_name: str, cfg: LearnerConfig, o, n_seeds=None):
-    """The ``StudySpec`` of a learner under an experiment's options."""
+    """The ``StudySpec`` of a learner under an experiment's options (a user
+    task's spec names the factory that made it, ``task_source``)."""
+    task_name = task_source(task_name)
     return study_mod.StudySpec(
         task=task_name,
         learner=cfg,

@@ -1,11 +1,16 @@
-"""Tasks: MuJoCo MJX scenes (ball-in-a-cup, basketball) and an analytic toy task."""
+"""Tasks: MuJoCo MJX scenes (ball-in-a-cup, basketball) and an analytic toy task.
+
+Any object that meets the ``Task`` protocol is a task too (``protocol``):
+``load_task`` takes a built-in name, ``"package.module:factory"`` or an object.
+"""
 
 from __future__ import annotations
 
 import os
 from importlib import metadata
 
-from aicsm_jax.tasks.base import RolloutResult, Task, check_inputs
+from aicsm_jax.tasks.base import RolloutResult, check_inputs
+from aicsm_jax.tasks.protocol import Task, TaskError, check_task, load_task
 
 TASK_NAMES = ("ball_in_cup", "basketball", "toy")
 
@@ -73,4 +78,13 @@ def _make(name: str, **kwargs) -> Task:
     raise ValueError(f"task must be one of {TASK_NAMES}, got {name!r}")
 
 
-__all__ = ["TASK_NAMES", "RolloutResult", "Task", "check_inputs", "make_task"]
+__all__ = [
+    "TASK_NAMES",
+    "RolloutResult",
+    "Task",
+    "TaskError",
+    "check_inputs",
+    "check_task",
+    "load_task",
+    "make_task",
+]
