@@ -24,7 +24,8 @@ Required (``Task``):
 - ``demo_theta() -> (P,)``: the start policy (the demonstration);
   ``exploration_std() -> (P,)``: PoWER's exploration std, finite and >= 0;
 - ``evaluate(thetas (n, P), taus (n,) or (n, k)) -> result``: pure, traceable
-  by ``jax.jit``/``vmap``/``scan`` and batched; ``result`` has the fields
+  by ``jax.jit``/``vmap``/``scan`` and batched; ``result`` is a pytree (a
+  NamedTuple such as ``base.RolloutResult``) with the fields
   ``reward_exp`` (eq. 41 form, in [0, 1]), ``reward_lin`` (eq. 44 form, <= 0),
   ``distance`` (m), ``success`` (bool) and ``diverged`` (bool), each (n,)
   (``base.RolloutResult``; ``base.rewards_from`` computes both rewards).
