@@ -421,7 +421,7 @@ def cmd_render(args) -> int:
         paths = render.render_task(
             task, theta, args.tau, args.out, n_frames=args.frames
         )
-    except (ValueError, RuntimeError) as e:
+    except (ValueError, RuntimeError, protocol.TaskError) as e:
         _fail(str(e))
     except OSError as e:
         _fail(f"cannot write --out {args.out}: {e}")

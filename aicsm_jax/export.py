@@ -130,7 +130,7 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
       results: ``study.load_results`` of a study.
       seed: run index in [0, n_seeds).
       tau: task parameter, in the task's range (task units).
-      task: the study's task, if already built.
+      task: the study's task, if already built (a study of a task object needs it).
 
     Raises:
       ValueError: no saved database (a study of an older version), a seed or
@@ -141,7 +141,7 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
     from aicsm_jax import csm
     from aicsm_jax.learners import Learner
     from aicsm_jax.study import DB_KEYS, StudySpec
-    from aicsm_jax.tasks import make_task
+    from aicsm_jax.tasks import load_task
 
     missing = [k for k in DB_KEYS.values() if k not in results]
     if missing:
@@ -154,7 +154,7 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
         raise ValueError(f"seed must lie in [0, {n_seeds - 1}], got {seed}")
     spec = StudySpec.from_json(results["meta"]["spec"])
     if task is None:
-        task = make_task(spec.task, **spec.task_kwargs)
+        task = load_task(spec.task, **spec.task_kwargs)  # a task object: pass it
     learner = Learner(task, spec.learner)
     if not (task.tau_low - 1e-6 <= tau <= task.tau_high + 1e-6):
         raise ValueError(

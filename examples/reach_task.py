@@ -9,11 +9,10 @@ position sensor on the pointer's tip.
 - tau: the target's x in front of the robot base, 40..70 cm in steps of 5 cm,
   at height TARGET_Z; tau0 = 55 cm.
 - policy: DMPs of 20 kernels for A2, A4, A6 (60 parameters), fitted to a
-  minimum-jerk reach that stops 5.9 cm short of the target at tau0 (MuJoCo C).
-- reward (the form of eqs. 41/44): d = the tip's distance to the target at the
-  end of the episode plus 0.5 m per rad the DMP leaves the joint range (m),
-  sum v = the sum of |joint velocities| over the control steps; success:
-  d < SUCCESS_DISTANCE.
+  minimum-jerk reach whose tip passes 5.6 cm from the target at tau0.
+- reward (the form of eqs. 41/44): d = the tip's closest approach to the
+  target over the episode plus 0.5 m per rad the DMP leaves the joint range (m),
+  sum v = the sum of |joint velocities| over the control steps; success: d < 2 cm.
 
 Run it from the repository root (``examples`` is found from the current folder):
 
@@ -27,6 +26,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -46,6 +46,7 @@ TARGET_Z = 0.35  # m
 POINTER = 0.15  # m beyond the flange
 SUCCESS_DISTANCE = 0.02  # m
 LIMIT_PENALTY = 0.5  # m per rad of joint-range excess
+EXPLORATION_RAD = 0.01  # rad: the largest path change of one exploration std
 DEMO_START, DEMO_END = (0.0, 0.3, 0.3), (0.23, 1.58, 1.2)  # rad, A2 A4 A6
 DEMO_TIME = 0.8  # s
 
@@ -82,7 +83,7 @@ def demo_trajectory(dt: float = CONTROL_DT) -> np.ndarray:
 
 class ReachInfo(NamedTuple):
     result: RolloutResult  # (B,) fields, what the learners use
-    tip: Array  # (B, 3) the tip at the end of the episode, m
+    t_closest: Array  # (B,) when the tip came closest to the target, s
 
 
 class Reach(ArmTask):
@@ -98,8 +99,7 @@ class Reach(ArmTask):
         self._target = m.body("target").id
         self._q_low, self._q_high = m.jnt_range[self._plan_joints].T.copy()
         self._fit_demo(demo_trajectory())
-        y0 = np.asarray(self._dmp_params.y0, float)
-        self._set_home(y0)
+        self._set_home(y0 := np.asarray(self._dmp_params.y0, float))
         self._qpos0 = np.zeros(m.nq)
         self._qpos0[self._plan_qadr] = y0
         self._finish_setup()
@@ -109,9 +109,11 @@ class Reach(ArmTask):
         return {"horizon": self.horizon, "physics": self.physics}
 
     def exploration_std(self) -> np.ndarray:
-        """(60,) 2 % of the largest demo weight of each joint's DMP."""
-        w = np.abs(self._theta_demo).reshape(3, -1).max(axis=1, keepdims=True)
-        return np.broadcast_to(0.02 * w, (3, 20)).reshape(-1).astype(np.float32)
+        """(60,) per weight: one std moves its joint's path by EXPLORATION_RAD."""
+        jac = jax.jacfwd(self.dmp_path)(jnp.asarray(self._theta_demo))  # (T, 3, 60)
+        dof = np.repeat(np.arange(3), 20)
+        reach = np.abs(np.asarray(jac)).max(axis=0)[dof, np.arange(60)]
+        return EXPLORATION_RAD / np.maximum(reach, 1e-3 * reach.max(), dtype=np.float32)
 
     def plan(self, theta) -> Plan:
         tr = dmp.rollout(self._dmp_cfg, dmp.with_theta(self._dmp_params, theta))
@@ -133,14 +135,12 @@ class Reach(ArmTask):
         return self._qpos0, np.zeros(self.mj_model.nv)
 
     def score(self, traj: Trajectory, world, plan: Plan) -> ReachInfo:
-        tip = traj.sensordata[-1, :3]
-        d = jnp.sqrt(jnp.sum((tip - world) ** 2)) + LIMIT_PENALTY * plan.diagnostic
-        v = traj.qvel[:, self._arm_vadr]
-        bad = ~jnp.all(jnp.isfinite(v)) | (jnp.max(jnp.abs(v)) > 100.0)
-        success = d < SUCCESS_DISTANCE
-        return ReachInfo(
-            scored(d, jnp.sum(jnp.abs(v)), bad, plan.ok, success, True), tip
-        )
+        gaps = jnp.sqrt(jnp.sum((traj.sensordata[:, :3] - world) ** 2, axis=1))
+        d = jnp.min(gaps) + LIMIT_PENALTY * plan.diagnostic  # closest approach
+        v = jnp.abs(traj.qvel[:, self._arm_vadr])
+        bad = ~jnp.all(jnp.isfinite(v)) | (jnp.max(v) > 100.0)
+        result = scored(d, jnp.sum(v), bad, plan.ok, d < SUCCESS_DISTANCE, cap=True)
+        return ReachInfo(result, jnp.argmin(gaps) * CONTROL_DT)
 
 
 def make_task(horizon=HORIZON, backend="mjx", physics=None, batch_mode="auto"):

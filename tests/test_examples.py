@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aicsm_jax import cli
+from aicsm_jax import cli, export
 from aicsm_jax.experiments import cli as experiments_cli
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import (
@@ -70,7 +70,7 @@ def test_the_demo_reaches_near_the_target_at_tau0_only():
     taus = np.array([40.0, 55.0, 70.0], np.float32)
     res = task.rollout(np.repeat(task.demo_theta()[None], 3, axis=0), taus)
     d = np.asarray(res.distance)
-    assert 0.04 < d[1] < 0.08, d  # 5.9 cm: close, not yet a success (< 2 cm)
+    assert 0.04 < d[1] < 0.08, d  # 5.6 cm: close, not yet a success (< 2 cm)
     assert d[0] > 1.5 * d[1] and d[2] > 1.5 * d[1], d
     assert not np.any(res.success) and not np.any(res.diverged)
     np.testing.assert_allclose(res.reward_exp, np.exp(res.reward_lin), rtol=1e-5)
@@ -89,6 +89,9 @@ def test_active_and_random_run_on_the_example(study):
         meta = json.loads((out / name / "config.json").read_text())
         assert meta["spec"]["task"] == FACTORY  # recorded as given
         assert meta["fingerprint"] == fingerprint(_spec().parts()[name])
+    # the spec's factory string rebuilds the task: the learned CSM's policy
+    theta = export.csm_policy(load_results(out / "active"), 0, 60.0)
+    assert theta.shape == (60,) and np.all(np.isfinite(theta))
     # the initial run is on tau0 for both; afterwards the learners choose
     assert np.all(hist["active"]["task"][:, : CFG.n_init_updates] == 55.0)
     assert np.all(hist["random"]["task"][:, : CFG.n_init_updates] == 55.0)

@@ -298,3 +298,33 @@ def test_the_cli_refuses_a_task_that_is_neither_name_nor_factory(capsys):
         cli.main(["run", "--task", "toi", "--out", "x"])
     assert e.value.code == 2
     assert "'package.module:factory', got 'toi'" in capsys.readouterr().err
+
+
+def make_minimal(scale: float = 1.0):
+    """A factory, found as ``test_task_protocol:make_minimal`` under pytest."""
+    return Minimal(scale)
+
+
+def test_the_experiments_name_a_user_task_by_its_factory_and_folder_by_its_name():
+    from aicsm_jax.experiments import common, studies
+
+    o = types.SimpleNamespace(
+        seeds=2, seed=0, batch_mode="auto", horizon=None, backend="mjx",
+        physics=None, toy_params=None,
+    )  # fmt: skip
+    name = f"{__name__}:make_minimal"
+    task = common.get_task(name, o)
+    assert isinstance(task, Minimal) and common.get_task(name, o) is task
+    assert common.task_folder(name) == "minimal"
+    assert common.task_folder("basketball") == "basketball"
+    spec = studies.make_spec(task.name, LearnerConfig(n_updates=4), o)
+    assert spec.task == name and spec.task_kwargs == {}
+    assert studies.make_spec("toy", LearnerConfig(n_updates=4), o).task == "toy"
+    with pytest.raises(ValueError, match="'toy', as a built-in task is"):
+        common.get_task("aicsm_jax.tasks.toy:ToyTask", o)
+
+
+def test_optional_capabilities_are_named_where_they_are_needed():
+    with pytest.raises(TypeError, match="rendering needs .* has no qpos_trajectory"):
+        protocol.require(Minimal(), cli.RENDER_NEEDS, "rendering")
+    protocol.require(make_task("toy"), ("evaluate", "optimum|nothing"), "x")

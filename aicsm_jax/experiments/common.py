@@ -140,16 +140,23 @@ def get_task(name: str, o: TaskOptions):
     folders its ``name`` (``task_folder``).
 
     Raises:
-      TaskError: a task that cannot be loaded or does not meet the protocol.
-      ValueError: two factories whose tasks have the same name.
+      TaskError: a task that cannot be loaded or does not meet the protocol; a
+        user task named as a built-in one, or two factories whose tasks have
+        the same name (``TaskValueError``).
     """
     kw = task_kwargs(name, o)
     key = (name, kwargs_key(kw))
     if key not in _TASKS:
         task = load_task(name, **kw)
         if protocol.is_factory(name):
+            if task.name in TASK_NAMES:
+                raise protocol.TaskValueError(
+                    f"the task of {name!r} is named {task.name!r}, as a built-in "
+                    "task is; the experiments name studies and folders by a "
+                    "task's name, so give it a name of its own"
+                )
             if _SOURCES.setdefault(task.name, name) != name:
-                raise ValueError(
+                raise protocol.TaskValueError(
                     f"the tasks of {_SOURCES[task.name]!r} and {name!r} are both "
                     f"named {task.name!r}; their folders would be the same"
                 )
