@@ -57,16 +57,19 @@ def study(tmp_path_factory):
     return out, run_study(_spec(), out, progress=None)
 
 
-def test_the_example_meets_the_protocol_and_is_short():
-    task = load_task(FACTORY, backend="c", horizon=HORIZON)
+@pytest.fixture(scope="module")
+def task():
+    return load_task(FACTORY, backend="c", horizon=HORIZON)
+
+
+def test_the_example_meets_the_protocol_and_is_short(task):
     check_task(task)  # load_task checks too; an explicit call documents it
     assert task.name == "reach" and task.n_params == 60
     assert task.tau0 in task.tau_values and len(task.tau_values) == 7
     assert len((ROOT / "examples" / "reach_task.py").read_text().splitlines()) < 150
 
 
-def test_the_demo_reaches_near_the_target_at_tau0_only():
-    task = load_task(FACTORY, backend="c")  # the whole reach (1 s)
+def test_the_demo_reaches_near_the_target_at_tau0_only(task):
     taus = np.array([40.0, 55.0, 70.0], np.float32)
     res = task.rollout(np.repeat(task.demo_theta()[None], 3, axis=0), taus)
     d = np.asarray(res.distance)
@@ -116,11 +119,8 @@ def test_resume_refuses_the_example_with_other_settings(study):
         run_study(other, out, resume=True, progress=None)
 
 
-def test_the_parsers_take_the_factory(capsys):
+def test_the_parsers_take_the_factory():
     args = cli.build_parser().parse_args(["run", "--task", FACTORY, "--out", "x"])
     assert args.task == FACTORY
     p = experiments_cli.build_parser()
     assert p.parse_args(["active-vs-random", "--task", FACTORY]).task == [FACTORY]
-    assert cli.main(["rollout", *FLAGS[:6], "--tau", "55"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["task"] == FACTORY and 0.0 < out["reward_exp"] <= 1.0

@@ -328,3 +328,12 @@ def test_optional_capabilities_are_named_where_they_are_needed():
     with pytest.raises(TypeError, match="rendering needs .* has no qpos_trajectory"):
         protocol.require(Minimal(), cli.RENDER_NEEDS, "rendering")
     protocol.require(make_task("toy"), ("evaluate", "optimum|nothing"), "x")
+
+
+def test_the_cli_rolls_out_a_user_task_without_a_rollout_method(capsys):
+    name = f"{__name__}:make_minimal"
+    assert cli.main(["rollout", "--task", name, "--tau", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["task"] == name and out["distance"] == pytest.approx(0.5)
+    with pytest.raises(SystemExit, match=r"tau must lie in \[0, 4\] m"):
+        cli.main(["rollout", "--task", name, "--tau", "9"])
