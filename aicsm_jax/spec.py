@@ -20,6 +20,11 @@ from aicsm_jax.tasks import TASK_NAMES, protocol
 
 FORMAT_VERSION = 1
 SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
+# Learner fields added after studies were first written, at the value that
+# does what the studies before them did. A spec at these values is written,
+# compared and fingerprinted without them (``canonical``), so a folder
+# written before a field existed still loads and resumes.
+ADDED_FIELDS = {"power_reuse": True, "policy_search": "power"}
 
 
 @dataclass(frozen=True)
@@ -68,7 +73,7 @@ class StudySpec:
             d["task"] = protocol.spec_record(self.task)
         if not self.learners:  # a single study's spec (and fingerprint) as before
             del d["learners"]
-        return d
+        return canonical(d)
 
     def configs(self) -> tuple[LearnerConfig, ...]:
         """The learners' configs: ``learner`` alone, or one per ``learners`` entry."""
@@ -164,6 +169,24 @@ class StudySpec:
         return protocol.task_label(self.task)
 
 
+def canonical(spec_json: dict) -> dict:
+    """A spec's JSON without the ``ADDED_FIELDS`` that hold their old value."""
+    d = normal_json(spec_json)
+
+    def strip(c):
+        if not isinstance(c, dict):
+            return c
+        return {
+            k: v for k, v in c.items() if k not in ADDED_FIELDS or v != ADDED_FIELDS[k]
+        }
+
+    if isinstance(d.get("learner"), dict):
+        d["learner"] = strip(d["learner"])
+    if isinstance(d.get("learners"), list):
+        d["learners"] = [strip(c) for c in d["learners"]]
+    return d
+
+
 def normal_json(obj):
     """``obj`` as JSON reads it back (tuples become lists, others strings)."""
     return json.loads(json.dumps(obj, default=str))
@@ -177,8 +200,20 @@ def fingerprint(spec: StudySpec | dict) -> str:
     """
     d = spec.to_json() if isinstance(spec, StudySpec) else spec
     blob = json.dumps(
-        {"format_version": FORMAT_VERSION, "spec": normal_json(d)},
+        {"format_version": FORMAT_VERSION, "spec": canonical(d)},
         sort_keys=True,
         default=str,
     )
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def fingerprints_of(spec_json: dict) -> set[str]:
+    """Fingerprints a stored spec may carry: today's, and the hash of the spec
+    as written, which is what a spec written while an ``ADDED_FIELDS`` entry
+    was still part of the hash carries."""
+    blob = json.dumps(
+        {"format_version": FORMAT_VERSION, "spec": normal_json(spec_json)},
+        sort_keys=True,
+        default=str,
+    )
+    return {fingerprint(spec_json), hashlib.sha256(blob.encode()).hexdigest()[:16]}

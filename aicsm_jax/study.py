@@ -57,7 +57,13 @@ from aicsm_jax.machine import (
     versions,
 )
 from aicsm_jax.progress import StudyProgress, update_metrics
-from aicsm_jax.spec import FORMAT_VERSION, StudySpec, fingerprint, normal_json
+from aicsm_jax.spec import (
+    FORMAT_VERSION,
+    StudySpec,
+    canonical,
+    fingerprint,
+    fingerprints_of,
+)
 from aicsm_jax.tasks import load_task
 
 # The CSM database of each seed, saved in results.npz: Database field -> key.
@@ -376,16 +382,21 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
     if out is None or not resume or not (out / "config.json").exists():
         return st
     old = load_config(out)
-    if old["spec"] != normal_json(spec.to_json()):
+    if canonical(old["spec"]) != canonical(spec.to_json()):
         raise ResultsError(
             f"{out} holds a different study (spec differs); resume it with the "
             "same settings or choose another folder"
         )
-    if old.get("fingerprint", fp) != fp:
+    if old.get("fingerprint", fp) not in fingerprints_of(old["spec"]):
         raise ResultsError(
             f"{out}/config.json has fingerprint {old['fingerprint']} but its spec "
             f"gives {fp}: the file was edited by hand"
         )
+    if old.get("fingerprint", fp) != fp:
+        # Written while an ADDED_FIELDS entry was hashed: the same study, kept
+        # under the spec and fingerprint it was written with.
+        meta["spec"], meta["fingerprint"] = old["spec"], old["fingerprint"]
+        fp = old["fingerprint"]
     st.wall0 = meta["wall_time_s"] = float(old.get("wall_time_s", 0.0))
     n_total = spec.learner.n_updates
     if (out / "checkpoint.npz").exists():
@@ -398,7 +409,7 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
         except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
             raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
         ck_fp = None if ck_fp is None else str(ck_fp)
-        if "fingerprint" in old and ck_fp != fp:
+        if "fingerprint" in old and ck_fp not in (fp, old["fingerprint"]):
             raise ResultsError(
                 f"{out}/checkpoint.npz is from another study (fingerprint "
                 f"{ck_fp}, this study {fp}); it cannot be resumed from"

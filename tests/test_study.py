@@ -75,6 +75,52 @@ def test_resume_after_interruption_matches(finished, tmp_path):
     assert load_results(part)["meta"]["complete"]
 
 
+@pytest.mark.parametrize("written_as", ["without_the_field", "with_it_hashed"])
+def test_a_study_written_before_a_learner_field_existed_resumes(
+    finished, tmp_path, written_as
+):
+    """A folder whose spec lacks a field added later (or holds it at its old
+    value, hashed the old way) is the same study: it resumes and ends equal."""
+    import hashlib
+
+    from aicsm_jax.spec import ADDED_FIELDS, FORMAT_VERSION, normal_json
+
+    _out, hist = finished
+    part = tmp_path / "part"
+
+    def stop(line):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(SPEC, part, progress=stop)
+    meta = json.loads((part / "config.json").read_text())
+    spec = dict(meta["spec"], learner=dict(meta["spec"]["learner"]))
+    assert not set(ADDED_FIELDS) & set(spec["learner"])  # written canonical
+    if written_as == "with_it_hashed":
+        spec["learner"].update(ADDED_FIELDS)
+    blob = json.dumps(
+        {"format_version": FORMAT_VERSION, "spec": normal_json(spec)},
+        sort_keys=True,
+        default=str,
+    )
+    old_fp = hashlib.sha256(blob.encode()).hexdigest()[:16]
+    meta.update(spec=spec, fingerprint=old_fp)
+    (part / "config.json").write_text(json.dumps(meta))
+    with np.load(part / "checkpoint.npz") as ck:
+        arrays = dict(ck)
+    arrays["fingerprint"] = np.str_(old_fp)
+    np.savez(part / "checkpoint.npz", **arrays)
+    resumed = run_study(SPEC, part, resume=True, progress=None)
+    np.testing.assert_allclose(resumed["sp_exp"], hist["sp_exp"], rtol=1e-5, atol=1e-6)
+    assert load_results(part)["meta"]["complete"]
+    # a field away from its old value is another study
+    other = StudySpec(
+        task="toy", learner=CFG.replace(power_reuse=False), n_seeds=3, chunk=2
+    )
+    with pytest.raises(ResultsError, match="different study"):
+        run_study(other, part, resume=True, progress=None)
+
+
 def test_resume_with_other_settings_refused(finished):
     out, _ = finished
     other = StudySpec(task="toy", learner=CFG.replace(delta=1), n_seeds=3, chunk=2)

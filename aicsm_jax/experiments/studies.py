@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +10,7 @@ from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs, task_source
 from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.spec import canonical
 
 # The study arrays an experiment reads (the first seeds and updates of a
 # reused longer study are cut to the shorter one's).
@@ -81,7 +81,7 @@ def study_plan(n_seeds: int, n_grid: int, n_rollouts: int, n_updates: int) -> li
 
 
 def _spec_key(spec_json: dict, drop_updates: bool = False) -> dict:
-    d = json.loads(json.dumps(spec_json, default=str))
+    d = canonical(spec_json)
     d.pop("n_seeds", None)
     d.pop("chunk", None)
     if drop_updates:
@@ -127,7 +127,7 @@ def run_or_load(
             return out
     if (out_dir / "config.json").exists():
         meta = study_mod.load_config(out_dir)
-        same = meta["spec"] == json.loads(json.dumps(spec.to_json(), default=str))
+        same = canonical(meta["spec"]) == canonical(spec.to_json())
         if not same:
             raise SystemExit(
                 f"error: {out_dir} holds a study with other settings; remove it, pass "
