@@ -474,7 +474,7 @@ def km_figure(big: dict, task_name: str, n_seeds: int, U: int):
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for k, color in (("active", "tab:blue"), ("random", "0.45")):
         km = big["kaplan_meier"][k]
-        t = [0.0, *km["t"], float(U)]
+        t = [0.0, *km["t"], U + 1.0]  # past U, so a success at U shows
         f = [0.0, *(1 - np.asarray(km["survival"])), 1 - (km["survival"] or [1])[-1]]
         lo = [0.0, *(1 - np.asarray(km["high"])), 1 - (km["high"] or [1])[-1]]
         hi = [0.0, *(1 - np.asarray(km["low"])), 1 - (km["low"] or [1])[-1]]
@@ -489,7 +489,7 @@ def km_figure(big: dict, task_name: str, n_seeds: int, U: int):
         )
     ax.set_xlabel("policy updates (the initial ones on tau0 included)")
     ax.set_ylabel("seeds with success on every tau (%)")
-    ax.set_xlim(0, U)
+    ax.set_xlim(0, U + 0.5)
     ax.set_ylim(-2, 102)
     ax.set_title(
         f"{task_name}: Kaplan-Meier, {n_seeds} seeds per learner, 95 % bands; "
