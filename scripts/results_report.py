@@ -1,6 +1,6 @@
 """Writes docs/results.md from the folders of scripts/thesis_experiments.py.
 
-    python scripts/results_report.py --results results [results100 ...] --docs docs
+    python scripts/results_report.py --results results [results-fresh ...] --docs docs
 
 For every ``RESULTS/<experiment>/<task>/result.json``: the thesis's numbers
 next to ours (with 95 % bootstrap intervals), one generated sentence per number

@@ -448,35 +448,46 @@ def test_aicsm_jax_experiment_reaches_the_same_runs(results, capsys):
         aicsm_cli.main([*argv[:-2], "--seeds", "3", "--out", str(results)])
 
 
-def test_dry_run_time_of_the_c_backend_is_calibrated_on_the_recorded_runs():
-    """The MuJoCo C time model is the recorded runs' median time per step, and
-    predicts the 100-seed 5.4 run (the MJX model said 192 s for it)."""
-    recorded = sorted(ROOT.glob("results*/*/*/result.json"))
-    if not recorded:
-        pytest.skip("no recorded results in this checkout")
-    fitted = runner.calibrate_c_step_us(recorded)
-    assert fitted == pytest.approx(runner.C_STEP_US, rel=0.05)
-    rec_path = ROOT / "results100" / "active-vs-random" / "ball_in_cup" / "result.json"
-    if not rec_path.exists():
-        pytest.skip("no 100-seed record in this checkout")
-    rec = json.loads(rec_path.read_text())
-    args = TE.build_parser().parse_args(rec["equivalent_command"].split()[2:])
-    o = runner.resolve_options("active-vs-random", args)
-    assert o.backend == "c"
-    k = len(rec["numbers"]["outcomes"]["active"]["tau_values"])
+def test_dry_run_time_of_the_c_backend_is_the_median_per_step_of_cpu_records(
+    tmp_path,
+):
+    """The MuJoCo C time model: the median wall time per physics step of the
+    finished C records made on a CPU; GPU machines' and borrowed studies' are
+    left out."""
+
+    def rec(name, wall, rollouts, backend="c", device="cpu", studies=None):
+        r = {
+            "experiment": "active-vs-random",
+            "task": "ball_in_cup",
+            "config": {"backend": backend},
+            "device": {"backend": device},
+            "physics_steps_per_rollout": 1000,
+            "rollouts": rollouts,
+            "wall_time_s": wall,
+        }
+        if studies is not None:
+            r["studies"] = studies
+        p = tmp_path / f"{name}.json"
+        p.write_text(json.dumps(r))
+        return p
+
+    paths = [
+        rec("a", 7.0, 1000),  # 7 us per step
+        rec("b", 16.0, 2000),  # 8 us
+        rec("c", 90.0, 10000),  # 9 us
+        rec("gpu", 1.0, 1000, device="gpu"),  # left out
+        rec("mjx", 1.0, 1000, backend="mjx"),  # left out
+        rec("borrowed", 1.0, 1000, studies={"x": "out/other/task/active"}),
+    ]
+    assert runner.calibrate_c_step_us(paths) == pytest.approx(8.0)
+    assert runner.calibrate_c_step_us(paths[3:5]) is None
+    o = _small("active-vs-random")
     task = SimpleNamespace(
-        name="ball_in_cup",
-        tau_values=np.zeros(k),
-        n_control=rec["physics_steps_per_rollout"],
-        n_substeps=1,
+        name="toy", tau_values=np.zeros(3), n_control=1000, n_substeps=1
     )
-    est = runner.estimate("active-vs-random", task, o)
-    assert est["rollouts"] == rec["rollouts"]
-    assert est["rollout_time_s"] == pytest.approx(rec["wall_time_s"], rel=0.15)
-    mjx = runner.estimate(
-        "active-vs-random", task, SimpleNamespace(**{**vars(o), "backend": "mjx"})
-    )
-    assert mjx["rollout_time_s"] < 0.2 * rec["wall_time_s"]  # why it had to change
+    c = SimpleNamespace(**{**vars(o), "backend": "c"})
+    est = runner.estimate("active-vs-random", task, c, c_step_us=8.0)
+    assert est["rollout_time_s"] == pytest.approx(8e-6 * 1000 * est["rollouts"])
 
 
 def test_ablation_variants_each_change_the_learner():

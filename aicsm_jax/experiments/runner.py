@@ -40,9 +40,9 @@ SCRIPT = ("python", "scripts/thesis_experiments.py")
 # below a few thousand worlds).
 STEP_MS, WORLD_US = 0.8, 0.12
 # --dry-run time model of MuJoCo C (--backend c): microseconds per physics step
-# and world, the median over the 13 finished results*/*/*/result.json made with
-# it on a 2-core CPU (``calibrate_c_step_us``: 7.71 over results/ and
-# results100/, 8.15 over results/ alone); C runs worlds one after another on
+# and world, the median over 13 finished MuJoCo C records of a 2-core CPU
+# (``calibrate_c_step_us``: 7.71; made under the earlier ball-in-a-cup
+# defaults, the per-step cost is the same); C runs worlds one after another on
 # the CPU's threads, so the time grows with the rollouts, not with the batches.
 C_STEP_US = 7.7
 
@@ -92,13 +92,17 @@ def calibrate_c_step_us(paths) -> float | None:
     """Median wall time per physics step (us) of finished MuJoCo C results.
 
     Records whose studies all came from other experiments (reward-model
-    reading active-vs-random's) are left out: their wall time is not theirs.
+    reading active-vs-random's) are left out: their wall time is not theirs;
+    so are records made on a machine with an accelerator (their MuJoCo C ran
+    on another CPU).
     """
     per_step = []
     for p in paths:
         r = json.loads(Path(p).read_text())
         steps = r.get("physics_steps_per_rollout", 0) * r.get("rollouts", 0)
         if r.get("config", {}).get("backend") != "c" or not steps:
+            continue
+        if r.get("device", {}).get("backend", "cpu") != "cpu":
             continue
         own = (r.get("experiment"), r.get("task"))  # OUT/<experiment>/<task>/<study>
         studies = list(r.get("studies", {}).values())
