@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-TASKS = ["ball_in_cup", "basketball", "toy"]
+TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
-    "a built-in task (ball_in_cup, basketball, toy) or a user task "
+    f"a built-in task ({', '.join(TASKS)}) or a user task "
     "'package.module:factory' (importable from the current folder or PYTHONPATH; "
     "called with the task flags, aicsm_jax.tasks.protocol)"
 )

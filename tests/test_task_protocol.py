@@ -337,3 +337,12 @@ def test_the_cli_rolls_out_a_user_task_without_a_rollout_method(capsys):
     assert out["task"] == name and out["distance"] == pytest.approx(0.5)
     with pytest.raises(SystemExit, match=r"tau must lie in \[0, 4\] m"):
         cli.main(["rollout", "--task", name, "--tau", "9"])
+
+
+def test_the_clis_task_list_is_the_registry():
+    """cli.TASKS (kept literal so the CLI starts without importing the tasks)
+    names every built-in task."""
+    from aicsm_jax import cli
+    from aicsm_jax.tasks import TASK_NAMES
+
+    assert sorted(cli.TASKS) == sorted(TASK_NAMES)
