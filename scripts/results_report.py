@@ -219,21 +219,29 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
         for res in runs:
             task = res["task"]
             n_upd = res.get("numbers", {}).get("n_updates")
+            # A --reanalyse record: its studies ran in the first earlier run.
+            made = (res.get("earlier_runs") or [res])[0]
+            again = (
+                f" (analysed again on {_device(res)}: `{res['command']}`)"
+                if made is not res
+                else ""
+            )
             lines += [
                 f"### {_label(res)}",
                 "",
                 (
-                    f"- Device: {_device(res)}; wall time {res.get('wall_time_s', 0):.0f} s; "
+                    f"- Device: {_device(made)}; wall time "
+                    f"{res.get('wall_time_s', 0):.0f} s; "
                     f"{res.get('rollouts', 0):,} rollouts of "
                     f"{res.get('physics_steps_per_rollout', 0):,} physics steps."
                 ),
-                f"- Command: `{res['command']}`",
+                f"- Command: `{made['command']}`{again}",
                 f"- Equivalent single command: `{res['equivalent_command']}`",
                 (
-                    f"- Versions: jax {res['versions'].get('jax')}, mujoco "
-                    f"{res['versions'].get('mujoco')}, mujoco-mjx "
-                    f"{res['versions'].get('mujoco_mjx')}, aicsm_jax "
-                    f"{res['versions'].get('aicsm_jax')}."
+                    f"- Versions: jax {made['versions'].get('jax')}, mujoco "
+                    f"{made['versions'].get('mujoco')}, mujoco-mjx "
+                    f"{made['versions'].get('mujoco_mjx')}, aicsm_jax "
+                    f"{made['versions'].get('aicsm_jax')}."
                 ),
                 f"- Summary: {res.get('summary', '')}",
                 "",
