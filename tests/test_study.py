@@ -106,10 +106,11 @@ def test_a_study_written_before_a_learner_field_existed_resumes(
     old_fp = hashlib.sha256(blob.encode()).hexdigest()[:16]
     meta.update(spec=spec, fingerprint=old_fp)
     (part / "config.json").write_text(json.dumps(meta))
-    with np.load(part / "checkpoint.npz") as ck:
-        arrays = dict(ck)
-    arrays["fingerprint"] = np.str_(old_fp)
-    np.savez(part / "checkpoint.npz", **arrays)
+    for name in ("checkpoint.npz", "results.npz"):  # as such a folder holds them
+        with np.load(part / name) as f:
+            arrays = dict(f)
+        arrays["fingerprint"] = np.str_(old_fp)
+        np.savez(part / name, **arrays)
     resumed = run_study(SPEC, part, resume=True, progress=None)
     np.testing.assert_allclose(resumed["sp_exp"], hist["sp_exp"], rtol=1e-5, atol=1e-6)
     assert load_results(part)["meta"]["complete"]
