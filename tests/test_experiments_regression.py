@@ -6,7 +6,9 @@ The records in ``tests/data/experiments_regression/`` were written by this file
 before the move, and written again when the reward GP's defaults changed
 (normalised targets, 8 restarts): against the records made before the move,
 the da Silva learner's choices changed, every other history moved by at most
-1.2e-7 (one float32 ulp). The computed numbers (rewards, success rates, updates, fitted
+1.2e-7 (one float32 ulp). The active-vs-random record was written again when
+5.4 gained its censored statistics (Kaplan-Meier, log-rank) and a claim; every
+value of the record before it was unchanged. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with

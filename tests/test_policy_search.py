@@ -244,6 +244,12 @@ def test_ablation_runs_power_vs_es_at_toy_size(tmp_path):
     learner = load_config(out / "random+search_sep_cma_es")["spec"]["learner"]
     assert learner["policy_search"] == "sep_cma_es"
     assert learner["learner"] == "random"
-    assert load_config(out / "random")["spec"]["learner"]["policy_search"] == "power"
+    # PoWER is the field's old value: a spec at it is written without the field
+    # (spec.ADDED_FIELDS), and reads back as PoWER.
+    from aicsm_jax.spec import StudySpec
+
+    spec = load_config(out / "random")["spec"]
+    assert "policy_search" not in spec["learner"]
+    assert StudySpec.from_json(spec).learner.policy_search == "power"
     # the ES's study is not PoWER's
     assert es["final_sp_mean"] != rows["random"]["final_sp_mean"]
