@@ -142,17 +142,7 @@ def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
         )
     if taus.ndim != 1:
         raise ValueError(f"{task.name}: tau must have shape (B,), got {taus.shape}")
-    if taus.shape[0] == 1 and thetas.shape[0] > 1:
-        taus = np.repeat(taus, thetas.shape[0])
-    if thetas.shape[0] == 1 and taus.shape[0] > 1:
-        thetas = np.repeat(thetas, taus.shape[0], axis=0)
-    if taus.shape[0] != thetas.shape[0]:
-        raise ValueError(
-            f"{task.name}: got {thetas.shape[0]} policies but {taus.shape[0]} task "
-            "parameters"
-        )
-    if not np.all(np.isfinite(thetas)):
-        raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
+    thetas, taus = _pair_batches(task, thetas, taus)
     bad = (
         (taus < task.tau_low - 1e-6)
         | (taus > task.tau_high + 1e-6)
@@ -163,6 +153,23 @@ def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
             f"{task.name}: tau must lie in [{task.tau_low:g}, {task.tau_high:g}] "
             f"{task.units}, got {taus[bad].tolist()}"
         )
+    return thetas, taus
+
+
+def _pair_batches(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
+    """One policy or one tau repeated to the other's batch; counts must then
+    agree and the policies be finite (the shared part of ``check_inputs``)."""
+    if taus.shape[0] == 1 and thetas.shape[0] > 1:
+        taus = np.repeat(taus, thetas.shape[0], axis=0)
+    if thetas.shape[0] == 1 and taus.shape[0] > 1:
+        thetas = np.repeat(thetas, taus.shape[0], axis=0)
+    if taus.shape[0] != thetas.shape[0]:
+        raise ValueError(
+            f"{task.name}: got {thetas.shape[0]} policies but {taus.shape[0]} task "
+            "parameters"
+        )
+    if not np.all(np.isfinite(thetas)):
+        raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
     return thetas, taus
 
 
@@ -182,17 +189,7 @@ def _check_inputs_vector(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarr
         )
     if taus.ndim != 2 or taus.shape[1] != k:
         raise ValueError(f"{task.name}: tau must have shape (B, {k}), got {taus.shape}")
-    if taus.shape[0] == 1 and thetas.shape[0] > 1:
-        taus = np.repeat(taus, thetas.shape[0], axis=0)
-    if thetas.shape[0] == 1 and taus.shape[0] > 1:
-        thetas = np.repeat(thetas, taus.shape[0], axis=0)
-    if taus.shape[0] != thetas.shape[0]:
-        raise ValueError(
-            f"{task.name}: got {thetas.shape[0]} policies but {taus.shape[0]} task "
-            "parameters"
-        )
-    if not np.all(np.isfinite(thetas)):
-        raise ValueError(f"{task.name}: policy parameters contain NaN or inf")
+    thetas, taus = _pair_batches(task, thetas, taus)
     lo = np.asarray(task.tau_low, np.float32)
     hi = np.asarray(task.tau_high, np.float32)
     bad = np.any((taus < lo - 1e-6) | (taus > hi + 1e-6) | ~np.isfinite(taus), axis=1)
