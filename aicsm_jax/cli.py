@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax.power import DEFAULT_N_BEST
+
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
     f"a built-in task ({', '.join(TASKS)}) or a user task "
@@ -42,7 +44,12 @@ _LEGACY_FLAGS = {
     "csm_selection": "--selection",
 }
 # Fields whose command-line default is derived from another setting.
-_DERIVED_DEFAULTS = {"n_best": ("min(n_rollouts, 10)", lambda a: min(a.n_rollouts, 10))}
+_DERIVED_DEFAULTS = {
+    "n_best": (
+        f"min(n_rollouts, {DEFAULT_N_BEST})",
+        lambda a: min(a.n_rollouts, DEFAULT_N_BEST),
+    )
+}
 
 
 def _fail(msg: str) -> typing.NoReturn:

@@ -109,7 +109,7 @@ class LearnerConfig:
     c_d: float = -0.1
     eisp_variant: Literal["as_written", "candidate"] = "as_written"
     n_rollouts: int = 10
-    n_best: int = 10
+    n_best: int = power.DEFAULT_N_BEST
     power_reuse: bool = True
     policy_search: Literal["power", "sep_cma_es", "cma_es", "pgpe"] = "power"
     sigma_scale: float = 1.0

@@ -41,6 +41,13 @@ import numpy as np
 
 from aicsm_jax._types import Array
 
+# The importance sampler's default size: the best 3 of the ranked rollouts.
+# Chosen by the ablation in docs/thesis_ambiguities.md ("PoWER's importance
+# sampler"): against the best 10 it raised the ball-in-a-cup success area by
+# 0.18 on seeds 0-15 and again on seeds 1000-1015. Results made before the
+# change used 10 and say so in their config.
+DEFAULT_N_BEST = 3
+
 
 @jax.tree_util.register_static
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -61,7 +68,7 @@ class PowerConfig:
 
     n_params: int
     n_rollouts: int = 10
-    n_best: int = 10
+    n_best: int = DEFAULT_N_BEST
     memory: int = 200
     sigma_decay: float = 1.0
     min_sigma: float = 0.0

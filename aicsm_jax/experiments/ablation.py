@@ -60,6 +60,8 @@ VARIANTS = {
     "c_d=-1": {"c_d": -1.0},
     "lr=eq45": {"lr_model": "exponential_c0"},
     "random": {"learner": "random"},
+    # PoWER's importance sampler at its earlier default (best 10, not 3)
+    "n_best=10": {"n_best": 10},
 }
 # The policy search (aicsm_jax.policy_search): each evolution strategy with the
 # active learner and with random order.
@@ -97,6 +99,7 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta) of the reference
     rollouts: int = 10  # PoWER rollouts per update
+    n_best: int | None = None  # importance sampler (None: min(rollouts, 3))
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
