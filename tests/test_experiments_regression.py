@@ -8,7 +8,11 @@ before the move, and written again when the reward GP's defaults changed
 the da Silva learner's choices changed, every other history moved by at most
 1.2e-7 (one float32 ulp). The active-vs-random record was written again when
 5.4 gained its censored statistics (Kaplan-Meier, log-rank) and a claim; every
-value of the record before it was unchanged. The computed numbers (rewards, success rates, updates, fitted
+value of the record before it was unchanged. When the importance sampler's
+default went from the best 10 to the best 3, the runs here pinned the old one
+(``--n-best 4``, the small preset's min(rollouts, 10)) and the records were
+written again: every value was unchanged, and four experiments' configs gained
+the ``n_best`` they now record. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with
@@ -33,7 +37,9 @@ from aicsm_jax.study import load_results
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "experiments_regression"
-SMALL = ["--task", "toy", "--scale", "small"]
+# PoWER's importance sampler as it was when the records were made: the best
+# min(rollouts, 10) = 4 of the small preset's rollouts (the default is now 3).
+SMALL = ["--task", "toy", "--scale", "small", "--n-best", "4"]
 # Fields of result.json that differ from run to run or machine to machine.
 VOLATILE = {
     "command",
