@@ -4,7 +4,10 @@ The public API:
 
 - math modules: :mod:`dmp`, :mod:`power`, :mod:`gp`, :mod:`csm`,
   :mod:`learning_rate`, :mod:`acquisition`;
-- tasks: :func:`make_task` (``ball_in_cup``, ``basketball``, ``toy``);
+- policy search behind one interface: :mod:`policy_search` (PoWER, evosax ES);
+- tasks: :func:`make_task` (``ball_in_cup``, ``basketball``, ``basketball2d``,
+  ``toy``); your own: the :class:`Task` protocol, :func:`check_task`,
+  :func:`load_task` (a name, ``package.module:factory`` or a task object);
 - learners: :class:`LearnerConfig`, :class:`Learner`, :func:`make_run`;
 - studies: :class:`StudySpec` (one learner, or several run jointly),
   :func:`run_study`, :func:`load_results`,
@@ -15,19 +18,30 @@ The public API:
 
 __version__ = "0.1.0"
 
-from aicsm_jax import acquisition, csm, dmp, export, gp, learning_rate, power
+from aicsm_jax import (
+    acquisition,
+    csm,
+    dmp,
+    export,
+    gp,
+    learning_rate,
+    policy_search,
+    power,
+)
 from aicsm_jax._cache import enable_compilation_cache
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
 from aicsm_jax.study import StudySpec, load_results, run_study
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import Task, check_task, load_task, make_task
 
 __all__ = [
     "History",
     "Learner",
     "LearnerConfig",
     "StudySpec",
+    "Task",
     "acquisition",
+    "check_task",
     "csm",
     "dmp",
     "enable_compilation_cache",
@@ -35,8 +49,10 @@ __all__ = [
     "gp",
     "learning_rate",
     "load_results",
+    "load_task",
     "make_run",
     "make_task",
+    "policy_search",
     "power",
     "run_study",
     "updates_to_success",

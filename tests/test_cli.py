@@ -84,7 +84,7 @@ def test_flags_map_onto_the_config_and_old_names_still_work():
         n_init_updates=3,
         csm_kernel="rbf",
         n_rollouts=4,
-        n_best=4,  # min(n_rollouts, 10), as before
+        n_best=3,  # min(n_rollouts, power.DEFAULT_N_BEST)
         sigma_decay=0.9,
         fit_csm_hyper=True,
         lr_model="logistic",
