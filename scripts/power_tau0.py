@@ -35,6 +35,7 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicsm_jax import power_curves
+from aicsm_jax.power import DEFAULT_N_BEST
 from aicsm_jax.experiments.common import task_kwargs
 from aicsm_jax.io import write_json
 from aicsm_jax.tasks import make_task
@@ -46,7 +47,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--seeds", type=int, default=16, help="independent PoWER runs")
     p.add_argument("--updates", type=int, default=10, help="PoWER updates per run")
     p.add_argument("--rollouts", type=int, default=12, help="rollouts per update N")
-    p.add_argument("--n-best", type=int, default=10, help="importance sampler size")
+    p.add_argument(
+        "--n-best", type=int, default=DEFAULT_N_BEST, help="importance sampler size"
+    )
     p.add_argument(
         "--sigma-scale",
         type=float,
