@@ -50,3 +50,26 @@ def test_compare_reports_the_thesis_update_and_after_init_counts():
     assert b["at_full_success_at_last_update_pct"] == {"active": 100.0, "random": 0.0}
     assert b["logrank"]["p"] < 0.01
     assert b["subsamples"]["active_median_range"] == [5.0, 5.0]
+
+
+@pytest.mark.parametrize("k", [None, 2])
+def test_outcome_analysis_counts_practice_per_grid_point(k):
+    """The share of updates per task parameter, on a 1-D grid and on a grid of
+    2-D points (basketball2d), against a direct count."""
+    rng = np.random.default_rng(0)
+    grid = np.arange(6.0)
+    if k is not None:
+        grid = np.stack([grid, 10 + grid % 2], 1)
+    idx = rng.integers(0, len(grid), size=(4, 9))  # 4 seeds x 9 updates
+    sr = np.tile(np.linspace(0, 1, 9), (4, 1))
+    sr[0, -1] = 0.0  # seed 0 ends stuck
+    res = {"active": {"success_rate": sr, "task": grid[idx], "tau_values": grid}}
+    out = avr.outcome_analysis(res, n_init=2)["active"]
+    later = idx[:, 2:]
+    want_all = [float(np.mean(later == i)) for i in range(len(grid))]
+    want_stuck = [float(np.mean(later[0] == i)) for i in range(len(grid))]
+    np.testing.assert_allclose(out["practised_share"]["all"], want_all)
+    np.testing.assert_allclose(out["practised_share"]["stuck"], want_stuck)
+    assert out["stuck_pct"] == 25.0
+    fig = avr.outcome_figure({"active": out}, "t", 4)  # draws either grid
+    assert len(fig.axes[1].lines) >= 1

@@ -231,8 +231,14 @@ def outcome_analysis(results: dict, n_init: int) -> dict:
         }
         practised = {}
         for g, m in groups.items():
-            t = tasks[m].reshape(-1)
-            share = [float(np.mean(np.isclose(t, v))) if t.size else 0.0 for v in grid]
+            # (n,) practised task parameters, or (n, k) for a vector of k
+            t = tasks[m].reshape(-1, *grid.shape[1:])
+            share = [
+                float(np.mean(np.isclose(t, v).reshape(len(t), -1).all(1)))
+                if t.size
+                else 0.0
+                for v in grid
+            ]
             practised[g] = share
         out[k] = {
             "final_success_quantiles": {
@@ -291,11 +297,20 @@ def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
         ("active", "stuck", "tab:red", "-", f"active, ended < {STUCK:.0%}"),
         ("random", "all", "tab:grey", "--", "random, all seeds"),
     ]
+    grid = np.asarray(
+        next(outcomes[k] for k in LEARNERS if k in outcomes)["tau_values"], float
+    )
+    if grid.ndim == 2:  # k task parameters: one point per grid entry, labelled
+        x = np.arange(len(grid))
+        ax2.set_xticks(x, ["/".join(f"{v:g}" for v in g) for g in grid])
+        ax2.tick_params(axis="x", labelrotation=90, labelsize=7)
+    else:
+        x = grid
     for k, g, c, ls, lab in styles:
         if k in outcomes and any(outcomes[k]["practised_share"][g]):
             oc = outcomes[k]
             ax2.plot(
-                oc["tau_values"],
+                x,
                 100 * np.asarray(oc["practised_share"][g]),
                 marker="o",
                 color=c,
