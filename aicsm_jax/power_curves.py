@@ -22,6 +22,9 @@ import jax.numpy as jnp
 from aicsm_jax import policy_search, power
 from aicsm_jax._types import Array
 
+# The learners' importance-sampler size, the scripts' default.
+DEFAULT_N_BEST = power.DEFAULT_N_BEST
+
 
 class PowerCurves(NamedTuple):
     """Mean policy before the first (index 0) and after each update."""

@@ -35,7 +35,6 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicsm_jax import power_curves
-from aicsm_jax.power import DEFAULT_N_BEST
 from aicsm_jax.experiments.common import task_kwargs
 from aicsm_jax.io import write_json
 from aicsm_jax.tasks import make_task
@@ -48,7 +47,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--updates", type=int, default=10, help="PoWER updates per run")
     p.add_argument("--rollouts", type=int, default=12, help="rollouts per update N")
     p.add_argument(
-        "--n-best", type=int, default=DEFAULT_N_BEST, help="importance sampler size"
+        "--n-best", type=int, default=power_curves.DEFAULT_N_BEST, help="importance sampler size"
     )
     p.add_argument(
         "--sigma-scale",

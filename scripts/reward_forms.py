@@ -37,7 +37,6 @@ except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aicsm_jax import power_curves
-from aicsm_jax.power import DEFAULT_N_BEST
 from aicsm_jax.io import write_json
 from aicsm_jax.tasks import make_task
 from aicsm_jax.tasks.ball_in_cup import REWARD_FORMS
@@ -54,7 +53,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--updates", type=int, default=10, help="PoWER updates, phase B")
     p.add_argument("--tau0-updates", type=int, default=10, help="phase A updates")
     p.add_argument("--rollouts", type=int, default=10)
-    p.add_argument("--n-best", type=int, default=DEFAULT_N_BEST)
+    p.add_argument("--n-best", type=int, default=power_curves.DEFAULT_N_BEST)
     p.add_argument(
         "--no-reuse",
         action="store_true",

@@ -17,7 +17,8 @@ CFG = LearnerConfig(
 SPEC = StudySpec(task="toy", learner=CFG, n_seeds=2, chunk=2)
 OTHER = StudySpec(task="toy", learner=CFG, n_seeds=2, chunk=2, seed=7)
 TOY = ["--task", "toy", "--seeds", "2", "--updates", "4", "--init-updates", "2"]
-TOY += ["--rollouts", "4", "--chunk", "2", "--gp-steps", "10", "--gp-restarts", "1"]
+TOY += ["--rollouts", "4", "--n-best", "4", "--chunk", "2"]
+TOY += ["--gp-steps", "10", "--gp-restarts", "1"]
 TOY += ["--no-compile-cache", "--quiet"]
 
 
