@@ -160,6 +160,50 @@ def _label(res: dict) -> str:
     return f"{res['task']}, {seeds} seeds ({res['_root']})"
 
 
+def _p(test: dict | None) -> str:
+    return "-" if not test or test.get("p") is None else f"{test['p']:.2g}"
+
+
+def variants_table(res: dict) -> list[str]:
+    """An ablation's variants, one row each: how many seeds succeed on every
+    task parameter and when, the final skill performance, and the tests
+    against the reference and (for an evolution strategy) against PoWER."""
+    rows = res.get("numbers", {}).get("variants")
+    if not rows:
+        return []
+    lines = [
+        "| Variant | Seeds at full success | Median updates (95 % CI) | Final SP "
+        "(95 % CI) | Final success | p vs default (updates; SP) | "
+        "p vs PoWER (updates; SP) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v, r in rows.items():
+        u = r["updates_to_success"]
+        med = _fmt(u["median"]) if u["median"] is not None else "beyond the budget"
+        vp = r.get("vs_power")
+        lines.append(
+            f"| {'default' if v == 'baseline' else v} | {_fmt(u['succeeded_pct'], '%')} | "
+            f"{med} {_ci(u['median_ci'])} | {r['final_sp_mean']:.3f} "
+            f"{_ci(r['final_sp_ci'])} | {_fmt(r['final_success_pct'], '%')} | "
+            f"{_p(r.get('mann_whitney_vs_baseline'))}; "
+            f"{_p(r.get('permutation_final_sp_vs_baseline'))} | "
+            + (
+                f"{_p(vp['mann_whitney'])}; {_p(vp['permutation_final_sp'])} "
+                f"(vs {'default' if vp['variant'] == 'baseline' else vp['variant']})"
+                if vp
+                else "-"
+            )
+            + " |"
+        )
+    return lines + [
+        "",
+        "Median updates count a seed that never succeeds within the budget as "
+        "the budget + 1; p values: Mann-Whitney on updates to success, "
+        "permutation test on the final skill performance.",
+        "",
+    ]
+
+
 def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str:
     """Returns the Markdown text; copies the figures into ``docs/figures``."""
     if isinstance(results_dir, (list, tuple)):
@@ -255,6 +299,7 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     ),
                     "",
                 ]
+            lines += variants_table(res)
             rows = res.get("comparisons", [])
             if rows:
                 lines += [

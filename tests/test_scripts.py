@@ -320,6 +320,19 @@ def test_results_report_mentions_every_experiment(results, tmp_path):
     assert "cpu" in text and "python scripts/thesis_experiments.py" in text
 
 
+def test_results_report_tables_the_ablation_variants(results, tmp_path):
+    """One row per variant, with the numbers of its result.json."""
+    docs = tmp_path / "docs"
+    assert RR.main(["--results", str(results), "--docs", str(docs)]) == 0
+    text = (docs / "results.md").read_text()
+    rows = _result(results, "ablation")["numbers"]["variants"]
+    table = [ln for ln in text.splitlines() if ln.startswith("| ") and "SP" not in ln]
+    for v, r in rows.items():
+        name = "default" if v == "baseline" else v
+        row = next(ln for ln in table if ln.startswith(f"| {name} |"))
+        assert f"{r['final_sp_mean']:.3f}" in row, row
+
+
 def test_results_report_lists_missing_experiments(results, tmp_path):
     part = tmp_path / "part"
     (part / "csm-optima").mkdir(parents=True)
