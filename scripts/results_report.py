@@ -180,10 +180,13 @@ def variants_table(res: dict) -> list[str]:
     for v, r in rows.items():
         u = r["updates_to_success"]
         med = _fmt(u["median"]) if u["median"] is not None else "beyond the budget"
+        ci = _ci(u["median_ci"])
+        if u["median"] is None and ci == "beyond the budget":
+            ci = ""  # said once
         vp = r.get("vs_power")
         lines.append(
             f"| {'default' if v == 'baseline' else v} | {_fmt(u['succeeded_pct'], '%')} | "
-            f"{med} {_ci(u['median_ci'])} | {r['final_sp_mean']:.3f} "
+            f"{med} {ci} | {r['final_sp_mean']:.3f} "
             f"{_ci(r['final_sp_ci'])} | {_fmt(r['final_success_pct'], '%')} | "
             f"{_p(r.get('mann_whitney_vs_baseline'))}; "
             f"{_p(r.get('permutation_final_sp_vs_baseline'))} | "
