@@ -12,7 +12,8 @@ value of the record before it was unchanged. When the importance sampler's
 default went from the best 10 to the best 3, the runs here pinned the old one
 (``--n-best 4``, the small preset's min(rollouts, 10)) and the records were
 written again: every value was unchanged, and four experiments' configs gained
-the ``n_best`` they now record. The computed numbers (rewards, success rates, updates, fitted
+the ``n_best`` they now record. The fitted numbers are compared at the
+tolerances ``CROSS_CPU_RTOL`` gives, measured between two x86-64 CPUs. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with
@@ -155,10 +156,31 @@ FITTED = ("gp_mean", "gp_std", "delta_r", "eisp", "learner_eisp", "lr_params")
 FIT_RTOL = 1e-3
 
 
+# Across x86-64 CPUs (the records' machine and another, measured for the code
+# that wrote the records too): the iterative fits move by up to 8.6e-4
+# relative (learning-rate's fit_* and translation_*), the reward-model's GP,
+# EISP and Delta R by up to 3.3e-3, its learning-rate parameters by up to
+# 4.7e-2 (a three-parameter fit to a handful of rewards, ill-conditioned), and
+# da Silva's histories, which sit downstream of its GP fits, by up to 4e-4.
+# Every other number agreed to RTOL on both machines.
+CROSS_CPU_RTOL = {
+    "learning-rate.numbers.fit_": 3e-3,
+    "learning-rate.numbers.translation_": 3e-3,
+    "reward-model.numbers.lr_params": 0.15,
+    "reward-model.numbers.rmse_eq38": 1e-3,  # 6e-5: from the fits above
+    "reward-model.numbers.gain_predicted": 1e-3,  # 3e-5: likewise
+    "dasilva.": 2e-3,
+}
+CROSS_CPU_FIT_RTOL = 1e-2  # reward-model's FITTED
+
+
 def _rtol(path: str) -> float:
     head = path.split("[")[0]
+    for prefix, rtol in CROSS_CPU_RTOL.items():
+        if head.startswith(prefix):
+            return rtol
     if head.startswith("reward-model.numbers.") and head.rsplit(".", 1)[1] in FITTED:
-        return FIT_RTOL
+        return CROSS_CPU_FIT_RTOL
     return RTOL
 
 

@@ -173,7 +173,10 @@ def _assert_matches_reference(prefix, hist):
         # The learning-rate fit is an iterative optimisation inside a program
         # that XLA now fuses differently: its parameters moved by up to 4e-5
         # relative (measured), every reward, choice and rollout count by < 1e-5.
-        rtol = 1e-4 if f == "lr_params" else 1e-5
+        # On another x86-64 CPU than the one the reference was written on they
+        # moved by up to 1.2e-4 (measured on two machines, for the code that
+        # wrote the reference too), hence 1e-3.
+        rtol = 1e-3 if f == "lr_params" else 1e-5
         np.testing.assert_allclose(
             np.asarray(v, np.float64),
             reference[f"{prefix}_{f}"].astype(np.float64),
