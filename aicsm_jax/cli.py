@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aicsm_jax.power import DEFAULT_N_BEST
+from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
@@ -47,7 +47,7 @@ _LEGACY_FLAGS = {
 _DERIVED_DEFAULTS = {
     "n_best": (
         f"min(n_rollouts, {DEFAULT_N_BEST})",
-        lambda a: min(a.n_rollouts, DEFAULT_N_BEST),
+        lambda a: default_n_best(a.n_rollouts),
     )
 }
 

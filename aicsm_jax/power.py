@@ -45,8 +45,13 @@ from aicsm_jax._types import Array
 # Chosen by the ablation in docs/thesis_ambiguities.md ("PoWER's importance
 # sampler"): against the best 10 it raised the ball-in-a-cup success area by
 # 0.18 on seeds 0-15 and again on seeds 1000-1015. Results made before the
-# change used 10 and say so in their config.
+# change used 10 and record it in their studies' specs.
 DEFAULT_N_BEST = 3
+
+
+def default_n_best(n_rollouts: int) -> int:
+    """The sampler size where none is given: ``min(n_rollouts, DEFAULT_N_BEST)``."""
+    return min(int(n_rollouts), DEFAULT_N_BEST)
 
 
 @jax.tree_util.register_static

@@ -33,7 +33,7 @@ from aicsm_jax.experiments.common import (
 )
 from aicsm_jax.experiments.power_runs import power_key, power_runs
 from aicsm_jax.experiments.studies import init_updates
-from aicsm_jax.power import DEFAULT_N_BEST
+from aicsm_jax.power import default_n_best
 
 SCRIPT = ("python", "scripts/thesis_experiments.py")
 # --dry-run time model of MJX: one physics step of a batch of B worlds takes
@@ -58,7 +58,7 @@ def resolve_options(name: str, args):
             given[f.name] = tuple(v) if isinstance(v, list) else v
     o = dataclasses.replace(o, **given)
     if hasattr(o, "n_best") and o.n_best is None:
-        o = dataclasses.replace(o, n_best=min(int(o.rollouts), DEFAULT_N_BEST))
+        o = dataclasses.replace(o, n_best=default_n_best(o.rollouts))
     return o
 
 

@@ -10,7 +10,7 @@ from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs, task_source
 from aicsm_jax.learners import LearnerConfig
-from aicsm_jax.power import DEFAULT_N_BEST
+from aicsm_jax.power import default_n_best
 from aicsm_jax.spec import canonical
 
 # The study arrays an experiment reads (the first seeds and updates of a
@@ -41,7 +41,7 @@ def learner_config(o, task_name: str, **kw) -> LearnerConfig:
         "n_best": int(
             o.n_best
             if getattr(o, "n_best", None) is not None
-            else min(int(o.rollouts), DEFAULT_N_BEST)
+            else default_n_best(o.rollouts)
         ),
         "gp_steps": int(o.gp_steps),
         "gp_restarts": int(o.gp_restarts),
