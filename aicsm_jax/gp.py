@@ -83,6 +83,10 @@ class GPConfig:
         target column.
       jitter: added to the diagonal of the training covariance (scikit-learn's
         ``alpha``); not part of the predictive variance.
+      init_lengthscale, init_noise: where ``fit`` starts (its restart 0, and
+        the centre of the others) when it is given no ``init``: the
+        lengthscale in input units, the white-noise variance in target units
+        (normalised ones with ``scale_y``). The amplitude starts at 1.
       n_steps: Adam steps per restart in ``fit``.
       n_restarts: restarts in ``fit``; restart 0 starts at ``init``.
       learning_rate: Adam's initial step (log units), cosine-decayed to 1 %.
@@ -103,6 +107,8 @@ class GPConfig:
     center_y: bool = False
     scale_y: bool = False
     jitter: float = 1e-6
+    init_lengthscale: float = 1.0
+    init_noise: float = 1e-2
     n_steps: int = 300
     n_restarts: int = 4
     learning_rate: float = 0.1
@@ -124,6 +130,11 @@ class GPConfig:
             raise ValueError(f"exponent must be an int >= 1, got {self.exponent!r}")
         if self.polish_steps < 0:
             raise ValueError(f"polish_steps must be >= 0, got {self.polish_steps}")
+        if not (self.init_lengthscale > 0 and self.init_noise > 0):
+            raise ValueError(
+                "init_lengthscale and init_noise must be > 0, got "
+                f"{self.init_lengthscale} and {self.init_noise}"
+            )
         if self.n_steps < 1 or self.n_restarts < 1:
             raise ValueError(
                 "n_steps and n_restarts must be >= 1, got "
@@ -175,13 +186,18 @@ class GPPosterior(NamedTuple):
 def default_params(
     cfg: GPConfig,
     amplitude: float = 1.0,
-    lengthscale: float = 1.0,
+    lengthscale: float | None = None,
     sigma0: float = 1.0,
-    noise: float = 1e-2,
+    noise: float | None = None,
     time_lengthscale: float = 1.0,
 ) -> GPParams:
-    """Returns ``GPParams`` from natural-unit values (variances and scales)."""
-    del cfg  # Same fields for every kind; kept for a uniform signature.
+    """Returns ``GPParams`` from natural-unit values (variances and scales).
+
+    ``lengthscale`` and ``noise`` default to ``cfg.init_lengthscale`` and
+    ``cfg.init_noise``.
+    """
+    lengthscale = cfg.init_lengthscale if lengthscale is None else lengthscale
+    noise = cfg.init_noise if noise is None else noise
 
     def f(v: float) -> Array:
         return jnp.log(jnp.asarray(v, dtype=float))

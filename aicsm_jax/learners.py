@@ -94,7 +94,13 @@ class LearnerConfig:
         asymptote fixed at 0, the best eq. (44) reward) or ``"logistic"``
         (eq. 43 on eq. (41) rewards).
       gp_steps: Adam steps of each reward-GP evidence fit.
-      gp_restarts: random restarts of each reward-GP fit.
+      gp_restarts: random restarts of each reward-GP fit (da Silva's GP too).
+      gp_learning_rate: Adam's initial step of the reward-GP fit (log units).
+      gp_init_lengthscale: the reward-GP fit's starting lengthscale, in the
+        scaled inputs ([-1, 1]): restart 0's, and the centre of the others'
+        (docs/design.md says how the start was chosen).
+      gp_init_noise: the reward-GP fit's starting white-noise variance, in the
+        normalised targets (with ``gp_normalize``).
       gp_polish_steps: L-BFGS steps after each restart's Adam run
         (``gp.GPConfig.polish_steps``); 0, see there.
       gp_normalize: fit the reward GP to normalised rewards (zero mean, unit
@@ -120,7 +126,10 @@ class LearnerConfig:
     fit_csm_hyper: bool = False
     lr_model: Literal["exponential", "exponential_c0", "logistic"] = "exponential"
     gp_steps: int = 300
-    gp_restarts: int = 8
+    gp_restarts: int = 16
+    gp_learning_rate: float = 0.2
+    gp_init_lengthscale: float = 0.3
+    gp_init_noise: float = 0.1
     gp_polish_steps: int = 0
     gp_normalize: bool = True
 
@@ -318,9 +327,7 @@ class Learner:
             "reward_exp" if cfg.lr_model == "logistic" else "reward_lin"
         )
         self.reward_gp = reward_gp_config(cfg)
-        self.dasilva_gp = dataclasses.replace(
-            self.reward_gp, kind="spatiotemporal", scale_y=False
-        )
+        self.dasilva_gp = dasilva_gp_config(cfg)
         self.eisp_cfg = acquisition.EISPConfig(
             delta=cfg.delta, c_d=cfg.c_d, variant=cfg.eisp_variant
         )
@@ -649,6 +656,23 @@ def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
         noise=True,
         center_y=True,
         scale_y=cfg.gp_normalize,
+        init_lengthscale=cfg.gp_init_lengthscale,
+        init_noise=cfg.gp_init_noise,
+        n_steps=cfg.gp_steps,
+        n_restarts=cfg.gp_restarts,
+        learning_rate=cfg.gp_learning_rate,
+        polish_steps=cfg.gp_polish_steps,
+    )
+
+
+def dasilva_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
+    """da Silva's spatio-temporal reward GP: raw targets, so ``gp.GPConfig``'s
+    own start and step (the reward GP's are in normalised units); the steps,
+    restarts and polish are the reward GP's."""
+    return gp.GPConfig(
+        kind="spatiotemporal",
+        noise=True,
+        center_y=True,
         n_steps=cfg.gp_steps,
         n_restarts=cfg.gp_restarts,
         polish_steps=cfg.gp_polish_steps,

@@ -23,8 +23,16 @@ SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
 # Learner fields added after studies were first written, at the value that
 # does what the studies before them did. A spec at these values is written,
 # compared and fingerprinted without them (``canonical``), so a folder
-# written before a field existed still loads and resumes.
-ADDED_FIELDS = {"power_reuse": True, "policy_search": "power"}
+# written before a field existed still loads and resumes, and reads back as
+# what it ran (``from_json`` fills a missing field with its value here, which
+# for the reward-GP fit's start and step is not today's default).
+ADDED_FIELDS = {
+    "power_reuse": True,
+    "policy_search": "power",
+    "gp_learning_rate": 0.1,
+    "gp_init_lengthscale": 1.0,
+    "gp_init_noise": 1e-2,
+}
 
 
 @dataclass(frozen=True)
@@ -104,9 +112,9 @@ class StudySpec:
         """The spec of ``to_json``; ValueError for anything else."""
         try:
             d = dict(d)
-            d["learner"] = LearnerConfig(**d["learner"])
+            d["learner"] = LearnerConfig(**{**ADDED_FIELDS, **d["learner"]})
             d["learners"] = tuple(
-                c if isinstance(c, str) else LearnerConfig(**c)
+                c if isinstance(c, str) else LearnerConfig(**{**ADDED_FIELDS, **c})
                 for c in d.get("learners", ())
             )
             return StudySpec(**d)

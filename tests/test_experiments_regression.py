@@ -12,7 +12,12 @@ value of the record before it was unchanged. When the importance sampler's
 default went from the best 10 to the best 3, the runs here pinned the old one
 (``--n-best 4``, the small preset's min(rollouts, 10)) and the records were
 written again: every value was unchanged, and four experiments' configs gained
-the ``n_best`` they now record. The fitted numbers are compared at the
+the ``n_best`` they now record. When the reward GP's fit changed (16
+restarts from lengthscale 0.3 and noise 0.1, step 0.2; da Silva's GP takes the
+restart count), the records of dasilva and reward-model were written again
+(da Silva's choices and the reward-model's GP numbers changed); in the other
+records only ``gp_restarts`` in the config changed (8 to 16, edited by hand),
+every number came out the same. The fitted numbers are compared at the
 tolerances ``CROSS_CPU_RTOL`` gives, measured between two x86-64 CPUs. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap

@@ -151,8 +151,12 @@ REF_SMALL = LearnerConfig(
     n_best=8,
     gp_steps=30,
     gp_restarts=1,
-    gp_normalize=False,  # the reward GP the reference was recorded with
+    # the reward GP the reference was recorded with
+    gp_normalize=False,
     gp_polish_steps=0,
+    gp_learning_rate=0.1,
+    gp_init_lengthscale=1.0,
+    gp_init_noise=1e-2,
 )
 REF_TINY = LearnerConfig(
     n_updates=5,
@@ -268,14 +272,19 @@ def test_joint_learner_refuses_configs_that_differ_elsewhere():
 
 
 REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
+# Drawn by scripts/record_reward_vectors.py (its provenance_json says from
+# where) after the fit's settings were chosen on REWARD_VECTORS.
+REWARD_VECTORS_CONFIRM = Path(__file__).parent / "data" / "reward_vectors_confirm.npz"
 
 
-def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards():
+@pytest.mark.parametrize("path", [REWARD_VECTORS, REWARD_VECTORS_CONFIRM], ids=["chosen_on", "confirm"])
+def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(path):
     """The active learner's reward-GP fit (its default settings, float32, the
     inputs scaled to [-1, 1] as ``Learner._scaled`` does) against
     scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
-    restarts) on 20 eq. (44) reward vectors recorded from ball-in-a-cup and
-    basketball studies (not those the settings were chosen on)."""
+    restarts) on eq. (44) reward vectors recorded from ball-in-a-cup and
+    basketball studies: 20 on which the settings were chosen and 40 drawn
+    after the choice (docs/design.md)."""
     import warnings
 
     from sklearn.gaussian_process import GaussianProcessRegressor
@@ -289,9 +298,10 @@ def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards():
     fit = jax.jit(lambda k, x, y, m: gp.fit(k, cfg, x, y, m))
     lml = jax.jit(lambda p, x, y, m: gp.log_marginal_likelihood(cfg, p, x, y, m))
     gaps = []
-    with np.load(REWARD_VECTORS) as z:
+    with np.load(path) as z:
         n = sum(k.startswith("y") for k in z.files)
         data = [(z[f"tau{i}"], z[f"y{i}"]) for i in range(n)]
+    assert n >= 20
     for i, (tau, y) in enumerate(data):
         x = (2.0 * (tau - tau.min()) / (tau.max() - tau.min()) - 1.0)[:, None]
         kern = C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(
@@ -310,10 +320,12 @@ def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards():
         m = jnp.ones(len(y), bool)
         p = fit(jax.random.PRNGKey(i), X, Y, m)
         gaps.append(ref.log_marginal_likelihood_value_ - float(lml(p, X, Y, m)))
-    # Measured: 17 of 20 within 0.1 nats, the others 0.19-0.53 nats short
-    # (raw rewards with 100 steps x 2 restarts: up to 148 nats).
+    # Measured: every gap below 0.02 nats on the first set (and on 3 other
+    # keys per vector), below 0.001 on the second; the earlier settings (8
+    # restarts from lengthscale 1, noise 1e-2, step 0.1) missed by up to 0.53
+    # and 0.60 nats.
     gaps = np.asarray(gaps)
-    assert np.sum(gaps < 0.1) >= 16 and gaps.max() < 1.0, np.round(gaps, 3)
+    assert np.all(gaps < 0.1), np.round(gaps, 3)
 
 
 # ------------------------------------------------- task parameters in 2-D

@@ -615,3 +615,36 @@ def test_reward_forms_judges_cells_and_order_as_the_criteria_say():
     assert out["k1_cells_passing"] == 2 and not out["k1_holds"]
     assert out["k2_taus_compared"] == 1 and out["k2_taus_with_violation"] == 1
     assert out["k2"][0]["tau"] == 29.0
+
+
+def test_record_reward_vectors_draws_the_gp_targets_with_their_provenance(tmp_path):
+    RV = _load("record_reward_vectors")
+    study = tmp_path / "study"
+    study.mkdir()
+    rng = np.random.default_rng(0)
+    lin = rng.normal(size=(6, 9, 5))
+    np.savez(study / "results.npz", reward_lin=lin, reward_exp=np.exp(lin),
+             tau_values=np.linspace(29.0, 43.0, 5))
+    out = tmp_path / "v.npz"
+    argv = ["--study", str(study), "--per-study", "4", "--seeds", "2-5",
+            "--from-update", "3", "--rng", "7", "--out", str(out)]
+    assert RV.main(argv) == 0
+    with np.load(out) as z:
+        prov = json.loads(str(z["provenance_json"]))
+        assert prov["column"] == "reward_lin" and len(prov["vectors"]) == 4
+        cells = set()
+        for i, v in enumerate(prov["vectors"]):
+            s, u = v["seed_index"], v["update"]
+            assert 2 <= s <= 5 and 3 <= u < 9
+            np.testing.assert_array_equal(z[f"y{i}"], lin[s, u])
+            np.testing.assert_array_equal(z[f"tau{i}"], np.linspace(29.0, 43.0, 5))
+            cells.add((s, u))
+        assert len(cells) == 4  # drawn without replacement
+    with np.load(out) as z:
+        first = {k: z[k] for k in z.files}
+    assert RV.main(argv) == 0  # the same draw again
+    with np.load(out) as z:
+        assert set(z.files) == set(first)
+        assert all(np.array_equal(z[k], first[k]) for k in z.files)
+    with pytest.raises(SystemExit, match="seeds"):
+        RV.main([*argv[:4], "--seeds", "2-6", *argv[6:]])

@@ -13,8 +13,19 @@ from aicsm_jax import cli
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import ResultsError, StudySpec, load_results, run_study
 
+# The reward-GP fit's start and step at their values before those fields
+# existed (spec.ADDED_FIELDS), so this study's spec is written without them,
+# as a folder from before them is.
 CFG = LearnerConfig(
-    n_updates=6, n_init_updates=3, n_rollouts=6, n_best=6, gp_steps=20, gp_restarts=1
+    n_updates=6,
+    n_init_updates=3,
+    n_rollouts=6,
+    n_best=6,
+    gp_steps=20,
+    gp_restarts=1,
+    gp_learning_rate=0.1,
+    gp_init_lengthscale=1.0,
+    gp_init_noise=1e-2,
 )
 SPEC = StudySpec(task="toy", learner=CFG, n_seeds=3, chunk=2)
 
@@ -120,6 +131,26 @@ def test_a_study_written_before_a_learner_field_existed_resumes(
     )
     with pytest.raises(ResultsError, match="different study"):
         run_study(other, part, resume=True, progress=None)
+
+
+def test_spec_reads_back_what_it_ran_before_and_after_the_reward_gp_start():
+    """A learner spec without the reward-GP start fields (written before they
+    existed) reads back at the fit those studies ran, not at today's default;
+    today's default is written out and reads back as itself."""
+    from aicsm_jax.spec import ADDED_FIELDS
+
+    new = StudySpec(task="toy", learner=LearnerConfig(), n_seeds=2)
+    d = new.to_json()
+    assert d["learner"]["gp_learning_rate"] == LearnerConfig().gp_learning_rate
+    assert StudySpec.from_json(d) == new
+    old = dict(d, learner={
+        k: v for k, v in d["learner"].items() if not k.startswith("gp_init")
+        and k != "gp_learning_rate"
+    })
+    back = StudySpec.from_json(old).learner
+    assert back.gp_learning_rate == ADDED_FIELDS["gp_learning_rate"] == 0.1
+    assert (back.gp_init_lengthscale, back.gp_init_noise) == (1.0, 1e-2)
+    assert back != LearnerConfig()
 
 
 def test_resume_with_other_settings_refused(finished):
