@@ -648,3 +648,13 @@ def test_record_reward_vectors_draws_the_gp_targets_with_their_provenance(tmp_pa
         assert all(np.array_equal(z[k], first[k]) for k in z.files)
     with pytest.raises(SystemExit, match="seeds"):
         RV.main([*argv[:4], "--seeds", "2-6", *argv[6:]])
+
+
+def test_ablation_reference_names_its_policy_search_and_sampler():
+    from aicsm_jax.spec import StudySpec
+
+    spec = StudySpec(task="toy").to_json()["learner"]  # policy_search omitted
+    text = ablation.describe(spec)
+    assert "PoWER best 3" in text and "c_d = -0.1" in text
+    es = dict(spec, policy_search="sep_cma_es")
+    assert ablation.describe(es).endswith(", sep_cma_es")

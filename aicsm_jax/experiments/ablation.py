@@ -86,9 +86,13 @@ def describe(learner: dict) -> str:
     lr = {"exponential": "eq. (34)", "exponential_c0": "eq. (45)"}.get(
         learner["lr_model"], learner["lr_model"]
     )
+    search = learner.get("policy_search", "power")
+    if search == "power":
+        search = f"PoWER best {learner['n_best']}" if "n_best" in learner else "PoWER"
     return (
         f"CSM on {cfg.selection}, eq. (38) {learner['eisp_variant'].replace('_', ' ')}"
         f", Delta = {learner['delta']}, c_d = {learner['c_d']:g}, learning rate {lr}"
+        f", {search}"
     )
 
 
@@ -99,7 +103,7 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta) of the reference
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: min(rollouts, 3))
+    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)

@@ -67,7 +67,7 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta)
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: min(rollouts, 3))
+    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
