@@ -17,7 +17,7 @@ import numpy as np
 
 from aicsm_jax import acquisition, csm, gp, learning_rate
 from aicsm_jax.learners import Learner, LearnerConfig
-from aicsm_jax.tasks.base import Task
+from aicsm_jax.tasks.protocol import Task
 
 
 def timed(fn, *args, repeat: int = 3):

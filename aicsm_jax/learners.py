@@ -53,7 +53,7 @@ import numpy as np
 
 from aicsm_jax import acquisition, csm, gp, learning_rate, policy_search, power
 from aicsm_jax._types import Array
-from aicsm_jax.tasks.base import Task
+from aicsm_jax.tasks.protocol import Task
 
 LearnerKind = Literal["active", "random", "dasilva"]
 

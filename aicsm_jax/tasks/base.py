@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from aicsm_jax._types import Array
+from aicsm_jax.tasks import protocol
 
 
 class RolloutResult(NamedTuple):
@@ -80,39 +81,15 @@ def scored(
 
 
 @runtime_checkable
-class Task(Protocol):
-    """The interface the learners use.
+class Task(protocol.Task, Protocol):
+    """The built-in tasks' interface: the task protocol
+    (``aicsm_jax.tasks.protocol.Task``, what the learners use) and an eager
+    ``rollout``.
 
-    Attributes:
-      name: ``"ball_in_cup"``, ``"basketball"``, ...
-      tau_values: (K,) evaluation grid tau_eval in task units (cm); (K, k)
-        for a vector task parameter (then tau_low, tau_high and tau0 are (k,)
-        and ``evaluate`` takes (B, k) task parameters).
-      tau_low, tau_high: the admissible range of tau (task units).
-      tau0: the thesis's initial task parameter.
-      n_params: size of a policy parameter vector.
-      units: the task parameter's unit, e.g. ``"cm"``.
+    ``tau_values`` is the (K,) evaluation grid tau_eval in task units (cm), or
+    (K, k) for a vector task parameter (then tau_low, tau_high and tau0 are
+    (k,) and ``evaluate`` takes (B, k) task parameters).
     """
-
-    name: str
-    tau_values: np.ndarray
-    tau_low: float
-    tau_high: float
-    tau0: float
-    n_params: int
-    units: str
-
-    def demo_theta(self) -> np.ndarray:
-        """(n_params,) policy parameters fitted to the scripted demonstration."""
-        ...
-
-    def exploration_std(self) -> np.ndarray:
-        """(n_params,) a sensible PoWER exploration std for this task's parameters."""
-        ...
-
-    def evaluate(self, thetas: Array, taus: Array) -> RolloutResult:
-        """Pure, jittable: (B, n_params) policies, (B,) task parameters -> result."""
-        ...
 
     def rollout(self, thetas, taus) -> RolloutResult:
         """Eager: validates inputs, then runs a jitted ``evaluate``."""
