@@ -20,14 +20,13 @@ fits the GP), and writes them as ``tau<i>`` / ``y<i>`` pairs, the layout
 from __future__ import annotations
 
 import argparse
-import io
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from aicsm_jax.io import atomic_write
 
 
 def _range(text: str) -> range:
@@ -94,14 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         "column": a.column,
         "vectors": [{k: v[k] for k in ("study", "seed_index", "update")} for v in vectors],
     }))
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    fd, tmp = tempfile.mkstemp(dir=a.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(buf.getvalue())
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, a.out)
+    atomic_write(a.out, lambda f: np.savez_compressed(f, **arrays))
     print(f"wrote {len(vectors)} vectors to {a.out}")
     return 0
 
