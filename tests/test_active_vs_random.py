@@ -30,6 +30,16 @@ def test_km_earlier_needs_lower_survival_everywhere():
     assert avr._km_step(early, 4) == pytest.approx(0.25)
 
 
+def test_km_behind_names_the_updates_where_the_curves_cross():
+    U = 10
+    a = stats.kaplan_meier(np.array([1.0, 6, 6, 6]), U)  # one early, rest late
+    r = stats.kaplan_meier(np.array([3.0, 3, 4, np.inf]), U)
+    assert avr._km_behind(a, r, U) == [3, 4, 5]
+    assert not avr._km_earlier(a, r, U)
+    assert avr._km_behind_text(a, r, U).endswith("updates 3, 4, 5")
+    assert avr._km_behind_text(r, r, U) == "active's curve is never below random's"
+
+
 def test_compare_reports_the_thesis_update_and_after_init_counts():
     U, n_init = 8, 3
     sr_a = np.zeros((6, U))

@@ -416,6 +416,7 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
         ]
     mw, perm = big["mann_whitney_updates"], big["permutation_sp_at_update"]
     lr, kmm = big["logrank"], big["km_median"]
+    km_a, km_r = big["kaplan_meier"]["active"], big["kaplan_meier"]["random"]
     faster = mw["p"] < 0.05 and mw["p_x_greater"] < 0.5  # fewer updates to success
     sp_worse = perm["p"] < 0.05 and perm["stat"] < 0  # lower SP at that update
     std = big["sp_std_over_seeds_mean"]
@@ -434,21 +435,16 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
         ),
         claim(
             "active learning succeeds on every tau earlier than random order "
-            "(5.4, log-rank)",
+            "(5.4; judged as: log-rank p < 0.01 and active's Kaplan-Meier "
+            "curve at or above random's at every update)",
             None
             if S < MIN_SEEDS_FOR_TESTS
-            else bool(
-                lr["p"] < 0.01
-                and _km_earlier(
-                    big["kaplan_meier"]["active"],
-                    big["kaplan_meier"]["random"],
-                    int(o.updates),
-                )
-            ),
+            else bool(lr["p"] < 0.01 and _km_earlier(km_a, km_r, int(o.updates))),
             f"log-rank p = {lr['p']:.3g} over {S} seeds per learner; "
             f"Kaplan-Meier median: active {kmm['active']['median']} "
             f"(95 % CI {kmm['active']['ci']}), random {kmm['random']['median']} "
-            f"(95 % CI {kmm['random']['ci']}); 'None' is beyond the budget",
+            f"(95 % CI {kmm['random']['ci']}); 'None' is beyond the budget; "
+            + _km_behind_text(km_a, km_r, int(o.updates)),
         ),
         claim(
             "active learning has smaller variance over runs (5.4)",
@@ -475,13 +471,29 @@ def _km_step(km: dict, t: float) -> float:
     return s
 
 
+def _km_behind(km_a: dict, km_r: dict, U: int) -> list[int]:
+    """Updates at which fewer active seeds than random ones have succeeded."""
+    return [
+        t for t in range(1, U + 1) if _km_step(km_a, t) > _km_step(km_r, t) + 1e-12
+    ]
+
+
 def _km_earlier(km_a: dict, km_r: dict, U: int) -> bool:
     """Active's survival is at or below random's at every update, and below at
     some update: it succeeds earlier, not only differently."""
-    a = [_km_step(km_a, t) for t in range(1, U + 1)]
-    r = [_km_step(km_r, t) for t in range(1, U + 1)]
-    return all(x <= y + 1e-12 for x, y in zip(a, r)) and any(
-        x < y for x, y in zip(a, r)
+    return not _km_behind(km_a, km_r, U) and any(
+        _km_step(km_a, t) < _km_step(km_r, t) for t in range(1, U + 1)
+    )
+
+
+def _km_behind_text(km_a: dict, km_r: dict, U: int) -> str:
+    behind = _km_behind(km_a, km_r, U)
+    if not behind:
+        return "active's curve is never below random's"
+    return (
+        "active's curve is below random's at update"
+        + ("s " if len(behind) > 1 else " ")
+        + ", ".join(str(t) for t in behind)
     )
 
 
