@@ -292,3 +292,13 @@ def test_render_study_errors_are_one_line(studies, tmp_path, capsys):
     out, _, _, _ = studies
     argv = ["render", "--study", str(out), "--tau", "35", "--out", str(tmp_path / "r")]
     _one_line_error(capsys, argv, "no scene to render")
+
+
+def test_progress_lines_name_the_studys_folder(tmp_path):
+    """An ablation variant's progress says which variant it is, not 'active'."""
+    lines: list[str] = []
+    run_study(SPEC, tmp_path / "n_best_10", progress=lines.append)
+    assert lines and all(ln.startswith("[toy/n_best_10] ") for ln in lines)
+    lines.clear()
+    run_study(SPEC, None, progress=lines.append)
+    assert lines and all(ln.startswith("[toy/active] ") for ln in lines)
