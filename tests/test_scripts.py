@@ -658,3 +658,17 @@ def test_ablation_reference_names_its_policy_search_and_sampler():
     assert "PoWER best 3" in text and "c_d = -0.1" in text
     es = dict(spec, policy_search="sep_cma_es")
     assert ablation.describe(es).endswith(", sep_cma_es")
+
+
+def test_experiments_that_assume_a_scalar_tau_refuse_a_vector_one_before_running(
+    tmp_path, capsys
+):
+    out = tmp_path / "r"
+    base = ["--task", "basketball2d", "--backend", "c", "--no-compile-cache"]
+    with pytest.raises(SystemExit, match="csm-optima assumes a scalar task param"):
+        TE.main(["csm-optima", *base, "--out", str(out)])
+    with pytest.raises(SystemExit, match="on it run active-vs-random"):
+        TE.main(["all", *base, "--out", str(out)])
+    assert not out.exists()  # refused before anything was written
+    assert TE.main(["active-vs-random", *base, "--dry-run", "--out", str(out)]) == 0
+    assert "active-vs-random  basketball2d" in capsys.readouterr().out

@@ -547,4 +547,5 @@ EXPERIMENT = Experiment(
     plan=plan,
     run=staged_run(compute, analyse, figures, claims, _rollouts, _studies),
     reanalysable=("report_seeds",),
+    vector_tau=True,
 )

@@ -12,7 +12,7 @@ import dataclasses
 import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
-from aicsm_jax.experiments.common import COMMON, task_arg
+from aicsm_jax.experiments.common import COMMON, get_task, task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
@@ -174,6 +174,11 @@ def main(args: argparse.Namespace) -> int:
             plan += [(name, t) for t in (args.task[:1] if first_only else args.task)]
     else:
         plan = [(args.exp, t) for t in args.task]
+    for name, t in plan:  # before anything runs: a refusal costs nothing
+        try:
+            runner.check_task(name, t, get_task(t, runner.resolve_options(name, args)))
+        except (TaskError, ValueError) as e:
+            raise SystemExit(f"error: {e}") from None
     if args.dry_run:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)

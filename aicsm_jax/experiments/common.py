@@ -67,6 +67,7 @@ class Experiment:
     run: Callable  # (task, options, out) -> record (numbers, figures, claims, ...)
     first_task_only: bool = False  # ``all`` runs it on the first --task only
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
+    vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
 
 
 def task_kwargs(name: str, o) -> dict:

@@ -209,10 +209,27 @@ def run_shared_power(task_name: str, args) -> None:
         power_runs(get_task(task_name, o), shared, o)
 
 
+def check_task(name: str, task_name: str, task) -> None:
+    """Refuses an experiment that assumes a scalar tau on a task with a vector tau.
+
+    Raises:
+      ValueError: naming the experiments that do run on such a task.
+    """
+    k = np.ndim(task.tau_values)
+    if k > 1 and not REGISTRY[name].vector_tau:
+        ok = [n for n, e in REGISTRY.items() if e.vector_tau]
+        raise ValueError(
+            f"{name} assumes a scalar task parameter, and {task_name}'s tau has "
+            f"{np.shape(task.tau_values)[1]} components; on it run "
+            f"{' or '.join(ok)}"
+        )
+
+
 def plan_experiment(name: str, task_name: str, args) -> dict:
     """Prints and returns the --dry-run estimate of one experiment on one task."""
     o = resolve_options(name, args)
     task = get_task(task_name, o)
+    check_task(name, task_name, task)
     skip, n_taus = [], None
     if reuses_active_study(name, task_name, args):
         skip.append("baseline")
@@ -272,6 +289,7 @@ def run_experiment(name: str, task_name: str, args) -> dict:
     e = REGISTRY[name]
     o = resolve_options(name, args)
     task = get_task(task_name, o)
+    check_task(name, task_name, task)
     out = Path(args.out) / name / task_folder(task_name)
     cmd = equivalent_command(name, task_name, o, args.out, args.scale)
     config = config_of(o, task_name)
