@@ -47,7 +47,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--updates", type=int, default=10, help="PoWER updates per run")
     p.add_argument("--rollouts", type=int, default=12, help="rollouts per update N")
     p.add_argument(
-        "--n-best", type=int, default=power_curves.DEFAULT_N_BEST, help="importance sampler size"
+        "--n-best",
+        type=int,
+        default=power_curves.DEFAULT_N_BEST,
+        help="importance sampler size",
     )
     p.add_argument(
         "--sigma-scale",

@@ -40,7 +40,9 @@ def _range(text: str) -> range:
     return range(lo_i, hi_i + 1)
 
 
-def draw(study: Path, column: str, n: int, seeds: range, from_update: int, rng) -> list[dict]:
+def draw(
+    study: Path, column: str, n: int, seeds: range, from_update: int, rng
+) -> list[dict]:
     """Returns n vectors of one study, each with where it came from."""
     path = study / "results.npz"
     if not path.is_file():
@@ -62,37 +64,78 @@ def draw(study: Path, column: str, n: int, seeds: range, from_update: int, rng) 
     out = []
     for j in sorted(pick):
         s, u = cells[j]
-        out.append({"study": str(study), "seed_index": s, "update": u,
-                    "tau": tau.astype(np.float64), "y": r[s, u].astype(np.float64)})
+        out.append(
+            {
+                "study": str(study),
+                "seed_index": s,
+                "update": u,
+                "tau": tau.astype(np.float64),
+                "y": r[s, u].astype(np.float64),
+            }
+        )
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--study", nargs="+", type=Path, required=True,
-                    help="folders holding a study's results.npz")
-    ap.add_argument("--column", choices=("reward_lin", "reward_exp"), default="reward_lin",
-                    help="eq. (44) rewards (the default learners' GP) or eq. (41)")
+    ap.add_argument(
+        "--study",
+        nargs="+",
+        type=Path,
+        required=True,
+        help="folders holding a study's results.npz",
+    )
+    ap.add_argument(
+        "--column",
+        choices=("reward_lin", "reward_exp"),
+        default="reward_lin",
+        help="eq. (44) rewards (the default learners' GP) or eq. (41)",
+    )
     ap.add_argument("--per-study", type=int, default=20)
-    ap.add_argument("--seeds", type=_range, default=_range("0-99"),
-                    help="seed indices to draw from, A-B inclusive")
-    ap.add_argument("--from-update", type=int, default=6,
-                    help="first update index to draw from (after the initial ones)")
+    ap.add_argument(
+        "--seeds",
+        type=_range,
+        default=_range("0-99"),
+        help="seed indices to draw from, A-B inclusive",
+    )
+    ap.add_argument(
+        "--from-update",
+        type=int,
+        default=6,
+        help="first update index to draw from (after the initial ones)",
+    )
     ap.add_argument("--rng", type=int, default=0, help="seed of the generator")
     ap.add_argument("--out", type=Path, required=True)
     a = ap.parse_args(argv)
     if a.per_study < 1:
         ap.error("--per-study must be >= 1")
     rng = np.random.default_rng(a.rng)
-    vectors = [v for st in a.study for v in draw(st, a.column, a.per_study, a.seeds, a.from_update, rng)]
+    vectors = [
+        v
+        for st in a.study
+        for v in draw(st, a.column, a.per_study, a.seeds, a.from_update, rng)
+    ]
     arrays = {}
     for i, v in enumerate(vectors):
         arrays[f"tau{i}"], arrays[f"y{i}"] = v["tau"], v["y"]
-    arrays["provenance_json"] = np.asarray(json.dumps({
-        "command": " ".join(["python", "scripts/record_reward_vectors.py", *(argv or sys.argv[1:])]),
-        "column": a.column,
-        "vectors": [{k: v[k] for k in ("study", "seed_index", "update")} for v in vectors],
-    }))
+    arrays["provenance_json"] = np.asarray(
+        json.dumps(
+            {
+                "command": " ".join(
+                    [
+                        "python",
+                        "scripts/record_reward_vectors.py",
+                        *(argv or sys.argv[1:]),
+                    ]
+                ),
+                "column": a.column,
+                "vectors": [
+                    {k: v[k] for k in ("study", "seed_index", "update")}
+                    for v in vectors
+                ],
+            }
+        )
+    )
     atomic_write(a.out, lambda f: np.savez_compressed(f, **arrays))
     print(f"wrote {len(vectors)} vectors to {a.out}")
     return 0

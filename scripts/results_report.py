@@ -172,9 +172,11 @@ def variants_table(res: dict) -> list[str]:
     if not rows:
         return []
     lines = [
-        "| Variant | Seeds at full success | Median updates (95 % CI) | Final SP "
-        "(95 % CI) | Final success | p vs default (updates; SP) | "
-        "p vs PoWER (updates; SP) |",
+        (
+            "| Variant | Seeds at full success | Median updates (95 % CI) | Final SP "
+            "(95 % CI) | Final success | p vs default (updates; SP) | "
+            "p vs PoWER (updates; SP) |"
+        ),
         "|---|---|---|---|---|---|---|",
     ]
     for v, r in rows.items():
@@ -188,10 +190,11 @@ def variants_table(res: dict) -> list[str]:
             f"| {'default' if v == 'baseline' else v} | {_fmt(u['succeeded_pct'], '%')} | "
             f"{med} {ci} | {r['final_sp_mean']:.3f} "
             f"{_ci(r['final_sp_ci'])} | {_fmt(r['final_success_pct'], '%')} | "
-            f"{_p(r.get('mann_whitney_vs_baseline'))}; "
+            f"{_p(r.get('logrank_vs_baseline', r.get('mann_whitney_vs_baseline')))}; "
             f"{_p(r.get('permutation_final_sp_vs_baseline'))} | "
             + (
-                f"{_p(vp['mann_whitney'])}; {_p(vp['permutation_final_sp'])} "
+                f"{_p(vp.get('logrank', vp['mann_whitney']))}; "
+                f"{_p(vp['permutation_final_sp'])} "
                 f"(vs {'default' if vp['variant'] == 'baseline' else vp['variant']})"
                 if vp
                 else "-"
@@ -200,9 +203,22 @@ def variants_table(res: dict) -> list[str]:
         )
     return lines + [
         "",
-        "Median updates count a seed that never succeeds within the budget as "
-        "the budget + 1; p values: Mann-Whitney on updates to success, "
-        "permutation test on the final skill performance.",
+        (
+            "A seed that never succeeds within the budget is censored there; as "
+            "every seed is censored at the same update, the median is the "
+            "Kaplan-Meier median (its interval a bootstrap one). p values: "
+            + (
+                "Mann-Whitney on updates to success (a record made before the "
+                "log-rank test was added)"
+                if any(
+                    "logrank_vs_baseline" not in r
+                    for v, r in rows.items()
+                    if v != "baseline"
+                )
+                else "log-rank on updates to success"
+            )
+            + ", permutation test on the final skill performance."
+        ),
         "",
     ]
 

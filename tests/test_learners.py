@@ -277,7 +277,9 @@ REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
 REWARD_VECTORS_CONFIRM = Path(__file__).parent / "data" / "reward_vectors_confirm.npz"
 
 
-@pytest.mark.parametrize("path", [REWARD_VECTORS, REWARD_VECTORS_CONFIRM], ids=["chosen_on", "confirm"])
+@pytest.mark.parametrize(
+    "path", [REWARD_VECTORS, REWARD_VECTORS_CONFIRM], ids=["chosen_on", "confirm"]
+)
 def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(path):
     """The active learner's reward-GP fit (its default settings, float32, the
     inputs scaled to [-1, 1] as ``Learner._scaled`` does) against

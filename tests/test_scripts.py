@@ -252,6 +252,8 @@ def test_ablation_reuses_the_active_study(results):
     rows = res["numbers"]["variants"]
     assert set(rows) == {"baseline", "delta=1"}
     assert "mann_whitney_vs_baseline" in rows["delta=1"]
+    lr = rows["delta=1"]["logrank_vs_baseline"]
+    assert 0 <= lr["p"] <= 1
     # the reused baseline is the active study's numbers
     avr = _result(results, "active-vs-random")["numbers"]["by_seed_count"]
     big = avr[str(_small("active-vs-random").seeds)]
@@ -331,6 +333,9 @@ def test_results_report_tables_the_ablation_variants(results, tmp_path):
         name = "default" if v == "baseline" else v
         row = next(ln for ln in table if ln.startswith(f"| {name} |"))
         assert f"{r['final_sp_mean']:.3f}" in row, row
+        if v != "baseline":  # the log-rank p, not Mann-Whitney's
+            assert f"| {RR._p(r['logrank_vs_baseline'])}; " in row, row
+    assert "p values: log-rank on updates to success" in text
 
 
 def test_results_report_lists_missing_experiments(results, tmp_path):
@@ -623,11 +628,27 @@ def test_record_reward_vectors_draws_the_gp_targets_with_their_provenance(tmp_pa
     study.mkdir()
     rng = np.random.default_rng(0)
     lin = rng.normal(size=(6, 9, 5))
-    np.savez(study / "results.npz", reward_lin=lin, reward_exp=np.exp(lin),
-             tau_values=np.linspace(29.0, 43.0, 5))
+    np.savez(
+        study / "results.npz",
+        reward_lin=lin,
+        reward_exp=np.exp(lin),
+        tau_values=np.linspace(29.0, 43.0, 5),
+    )
     out = tmp_path / "v.npz"
-    argv = ["--study", str(study), "--per-study", "4", "--seeds", "2-5",
-            "--from-update", "3", "--rng", "7", "--out", str(out)]
+    argv = [
+        "--study",
+        str(study),
+        "--per-study",
+        "4",
+        "--seeds",
+        "2-5",
+        "--from-update",
+        "3",
+        "--rng",
+        "7",
+        "--out",
+        str(out),
+    ]
     assert RV.main(argv) == 0
     with np.load(out) as z:
         prov = json.loads(str(z["provenance_json"]))

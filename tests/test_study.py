@@ -143,10 +143,14 @@ def test_spec_reads_back_what_it_ran_before_and_after_the_reward_gp_start():
     d = new.to_json()
     assert d["learner"]["gp_learning_rate"] == LearnerConfig().gp_learning_rate
     assert StudySpec.from_json(d) == new
-    old = dict(d, learner={
-        k: v for k, v in d["learner"].items() if not k.startswith("gp_init")
-        and k != "gp_learning_rate"
-    })
+    old = dict(
+        d,
+        learner={
+            k: v
+            for k, v in d["learner"].items()
+            if not k.startswith("gp_init") and k != "gp_learning_rate"
+        },
+    )
     back = StudySpec.from_json(old).learner
     assert back.gp_learning_rate == ADDED_FIELDS["gp_learning_rate"] == 0.1
     assert (back.gp_init_lengthscale, back.gp_init_noise) == (1.0, 1e-2)

@@ -103,7 +103,7 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta) of the reference
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
@@ -193,6 +193,7 @@ def analyse(task, o: Options, res: dict) -> dict:
             * float(np.asarray(res[v]["success_rate"])[:, -1].mean()),
         }
         if v != BASELINE:
+            row["logrank_vs_baseline"] = stats.logrank(first, base_first, U)
             row["mann_whitney_vs_baseline"] = stats.mann_whitney_u(
                 censor(first, U), censor(base_first, U)
             )
@@ -205,6 +206,7 @@ def analyse(task, o: Options, res: dict) -> dict:
             sp_u = np.asarray(res[u]["sp_exp"])[:, -1]
             row["vs_power"] = {
                 "variant": u,
+                "logrank": stats.logrank(first, first_u, U),
                 "mann_whitney": stats.mann_whitney_u(
                     censor(first, U), censor(first_u, U)
                 ),

@@ -67,7 +67,7 @@ class Options(TaskOptions):
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta)
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)
@@ -473,9 +473,7 @@ def _km_step(km: dict, t: float) -> float:
 
 def _km_behind(km_a: dict, km_r: dict, U: int) -> list[int]:
     """Updates at which fewer active seeds than random ones have succeeded."""
-    return [
-        t for t in range(1, U + 1) if _km_step(km_a, t) > _km_step(km_r, t) + 1e-12
-    ]
+    return [t for t in range(1, U + 1) if _km_step(km_a, t) > _km_step(km_r, t) + 1e-12]
 
 
 def _km_earlier(km_a: dict, km_r: dict, U: int) -> bool:

@@ -53,7 +53,7 @@ class Options(TaskOptions):
     seeds: int = 16  # independent PoWER runs per task parameter
     updates: int = 20  # PoWER updates per run
     rollouts: int = 10  # rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     fit_csm_hyper: bool = False  # fit the CSM GP's hyper-parameters by evidence
 
 

@@ -43,7 +43,7 @@ class Options(TaskOptions):
     seeds: int = 16  # independent PoWER runs per task parameter
     updates: int = 20  # PoWER updates per run
     rollouts: int = 10  # rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     n_taus: int = 5  # task parameters spread over the range, tau0 among them
 
 

@@ -57,7 +57,7 @@ class Options(TaskOptions):
     to_optimum: int = 6  # PoWER updates per task ("to the optimum")
     tasks_learned: int = 8  # tasks learned after the initial one
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
     chunk: int | None = None  # updates per checkpoint (default a divisor in 5..10)

@@ -51,7 +51,7 @@ class Options(TaskOptions):
     delta: int = 2  # PoWER updates per selected task (Delta)
     blocks: int = 4  # task blocks of Algorithm 2 before the snapshot
     rollouts: int = 10  # PoWER rollouts per update
-    n_best: int | None = None  # importance sampler (None: power.default_n_best(rollouts))
+    n_best: int | None = None  # importance sampler; None: power.default_n_best
     gp_steps: int = _LEARNER.gp_steps  # Adam steps per reward-GP fit
     gp_restarts: int = _LEARNER.gp_restarts  # restarts per reward-GP fit
 
