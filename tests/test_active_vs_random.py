@@ -83,3 +83,17 @@ def test_outcome_analysis_counts_practice_per_grid_point(k):
     assert out["stuck_pct"] == 25.0
     fig = avr.outcome_figure({"active": out}, "t", 4)  # draws either grid
     assert len(fig.axes[1].lines) >= 1
+
+
+def test_random_orders_are_compared_at_the_thesis_three_runs():
+    """5.1.2: the share and fastest success that 3-seed runs of ours report."""
+    from aicsm_jax.experiments import optimum_learners as ol
+
+    first = np.array([10.0, 20, np.inf, np.inf, np.inf, np.inf, np.inf, np.inf])
+    sub = ol.subset_spread(first, U=54)
+    lo, hi = sub["success_pct_range"]
+    assert lo == 0 and hi == pytest.approx(200 / 3)  # never all 3 of 2 successes
+    flo, fhi = sub["fastest_range"]
+    assert flo == 10 and fhi == 20  # only the two successes can be fastest
+    assert ol.subset_spread(first[:3], U=54) is None
+    assert ol.subset_spread(np.full(5, np.inf), U=54)["fastest_range"] is None

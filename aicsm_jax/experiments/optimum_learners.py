@@ -48,6 +48,8 @@ THESIS = {
     },
     "dasilva": {},
 }
+THESIS_RUNS = 3  # 5.1.2's random orders
+N_SUBSETS = 2000  # random THESIS_RUNS-seed subsets of ours (as 5.4 does with 5)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -164,6 +166,34 @@ def figures(exp: str, task, o: Options, res: dict, n: dict, out: Path) -> dict:
     return {fig_no: save_figure(fig, out / fig_name(fig_no, "skill_performance"))}
 
 
+def subset_spread(first: np.ndarray, U: int, k: int = THESIS_RUNS) -> dict | None:
+    """What k-seed runs of ours would report: 95 % ranges over random k-subsets.
+
+    Args:
+      first: (n,) updates to success per seed (inf: never within U).
+
+    Returns None for n <= k. ``success_pct_range``: the share of a subset's
+    seeds that succeed; ``fastest_range``: a subset's fastest success, over
+    the subsets with at least one (as the thesis's 3 runs had), None if none.
+    """
+    n = first.size
+    if n <= k:
+        return None
+    rng = np.random.default_rng(0)
+    idx = np.stack([rng.choice(n, k, replace=False) for _ in range(N_SUBSETS)])
+    ok = np.isfinite(first)[idx]
+    fastest = np.where(ok, first[idx], np.inf).min(axis=1)[ok.any(axis=1)]
+    q = (0.025, 0.975)
+    return {
+        "k": k,
+        "n_subsets": N_SUBSETS,
+        "success_pct_range": [float(v) for v in np.quantile(100 * ok.mean(1), q)],
+        "fastest_range": (
+            [float(v) for v in np.quantile(fastest, q)] if fastest.size else None
+        ),
+    }
+
+
 # --------------------------------------------------------------------- claims
 def claims(exp: str, task, o: Options, res: dict, n: dict) -> tuple[list, list, str]:
     """5.1.2: success and the fastest run vs the thesis; 5.1.3: same order,
@@ -190,6 +220,26 @@ def claims(exp: str, task, o: Options, res: dict, n: dict) -> tuple[list, list, 
                 better="lower",
             ),
         ]
+        sub = subset_spread(np.asarray(first, float), int(n["n_updates"]))
+        if sub is not None:  # the thesis ran 3 orders: compare at its size
+            comps += [
+                comparison(
+                    f"runs with a successful CSM, range of {sub['k']}-seed subsets "
+                    "of ours (95 %)",
+                    thesis.get("success_pct"),
+                    st["succeeded_pct"],
+                    sub["success_pct_range"],
+                    unit="%",
+                ),
+                comparison(
+                    f"fastest run, range over {sub['k']}-seed subsets of ours with "
+                    "a success (95 %)",
+                    thesis.get("fastest"),
+                    st["min"],
+                    sub["fastest_range"],
+                    unit="updates",
+                ),
+            ]
         ok = np.isfinite(first)
         spread = float(np.ptp(first[ok])) if ok.sum() > 1 else None
         cls.append(
