@@ -17,7 +17,10 @@ restarts from lengthscale 0.3 and noise 0.1, step 0.2; da Silva's GP takes the
 restart count), the records of dasilva and reward-model were written again
 (da Silva's choices and the reward-model's GP numbers changed); in the other
 records only ``gp_restarts`` in the config changed (8 to 16, edited by hand),
-every number came out the same. The fitted numbers are compared at the
+every number came out the same. When 5.4's "earlier at every update" claim
+came to say how it is judged and where the curves cross, and the ablation
+gained a log-rank test, those strings and keys were patched into the records
+from a new run; every other value of that run equalled the records. The fitted numbers are compared at the
 tolerances ``CROSS_CPU_RTOL`` gives, measured between two x86-64 CPUs. The computed numbers (rewards, success rates, updates, fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
