@@ -372,7 +372,18 @@ def cmd_export(args) -> int:
         results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
     except ResultsError as e:
         _fail(str(e))
-    parts = [export.to_csv(r) for r in results]
+    try:
+        parts = [export.to_csv(r) for r in results]
+    except ValueError as e:
+        _fail(str(e))
+    heads = [p.split("\n", 1)[0] for p in parts]
+    other = next((i for i, h in enumerate(heads) if h != heads[0]), None)
+    if other is not None:  # one CSV has one header: tau of one dimension
+        _fail(
+            "cannot export these studies into one CSV: their columns differ "
+            f"({args.dirs[0]}: {heads[0]}; {args.dirs[other]}: {heads[other]}); "
+            "export them one at a time"
+        )
     text = parts[0] + "".join(p.split("\n", 1)[1] for p in parts[1:])
     if args.out is None:
         try:

@@ -11,7 +11,10 @@ is ``fold_in(PRNGKey(base_seed), i)``), ``update`` (1-based policy update),
 ``reward_lin`` (eq. 44) of the CSM at ``tau`` after that update,
 ``task_practised`` (the task parameter the update practised), ``sp_exp`` and
 ``sp_lin`` (skill performance over the grid, eq. 32) and ``success_rate``
-(fraction of the grid where the CSM succeeds) after that update.
+(fraction of the grid where the CSM succeeds) after that update. A task whose
+tau is a vector of k components (``tau_values`` of shape (K, k)) gets
+``tau_0 .. tau_{k-1}`` and ``task_practised_0 .. task_practised_{k-1}`` in
+place of ``tau`` and ``task_practised`` (``columns(results)`` lists them).
 
 Success is recorded per update over the whole grid, not per task parameter:
 the history keeps no per-tau success flag, and it cannot be derived from the
@@ -44,36 +47,73 @@ COLUMNS = (
 )
 
 
+def _tau_dims(results: dict) -> int | None:
+    """None for a scalar tau, else its number of components k."""
+    taus = np.asarray(results["tau_values"])
+    K = np.shape(results["reward_exp"])[-1]
+    if taus.shape == (K,):
+        return None
+    if taus.ndim == 2 and taus.shape[0] == K:
+        return int(taus.shape[1])
+    raise ValueError(f"tau_values has shape {taus.shape}, expected ({K},) or ({K}, k)")
+
+
+def columns(results: dict) -> tuple[str, ...]:
+    """The column names of ``to_rows(results)``, in order: ``COLUMNS`` for a
+    scalar tau; for k components, ``tau_j`` and ``task_practised_j`` instead."""
+    k = _tau_dims(results)
+    if k is None:
+        return COLUMNS
+    out: list[str] = []
+    for c in COLUMNS:
+        out += [f"{c}_{j}" for j in range(k)] if c in ("tau", "task_practised") else [c]
+    return tuple(out)
+
+
 def to_rows(results: dict) -> dict[str, np.ndarray]:
     """Tidy columns (see the module docstring) of a ``load_results`` dict.
 
     Returns:
-      dict column -> (S * U * K,) array, rows ordered by seed, update, tau.
+      dict column -> (S * U * K,) array, rows ordered by seed, update, tau;
+      its keys are ``columns(results)`` in that order.
+
+    Raises:
+      ValueError: ``tau_values`` that do not match the grid of the rewards.
     """
     meta = results["meta"]
     r_exp = np.asarray(results["reward_exp"])  # (S, U, K)
     S, U, K = r_exp.shape
-    taus = np.asarray(results["tau_values"], np.float64)
-    if taus.shape != (K,):
-        raise ValueError(f"tau_values has shape {taus.shape}, expected ({K},)")
+    k = _tau_dims(results)
+    taus = np.asarray(results["tau_values"], np.float64).reshape(K, -1)
     seed, update, tau_i = np.meshgrid(
         np.arange(S), np.arange(1, U + 1), np.arange(K), indexing="ij"
     )
+    tau_i = tau_i.reshape(-1)
 
-    def per_update(name):  # (S, U) -> one value per row
-        return np.repeat(np.asarray(results[name])[:, :U].reshape(-1), K)
+    def per_update(name, j=None):  # (S, U) or (S, U, k)[..., j] -> one per row
+        v = np.asarray(results[name])[:, :U]
+        return np.repeat((v if j is None else v[..., j]).reshape(-1), K)
 
     n = S * U * K
+    if k is None:
+        tau = {"tau": taus[tau_i, 0]}
+        practised = {"task_practised": per_update("task").astype(np.float64)}
+    else:
+        tau = {f"tau_{j}": taus[tau_i, j] for j in range(k)}
+        practised = {
+            f"task_practised_{j}": per_update("task", j).astype(np.float64)
+            for j in range(k)
+        }
     return {
         "task": np.full(n, meta["spec"]["task"]),
         "learner": np.full(n, meta["spec"]["learner"]["learner"]),
         "base_seed": np.full(n, int(meta["spec"]["seed"])),
         "seed": seed.reshape(-1),
         "update": update.reshape(-1),
-        "tau": taus[tau_i.reshape(-1)],
+        **tau,
         "reward_exp": r_exp.reshape(-1).astype(np.float64),
         "reward_lin": np.asarray(results["reward_lin"]).reshape(-1).astype(np.float64),
-        "task_practised": per_update("task").astype(np.float64),
+        **practised,
         "sp_exp": per_update("sp_exp").astype(np.float64),
         "sp_lin": per_update("sp_lin").astype(np.float64),
         "success_rate": per_update("success_rate").astype(np.float64),
@@ -89,7 +129,7 @@ def to_frame(results: dict):
             "as_frame=True needs pandas, which aicsm_jax does not install: "
             "pip install pandas (or use aicsm_jax.export.to_rows, plain numpy)"
         ) from None
-    return pd.DataFrame(to_rows(results), columns=list(COLUMNS))
+    return pd.DataFrame(to_rows(results), columns=list(columns(results)))
 
 
 def _fmt(v) -> str:
@@ -101,10 +141,11 @@ def _fmt(v) -> str:
 def to_csv(results: dict) -> str:
     """``to_rows`` as CSV text with a header line."""
     cols = to_rows(results)
+    names = columns(results)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(COLUMNS)
-    for row in zip(*(cols[c] for c in COLUMNS)):
+    w.writerow(names)
+    for row in zip(*(cols[c] for c in names)):
         w.writerow([_fmt(v) for v in row])
     return buf.getvalue()
 

@@ -1,5 +1,6 @@
 """Studies: results on disk, resume, clear errors, plots, CLI, device sharding."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -444,3 +445,46 @@ def test_joint_study_whose_folders_drifted_apart_resumes_each_alone(tmp_path):
     hist = run_study(JOINT, tmp_path / "j", resume=True, progress=None)
     for k, part in parts.items():
         _assert_same(hist[k], run_study(part, None, progress=None))
+
+
+def test_export_of_a_vector_tau_study_has_a_column_per_component(tmp_path):
+    """A 2-D task's rows carry tau_0, tau_1 and the practised task's two parts."""
+    import csv
+
+    from aicsm_jax import export
+
+    spec = StudySpec(
+        task="toy",
+        task_kwargs={"n_params": 4, "k": 2},
+        learner=CFG.replace(n_updates=4, n_init_updates=2),
+        n_seeds=2,
+        chunk=2,
+    )
+    out = tmp_path / "s2"
+    run_study(spec, out, progress=None)
+    run_study(
+        dataclasses.replace(spec, task_kwargs={"n_params": 4}),
+        tmp_path / "one_d",
+        progress=None,
+    )
+    res = load_results(out)
+    S, U, K = res["reward_exp"].shape
+    taus = np.asarray(res["tau_values"])
+    assert taus.shape == (K, 2)
+    cols = export.columns(res)
+    assert "tau" not in cols and cols[5:7] == ("tau_0", "tau_1")
+    assert ("task_practised_0", "task_practised_1") == cols[9:11]
+    rows = list(csv.DictReader(export.to_csv(res).splitlines()))
+    assert len(rows) == S * U * K and tuple(rows[0]) == cols
+    r = rows[(1 * U + 2) * K + 3]  # seed 1, update 3, the 4th grid point
+    assert (float(r["tau_0"]), float(r["tau_1"])) == tuple(taus[3])
+    assert float(r["reward_exp"]) == float(res["reward_exp"][1, 2, 3])
+    practised = np.asarray(res["task"])[1, 2]
+    assert (float(r["task_practised_0"]), float(r["task_practised_1"])) == tuple(
+        practised
+    )
+    with pytest.raises(SystemExit, match="their columns differ"):
+        cli.main(["export", str(out), str(tmp_path / "one_d")])
+    bad = {**res, "tau_values": taus[:-1]}
+    with pytest.raises(ValueError, match="tau_values has shape"):
+        export.to_rows(bad)
