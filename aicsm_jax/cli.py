@@ -373,10 +373,9 @@ def cmd_export(args) -> int:
     except ResultsError as e:
         _fail(str(e))
     try:
-        parts = [export.to_csv(r) for r in results]
+        heads = [",".join(export.columns(r)) for r in results]
     except ValueError as e:
         _fail(str(e))
-    heads = [p.split("\n", 1)[0] for p in parts]
     other = next((i for i, h in enumerate(heads) if h != heads[0]), None)
     if other is not None:  # one CSV has one header: tau of one dimension
         _fail(
@@ -384,6 +383,7 @@ def cmd_export(args) -> int:
             f"({args.dirs[0]}: {heads[0]}; {args.dirs[other]}: {heads[other]}); "
             "export them one at a time"
         )
+    parts = [export.to_csv(r) for r in results]
     text = parts[0] + "".join(p.split("\n", 1)[1] for p in parts[1:])
     if args.out is None:
         try:

@@ -255,13 +255,14 @@ def run_study(
     out = Path(out_dir) if out_dir is not None else None
     # A single study is named by its folder where it has one (an ablation
     # variant's folder says which variant), a joint one by its learners' folders.
+    parts = list(spec.parts())
     if spec.learners:
-        names = list(spec.parts())
+        names = parts
     else:
         names = [(out.name if out is not None else "") or spec.learner.learner]
     label = f"{spec.task_name}/{'+'.join(names)}"
     report = StudyProgress(progress, spec.learner.n_updates, label)
-    folders = [] if out is None else [out / n for n in spec.parts()]
+    folders = [] if out is None else [out / n for n in parts]
     args = (out, resume, report, devices, callback, force, check_memory)
     try:
         with contextlib.ExitStack() as locks:

@@ -56,7 +56,6 @@ THESIS = {
 }
 LEARNERS = ("active", "random")
 THESIS_RUNS = 5  # the thesis averages 5 runs per learner
-N_SUBSAMPLES = 2000  # random subsamples of THESIS_RUNS seeds
 STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
 
 
@@ -124,18 +123,14 @@ def subsample_spread(
     n = fa.size
     if n <= k:
         return None
-    rng = np.random.default_rng(0)
-    idx = np.stack([rng.choice(n, k, replace=False) for _ in range(N_SUBSAMPLES)])
+    idx = stats.subsets(n, k)
     med = np.median(censor(fa, U)[idx], axis=1)
     rate = sr_rand[idx].mean(axis=1)
-    lo_m, hi_m = np.quantile(med, [0.025, 0.975])
     return {
         "k": k,
-        "n_subsamples": N_SUBSAMPLES,
-        "active_median_range": [None if v > U else float(v) for v in (lo_m, hi_m)],
-        "random_rate_at_thesis_update_range_pct": [
-            float(v) for v in np.quantile(rate, [0.025, 0.975])
-        ],
+        "n_subsamples": len(idx),
+        "active_median_range": [None if v > U else v for v in stats.range95(med)],
+        "random_rate_at_thesis_update_range_pct": stats.range95(rate),
     }
 
 

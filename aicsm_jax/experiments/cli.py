@@ -176,7 +176,8 @@ def main(args: argparse.Namespace) -> int:
         plan = [(args.exp, t) for t in args.task]
     for name, t in plan:  # before anything runs: a refusal costs nothing
         try:
-            runner.check_task(name, t, get_task(t, runner.resolve_options(name, args)))
+            task = get_task(t, runner.resolve_options(name, args))
+            runner.check_tau_dims(name, t, task)
         except (TaskError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
     if args.dry_run:

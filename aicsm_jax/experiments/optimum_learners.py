@@ -16,6 +16,7 @@ import numpy as np
 
 from aicsm_jax import plots
 from aicsm_jax.analysis import updates_to_success
+from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
     TaskOptions,
@@ -48,8 +49,7 @@ THESIS = {
     },
     "dasilva": {},
 }
-THESIS_RUNS = 3  # 5.1.2's random orders
-N_SUBSETS = 2000  # random THESIS_RUNS-seed subsets of ours (as 5.4 does with 5)
+THESIS_RUNS = 3  # 5.1.2's random orders (compared as 5.4 does with its 5)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -179,18 +179,14 @@ def subset_spread(first: np.ndarray, U: int, k: int = THESIS_RUNS) -> dict | Non
     n = first.size
     if n <= k:
         return None
-    rng = np.random.default_rng(0)
-    idx = np.stack([rng.choice(n, k, replace=False) for _ in range(N_SUBSETS)])
+    idx = stats.subsets(n, k)
     ok = np.isfinite(first)[idx]
     fastest = np.where(ok, first[idx], np.inf).min(axis=1)[ok.any(axis=1)]
-    q = (0.025, 0.975)
     return {
         "k": k,
-        "n_subsets": N_SUBSETS,
-        "success_pct_range": [float(v) for v in np.quantile(100 * ok.mean(1), q)],
-        "fastest_range": (
-            [float(v) for v in np.quantile(fastest, q)] if fastest.size else None
-        ),
+        "n_subsets": len(idx),
+        "success_pct_range": stats.range95(100 * ok.mean(1)),
+        "fastest_range": stats.range95(fastest) if fastest.size else None,
     }
 
 

@@ -209,8 +209,9 @@ def run_shared_power(task_name: str, args) -> None:
         power_runs(get_task(task_name, o), shared, o)
 
 
-def check_task(name: str, task_name: str, task) -> None:
-    """Refuses an experiment that assumes a scalar tau on a task with a vector tau.
+def check_tau_dims(name: str, task_name: str, task) -> None:
+    """Refuses an experiment that assumes a scalar tau on a task with a vector tau
+    (``main`` checks its whole plan with it before anything runs).
 
     Raises:
       ValueError: naming the experiments that do run on such a task.
@@ -229,7 +230,6 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
     """Prints and returns the --dry-run estimate of one experiment on one task."""
     o = resolve_options(name, args)
     task = get_task(task_name, o)
-    check_task(name, task_name, task)
     skip, n_taus = [], None
     if reuses_active_study(name, task_name, args):
         skip.append("baseline")
@@ -289,7 +289,6 @@ def run_experiment(name: str, task_name: str, args) -> dict:
     e = REGISTRY[name]
     o = resolve_options(name, args)
     task = get_task(task_name, o)
-    check_task(name, task_name, task)
     out = Path(args.out) / name / task_folder(task_name)
     cmd = equivalent_command(name, task_name, o, args.out, args.scale)
     config = config_of(o, task_name)

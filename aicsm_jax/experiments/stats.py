@@ -24,6 +24,21 @@ def _sample(x, name: str = "x") -> np.ndarray:
     return x
 
 
+N_SUBSETS = 2000  # random k-seed subsets behind ``subset_range``
+
+
+def subsets(n: int, k: int, count: int = N_SUBSETS) -> np.ndarray:
+    """(count, k) indices of random k-subsets of n seeds, from a fixed generator
+    (``default_rng(0)``), so a report gives the same ranges every time."""
+    rng = np.random.default_rng(0)
+    return np.stack([rng.choice(n, k, replace=False) for _ in range(count)])
+
+
+def range95(x: np.ndarray) -> list[float]:
+    """The central 95 % range (2.5 and 97.5 % quantiles) of ``x``."""
+    return [float(v) for v in np.quantile(x, [0.025, 0.975])]
+
+
 def bootstrap_ci(
     x: np.ndarray,
     stat: Callable[..., float] = np.median,
