@@ -491,6 +491,19 @@ def _add_physics_flag(p: argparse.ArgumentParser) -> None:
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
+    _add_impl_flag(p)
+
+
+def _add_impl_flag(p: argparse.ArgumentParser) -> None:
+    from aicsm_jax.tasks.scene import IMPLS
+
+    p.add_argument(
+        "--impl",
+        choices=list(IMPLS),
+        default=None,
+        help="MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA "
+        "GPUs, pip install 'aicsm-jax[warp]') (default: jax)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

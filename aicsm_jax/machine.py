@@ -104,3 +104,51 @@ def estimate_bytes(learner, n_seeds: int, concurrent: int) -> dict:
     }
     out["total"] = sum(out.values())
     return out
+
+
+def compiled_bytes(compiled) -> dict | None:
+    """The memory a compiled program needs, from XLA's own analysis (bytes:
+    ``arguments``, ``outputs``, ``temporaries``, ``code``, ``total``), or None
+    where the backend gives no analysis."""
+    try:
+        ma = compiled.memory_analysis()
+    except Exception:  # noqa: BLE001 - not every backend implements it
+        return None
+    if ma is None:
+        return None
+    if isinstance(ma, list | tuple):  # one analysis per device on some versions
+        ma = ma[0] if ma else None
+        if ma is None:
+            return None
+    out = {
+        "arguments": int(getattr(ma, "argument_size_in_bytes", 0)),
+        "outputs": int(getattr(ma, "output_size_in_bytes", 0)),
+        "temporaries": int(getattr(ma, "temp_size_in_bytes", 0)),
+        "code": int(getattr(ma, "generated_code_size_in_bytes", 0)),
+    }
+    # Outputs that reuse (alias) their arguments' buffers are not extra memory.
+    out["outputs"] = max(0, out["outputs"] - int(getattr(ma, "alias_size_in_bytes", 0)))
+    out["total"] = sum(out.values())
+    return out
+
+
+def check_compiled_memory(compiled, what: str) -> dict | None:
+    """Raises MemoryError where ``compiled`` needs more than ``available_bytes()``
+    (per device: its analysis is of one device's program); returns its needs."""
+    need = compiled_bytes(compiled)
+    have = available_bytes()
+    if need is None or have is None:
+        return need
+    per_device = have // max(1, len(jax.local_devices()))
+    if need["total"] > per_device:
+        parts = ", ".join(
+            f"{k} {need[k] / 1e9:.3g} GB"
+            for k in ("arguments", "outputs", "temporaries")
+        )
+        raise MemoryError(
+            f"{what} needs {need['total'] / 1e9:.3g} GB per device by its compiled "
+            f"program ({parts}) but {per_device / 1e9:.3g} GB are available on "
+            f"{jax.default_backend()}: use fewer seeds (--seeds) or updates "
+            "(--updates), or a smaller --chunk"
+        )
+    return need

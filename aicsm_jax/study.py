@@ -50,6 +50,7 @@ from aicsm_jax.io import write_json as _write_json
 from aicsm_jax.io import write_npz as _write_npz
 from aicsm_jax.learners import History, Learner
 from aicsm_jax.machine import (
+    check_compiled_memory,
     available_bytes,
     device_info,
     estimate_bytes,
@@ -106,6 +107,9 @@ class _Runner:
         # Seeds whose temporaries are alive at once (lax.map: one per device).
         self.concurrent = self.n_padded if self.mode == "vmap" else self.n_dev
         self._advance = {}
+        # Whether ``advance`` compiles ahead and refuses a program that needs more
+        # memory than the devices have (``machine.check_compiled_memory``).
+        self.check_memory = False
 
         def local_init(keys_idx):
             # keys (B, 2) and each run's config index (B,) of a joint learner
@@ -171,7 +175,16 @@ class _Runner:
                     lambda s: self.learner.advance(s, n, u0), st, self.mode
                 )
 
-            self._advance[n] = jax.jit(self._sharded(local, n_replicated=1))
+            prog = jax.jit(self._sharded(local, n_replicated=1))
+            if self.check_memory:
+                # The compiled program's own needs, not an estimate: it is compiled
+                # here anyway, and the compiled executable is the one that runs.
+                prog = prog.lower(self.put(state), jnp.int32(done)).compile()
+                try:
+                    check_compiled_memory(prog, f"a chunk of {n} updates")
+                except MemoryError as e:
+                    raise ResultsError(str(e)) from None
+            self._advance[n] = prog
         return self._advance[n](self.put(state), jnp.int32(done))
 
 
@@ -442,6 +455,7 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
     task = load_task(spec.task, **spec.task_kwargs)
     learner = Learner(task, spec.learner)
     runner = _Runner(learner, spec.n_seeds, spec.batch_mode, devices)
+    runner.check_memory = check_memory
     if check_memory:
         _check_memory(learner, spec, runner)
     keys = seed_keys(spec.seed, spec.n_seeds)
@@ -486,6 +500,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
     learner = Learner(task, cfgs[0], joint=cfgs[1:])  # refuses configs that differ
     S, L = spec.n_seeds, len(parts)
     runner = _Runner(learner, L * S, spec.batch_mode, devices)
+    runner.check_memory = check_memory
     one = _Runner(learner, S, spec.batch_mode, devices)  # the layout of one study
     if check_memory:
         _check_memory(learner, spec, runner)

@@ -5,9 +5,11 @@ The same compiled MjModel goes to ``mujoco.mj_step`` (float64) and, through
 state, same control sequence (the demo's joint targets, held for each 10 ms
 control period). The ball and rim positions are compared at every control step.
 
-Both with the scene's own solver settings and with the "fast" preset (one
-Newton iteration, four line-search iterations, dense Jacobian), so that a
-speed setting is kept only where MJX still runs MuJoCo C's physics.
+With the scene's own solver settings, with the "fast" preset (four Newton
+iterations, four line-search iterations, dense Jacobian) and with MJX-Warp
+(``impl="warp"``, run where warp-lang and an NVIDIA GPU are; skipped with the
+reason elsewhere), so that a speed setting is kept only where MJX still runs
+MuJoCo C's physics. The same tolerances hold for every one.
 
 Tolerance: 1 mm over the first 0.5 s (the ball swings on a taut string, no
 contact) and 5 mm over the whole 2.5 s episode (string slack and taut again,
@@ -30,10 +32,18 @@ from aicsm_jax.tasks.physics import Trajectory
 TAUS = (35.0, 37.0)  # the demo catches at 35 cm (ball-cup contacts), misses at 37
 
 
-@pytest.fixture(scope="module", params=["default", "fast"])
+@pytest.fixture(scope="module", params=["default", "fast", "warp"])
 def task(request):
-    """The scene with its own solver settings and with the fast preset
-    (``scene.PHYSICS_PRESETS``): a setting is kept only where parity holds."""
+    """The scene with its own solver settings, with the fast preset
+    (``scene.PHYSICS_PRESETS``) and with MJX-Warp (where it can run: warp-lang
+    and an NVIDIA GPU): a setting is kept only where parity holds."""
+    if request.param == "warp":
+        from aicsm_jax.tasks.physics import warp_available
+
+        why = warp_available()
+        if why is not None:
+            pytest.skip(f"MJX-Warp parity needs warp-lang and an NVIDIA GPU: {why}")
+        return BallInCup(batch_mode="vmap", physics=request.param)
     return BallInCup(batch_mode="map", physics=request.param)
 
 
@@ -99,3 +109,21 @@ def test_episode_rewards_agree(task):
     np.testing.assert_array_equal(
         c.result.success, [True, False]
     )  # the demo catches at 35
+
+
+def test_warp_impl_says_in_one_line_why_it_cannot_run_here():
+    """Without warp-lang or an NVIDIA GPU, asking for MJX-Warp fails before any
+    tracing with the reason and the fix (CI's CPU machine takes this path)."""
+    from aicsm_jax.tasks import make_task
+    from aicsm_jax.tasks.physics import warp_available
+
+    why = warp_available()
+    if why is None:
+        pytest.skip("MJX-Warp can run on this machine")
+    with pytest.raises(ValueError, match="cannot run here") as e:
+        make_task("ball_in_cup", impl="warp", batch_mode="map")
+    assert "\n" not in str(e.value) and why in str(e.value)
+    with pytest.raises(ValueError, match="not to 'toy'"):
+        make_task("toy", impl="warp")
+    with pytest.raises(ValueError, match="impl must be one of"):
+        make_task("ball_in_cup", impl="cuda")

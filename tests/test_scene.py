@@ -60,3 +60,30 @@ def test_other_mujoco_warnings_reach_python_and_the_handler_is_restored():
     assert [str(w.message) for w in caught] == ["MuJoCo: something else"]
     assert caught[0].category is RuntimeWarning
     assert mujoco.get_mju_user_warning() is before
+
+
+def test_mjx_only_physics_keys_are_checked_and_leave_mujoco_c_alone():
+    """impl / graph_mode / capacities are MJX's own: validated, never applied to
+    the MjModel, and impl='jax' (the default) drops out of the settings so that a
+    study's fingerprint does not change when it is named."""
+    assert scene.check_physics({"impl": "jax"}) == {}
+    warp = scene.check_physics(
+        {"impl": "warp", "graph_mode": "warp_staged", "nconmax": 8, "njmax": 32}
+    )
+    assert warp["impl"] == "warp" and warp["nconmax"] == 8
+    assert scene.check_physics("warp") == {"impl": "warp"}
+    bad = [
+        ({"impl": "cuda"}, "impl must be one of"),
+        ({"graph_mode": "warp"}, "MJX-Warp only"),
+        ({"impl": "warp", "graph_mode": "cuda"}, "graph_mode must be one of"),
+        ({"impl": "warp", "nconmax": 0}, "nconmax must be an integer >= 1"),
+        ({"impl": "warp", "njmax": 2.5}, "njmax must be an integer >= 1"),
+        ({"impl": "warp", "nconmax": True}, "nconmax must be an integer >= 1"),
+    ]
+    for physics, msg in bad:
+        with pytest.raises(ValueError, match=msg):
+            scene.check_physics(physics)
+    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    before = (m.opt.iterations, m.opt.ls_iterations, m.opt.jacobian)
+    scene.apply_physics(m, warp)
+    assert (m.opt.iterations, m.opt.ls_iterations, m.opt.jacobian) == before

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -269,6 +270,37 @@ def test_runner_refuses_an_update_count_that_is_not_the_states():
         runner.advance(state, 2, 1)
     state, _ = runner.advance(state, 2, 0)
     assert np.all(np.asarray(jax.device_get(state.update)) == 2)
+
+
+def test_compiled_program_memory_is_checked_before_it_runs(monkeypatch):
+    """Where a chunk's program is compiled anyway, its needs come from XLA's own
+    memory analysis: a study whose compiled chunk needs more than the devices
+    have is refused with the compiled figures, and nothing runs."""
+    import jax
+
+    from aicsm_jax import machine
+    from aicsm_jax import study as study_mod
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.study import _Runner, seed_keys
+    from aicsm_jax.tasks import make_task
+
+    runner = _Runner(Learner(make_task("toy"), CFG), 2, "auto")
+    runner.check_memory = True
+    state = runner.init(seed_keys(0, 2))
+    prog = jax.jit(lambda x: (x * 2.0).sum()).lower(jnp.ones((64, 64))).compile()
+    need = machine.compiled_bytes(prog)
+    if need is None:
+        pytest.skip("this JAX backend gives no memory analysis")
+    assert need["arguments"] >= 64 * 64 * 4 and need["total"] >= need["arguments"]
+    monkeypatch.setattr(machine, "available_bytes", lambda: 1000)
+    with pytest.raises(ResultsError, match="by its compiled program") as e:
+        runner.advance(state, 2, 0)
+    assert "\n" not in str(e.value) and "1e-06 GB are available" in str(e.value)
+    assert not runner._advance  # refused: no program kept, nothing ran
+    monkeypatch.setattr(machine, "available_bytes", lambda: None)
+    state, _ = runner.advance(state, 2, 0)  # unknown memory: it runs
+    assert np.all(np.asarray(jax.device_get(state.update)) == 2)
+    assert study_mod.check_compiled_memory is machine.check_compiled_memory
 
 
 def test_export_csv_has_one_row_per_seed_update_and_tau(finished, tmp_path, capsys):

@@ -14,7 +14,7 @@ import sys
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
 from aicsm_jax.experiments.common import COMMON, get_task, task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
-from aicsm_jax.tasks.scene import PHYSICS_PRESETS
+from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
 
 HELPS = {
     "seeds": "independent runs",
@@ -68,6 +68,12 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         choices=sorted(PHYSICS_PRESETS),
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
+    )
+    p.add_argument(
+        "--impl",
+        choices=list(IMPLS),
+        default=None,
+        help="MJX's implementation: jax or warp (MuJoCo Warp, NVIDIA GPUs)",
     )
     p.add_argument(
         "--toy-params", type=int, default=None, help="policy size of the toy task"

@@ -43,6 +43,7 @@ class TaskOptions:
     # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
     # overrides (None: the scene files' own)
     physics: str | dict | None = None
+    impl: str | None = None  # MJX's implementation: "jax" or "warp" (None: jax)
     toy_params: int | None = 4  # policy size of the toy task (None: its default)
 
 
@@ -96,6 +97,9 @@ def task_kwargs(name: str, o) -> dict:
     else:
         kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
         physics = scene.check_physics(o.physics)
+        impl = getattr(o, "impl", None)
+        if impl is not None:
+            physics = scene.check_physics({**physics, "impl": impl})
         if physics:
             kw["physics"] = physics
     if o.backend != "mjx":

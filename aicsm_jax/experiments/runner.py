@@ -65,8 +65,9 @@ def resolve_options(name: str, args):
 def config_of(o, task_name: str) -> dict:
     """The options as result.json records them (and compares them on reruns)."""
     cfg = {k: getattr(o, k) for k in (*own_fields(o), *COMMON)}
-    if cfg["physics"] is None:  # the records made before the option match
-        del cfg["physics"]
+    for k in ("physics", "impl"):  # the records made before the option match
+        if cfg[k] is None:
+            del cfg[k]
     cfg["task_kwargs"] = task_kwargs(task_name, o)
     return cfg
 

@@ -41,7 +41,7 @@ def _check_mujoco_pair() -> None:
 _check_mujoco_pair()
 
 
-def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
+def make_task(name: str, backend: str = "mjx", impl: str | None = None, **kwargs):
     """Returns the task called ``name`` built with ``kwargs``.
 
     Args:
@@ -49,12 +49,24 @@ def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
         distance x height, a 2-D task parameter) or ``toy``.
       backend: ``mjx`` (MuJoCo MJX in the JAX program; fast on a GPU) or ``c``
         (MuJoCo C through a callback; fast on a CPU), for the MuJoCo tasks.
+      impl: MJX's implementation for the MuJoCo tasks: ``jax`` (MJX-JAX, the
+        default) or ``warp`` (MuJoCo Warp behind MJX's API; an NVIDIA GPU and
+        ``pip install 'aicsm-jax[warp]'``). Shorthand for ``physics={"impl":
+        ...}``, merged into any ``physics`` given.
 
     Raises:
-      ValueError: for an unknown name or backend.
+      ValueError: for an unknown name, backend or impl.
     """
     if backend not in ("mjx", "c"):
         raise ValueError(f"backend must be 'mjx' or 'c', got {backend!r}")
+    if impl is not None:
+        from aicsm_jax.tasks.scene import IMPLS, check_physics
+
+        if impl not in IMPLS:
+            raise ValueError(f"impl must be one of {list(IMPLS)}, got {impl!r}")
+        if name == "toy":
+            raise ValueError("impl applies to the MuJoCo tasks, not to 'toy'")
+        kwargs["physics"] = {**check_physics(kwargs.get("physics")), "impl": impl}
     task = _make(name, **kwargs)
     if backend == "c":
         from aicsm_jax.tasks.c_backend import CTask

@@ -116,7 +116,11 @@ class ArmTask:
     def _finish_setup(self) -> None:
         """Builds both physics stages and the jitted entry points (after the
         subclass's setup)."""
-        self._mjx = MJXPhysics(self.mj_model, self.n_substeps, self._scan_unroll)
+        mjx_opts = {k: self.physics[k] for k in scene.MJX_KEYS if k in self.physics}
+        mjx_opts.pop("scan_unroll", None)
+        self._mjx = MJXPhysics(
+            self.mj_model, self.n_substeps, self._scan_unroll, **mjx_opts
+        )
         self._c = CPhysics(
             self.mj_model,
             self.n_substeps,
@@ -185,6 +189,7 @@ class ArmTask:
 
     def evaluate_record(self, thetas: Array, taus: Array):
         """Pure, jittable: ``evaluate_info`` and the MJX ``Trajectory`` (B, T, ...)."""
+        self._mjx.reserve(int(np.prod(np.shape(taus)[: np.ndim(taus) - self.tau_dim])))
         return batching.batch_map(
             lambda xs: self._one_world(*xs),
             (thetas, taus),
@@ -209,6 +214,20 @@ class ArmTask:
         """Eager ``evaluate_info`` with the checks of ``rollout``."""
         thetas, taus = check_inputs(self, thetas, taus)
         return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
+
+    def physics_mjx(self, ctrl: Array, taus: Array) -> Trajectory:
+        """Pure, jittable: the MJX physics stage alone (no plan, no score) for
+        ctrl (B, T, nu) and taus (B,) or (B, k), every world in one vmap; the
+        counterpart of ``physics_c`` for benchmarks and parity checks."""
+        self._mjx.reserve(ctrl.shape[0])
+
+        def one(u, tau):
+            world = self.world(tau)
+            return self._mjx.run(
+                u, self.model_fields(world), *self.initial_state(world)
+            )
+
+        return jax.vmap(one)(ctrl, taus)
 
     def trajectory_mjx(self, theta, tau: float) -> dict:
         """MJX run of one policy: numpy ``qpos`` (T, nq), ``qvel`` (T, nv) and

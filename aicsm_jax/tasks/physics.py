@@ -14,8 +14,9 @@ arrays (MJX) and on numpy arrays (MuJoCo C, whose callback must not call JAX).
 
 A physics stage returns the state after every control period (each control is
 held for ``n_substeps`` physics steps) and knows nothing of rewards: a new way
-to score the same motion is a new ``score``, and a new simulator (MuJoCo Warp,
-say) is a new class with the ``run`` of these two.
+to score the same motion is a new ``score``, and a new simulator is a new class
+with the ``run`` of these two. MuJoCo Warp runs inside ``MJXPhysics``
+(``impl="warp"``), behind MJX's own API.
 """
 
 from __future__ import annotations
@@ -53,20 +54,96 @@ class Trajectory(NamedTuple):
     sensordata: Array  # (T, nsensordata)
 
 
+# MJX-Warp's capacities per world for these scenes where the task names none.
+# MuJoCo C over the demo and 300 noisy policies (scripts/scene_capacity.py,
+# docs/scenes.md): ball-in-a-cup at most 2 contacts and 8 constraint rows at
+# once, basketball 4 and 16. Four times the larger is the default headroom.
+WARP_CAPACITY = {"nconmax": 16, "njmax": 64}
+# The shared contact buffer holds nconmax contacts for at least this many worlds
+# (16 x 32,768 contacts, about 100 MB): a 1,024-seed study of two learners
+# simulates 51,200 worlds per call, with at most 4 contacts each (204,800).
+WARP_MIN_WORLDS = 32_768
+
+
+def warp_available() -> str | None:
+    """None where MJX-Warp can run here, else the reason it cannot (one line)."""
+    try:
+        import warp  # noqa: F401
+    except ImportError as e:  # pragma: no cover - depends on the machine
+        return f"warp-lang is not installed ({e}): pip install 'aicsm-jax[warp]'"
+    if jax.default_backend() != "gpu":
+        return f"MJX-Warp needs an NVIDIA GPU; JAX runs on {jax.default_backend()}"
+    return None
+
+
 class MJXPhysics:
     """MuJoCo MJX in the JAX program: pure, jittable, one world per call.
+
+    With ``impl="warp"`` the steps are MuJoCo Warp's (through MJX's API; an
+    NVIDIA GPU and warp-lang are needed). Its contact buffer is shared by all
+    worlds of a batch, so the batch size must be known before tracing:
+    ``reserve(n_worlds)`` sizes it (``ArmTask.evaluate_record`` calls it).
 
     Args:
       mj_model: the scene (its solver options included).
       n_substeps: physics steps per control period.
       scan_unroll: ``unroll`` of the substep scan (``scene.PHYSICS_KEYS``).
+      impl: "jax" (MJX-JAX) or "warp" (MJX-Warp).
+      graph_mode: MJX-Warp's CUDA graph mode ("jax", "warp", "warp_staged");
+        None for MJX's default.
+      nconmax, njmax: MJX-Warp's contact and constraint capacities per world
+        (``WARP_CAPACITY`` where None).
     """
 
-    def __init__(self, mj_model: mujoco.MjModel, n_substeps: int, scan_unroll=1):
-        self.model = mjx.put_model(mj_model)
-        self.data0 = mjx.make_data(self.model)
+    def __init__(
+        self,
+        mj_model: mujoco.MjModel,
+        n_substeps: int,
+        scan_unroll=1,
+        impl: str = "jax",
+        graph_mode: str | None = None,
+        nconmax: int | None = None,
+        njmax: int | None = None,
+    ):
+        self.mj_model = mj_model
+        self.impl = impl
         self.n_substeps = int(n_substeps)
         self.scan_unroll = int(scan_unroll)
+        self.nconmax = int(nconmax or WARP_CAPACITY["nconmax"])
+        self.njmax = int(njmax or WARP_CAPACITY["njmax"])
+        self._n_worlds = 0
+        if impl == "warp":
+            why = warp_available()
+            if why is not None:
+                raise ValueError(f"physics impl 'warp' cannot run here: {why}")
+            kw = {}
+            if graph_mode is not None:
+                from mujoco.mjx.warp import types as mjxw_types
+
+                kw["graph_mode"] = getattr(mjxw_types.GraphMode, graph_mode.upper())
+            self.model = mjx.put_model(mj_model, impl="warp", **kw)
+            self.data0 = None
+            self.reserve(1)
+        else:
+            self.model = mjx.put_model(mj_model)
+            self.data0 = mjx.make_data(self.model)
+
+    def reserve(self, n_worlds: int) -> None:
+        """Sizes MJX-Warp's shared contact buffer for ``n_worlds`` worlds, at
+        least ``WARP_MIN_WORLDS`` (no-op for MJX-JAX, or where it is large
+        enough already). Under an outer ``vmap`` (seeds) the worlds of a call
+        are more than its traced batch shows; the floor covers those studies,
+        and a world that still overflows is flagged (``run``)."""
+        n_worlds = max(int(n_worlds), WARP_MIN_WORLDS)
+        if self.impl != "warp" or n_worlds <= self._n_worlds:
+            return
+        self._n_worlds = n_worlds
+        self.data0 = mjx.make_data(
+            self.mj_model,
+            impl="warp",
+            naconmax=self.nconmax * self._n_worlds,
+            njmax=self.njmax,
+        )
 
     def run(self, ctrl: Array, fields: ModelFields, qpos0, qvel0) -> Trajectory:
         """Rolls out ctrl (T, nu) in the scene with ``fields`` set, from (qpos0, qvel0)."""
@@ -79,17 +156,31 @@ class MJXPhysics:
             ctrl=ctrl[0],
         )
 
-        def substep(d, _):
-            return mjx.step(mx, d), None
+        warp = self.impl == "warp"
 
-        def control_step(d, u):
-            d = d.replace(ctrl=u)
-            d, _ = jax.lax.scan(
-                substep, d, None, length=self.n_substeps, unroll=self.scan_unroll
+        def substep(carry, _):
+            d, bad = carry
+            d = mjx.step(mx, d)
+            if warp:  # a world whose contact or constraint buffer overflowed
+                bad = bad | jnp.any(d._impl.overflow != 0)
+            return (d, bad), None
+
+        def control_step(carry, u):
+            d, bad = carry
+            (d, bad), _ = jax.lax.scan(
+                substep,
+                (d.replace(ctrl=u), bad),
+                None,
+                length=self.n_substeps,
+                unroll=self.scan_unroll,
             )
-            return d, Trajectory(d.qpos, d.qvel, d.sensordata)
+            return (d, bad), Trajectory(d.qpos, d.qvel, d.sensordata)
 
-        _, traj = jax.lax.scan(control_step, d0, ctrl)
+        (_, bad), traj = jax.lax.scan(control_step, (d0, jnp.asarray(False)), ctrl)
+        if warp:
+            # Its physics is wrong from that step on: NaN states, never a result
+            # that looks valid (the tasks score a non-finite state as a failure).
+            traj = jax.tree.map(lambda x: jnp.where(bad, jnp.nan, x), traj)
         return traj
 
 

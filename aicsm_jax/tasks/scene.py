@@ -98,8 +98,18 @@ def _has_frame(spec: mujoco.MjSpec, name: str) -> bool:
 
 
 # Solver options a task may override (docs/scenes.md gives each one's measured
-# effect); ``scan_unroll`` is MJX's only: the unroll of the physics substep scan.
-PHYSICS_KEYS = ("iterations", "ls_iterations", "jacobian", "tolerance", "scan_unroll")
+# effect). The rest are MJX's only and leave the MjModel (and MuJoCo C) as it is:
+# ``scan_unroll``, the unroll of the physics substep scan; ``impl``, MJX's
+# implementation ("jax": MJX-JAX, "warp": MuJoCo Warp behind MJX's API, NVIDIA
+# GPUs only); ``graph_mode``, how MJX-Warp captures its kernels in CUDA graphs
+# ("jax", "warp", "warp_staged"; MJX's default where unset); ``nconmax`` and
+# ``njmax``, MJX-Warp's contact capacity per world and constraint capacity per
+# world (``physics.WARP_CAPACITY`` where unset).
+SOLVER_KEYS = ("iterations", "ls_iterations", "jacobian", "tolerance")
+MJX_KEYS = ("scan_unroll", "impl", "graph_mode", "nconmax", "njmax")
+PHYSICS_KEYS = SOLVER_KEYS + MJX_KEYS
+IMPLS = ("jax", "warp")
+GRAPH_MODES = ("jax", "warp", "warp_staged")
 _JACOBIAN = {
     "dense": mujoco.mjtJacobian.mjJAC_DENSE,
     "sparse": mujoco.mjtJacobian.mjJAC_SPARSE,
@@ -115,6 +125,8 @@ PHYSICS_PRESETS = {
     "default": {},
     "fast": {"iterations": 4, "ls_iterations": 4, "jacobian": "dense"},
     "it1": {"iterations": 1, "ls_iterations": 4, "jacobian": "dense"},
+    # MuJoCo Warp through MJX with the scene's own solver settings.
+    "warp": {"impl": "warp"},
 }
 
 
@@ -136,9 +148,31 @@ def check_physics(physics: dict | str | None) -> dict:
     unknown = sorted(set(physics) - set(PHYSICS_KEYS))
     if unknown:
         raise ValueError(f"unknown physics settings {unknown}; known: {PHYSICS_KEYS}")
-    for k in ("iterations", "ls_iterations", "scan_unroll"):
-        if k in physics and (int(physics[k]) != physics[k] or physics[k] < 1):
-            raise ValueError(f"physics {k} must be an integer >= 1, got {physics[k]!r}")
+    for k in ("iterations", "ls_iterations", "scan_unroll", "nconmax", "njmax"):
+        v = physics.get(k)
+        if k in physics and (
+            isinstance(v, bool)
+            or not isinstance(v, int | float)
+            or int(v) != v
+            or v < 1
+        ):
+            raise ValueError(f"physics {k} must be an integer >= 1, got {v!r}")
+    if physics.get("impl", "jax") not in IMPLS:
+        raise ValueError(
+            f"physics impl must be one of {list(IMPLS)}, got {physics['impl']!r}"
+        )
+    if "graph_mode" in physics and physics["graph_mode"] not in GRAPH_MODES:
+        raise ValueError(
+            f"physics graph_mode must be one of {list(GRAPH_MODES)}, "
+            f"got {physics['graph_mode']!r}"
+        )
+    warp_only = sorted({"graph_mode", "nconmax", "njmax"} & set(physics))
+    if warp_only and physics.get("impl", "jax") != "warp":
+        raise ValueError(
+            f"physics {warp_only} apply to MJX-Warp only: add impl='warp' (--impl warp)"
+        )
+    if physics.get("impl") == "jax":
+        del physics["impl"]  # the default, so that it does not change fingerprints
     if "jacobian" in physics and physics["jacobian"] not in _JACOBIAN:
         raise ValueError(
             f"physics jacobian must be one of {sorted(_JACOBIAN)}, "
