@@ -419,6 +419,46 @@ def cmd_rollout(args) -> int:
     return 0
 
 
+def cmd_export_scene(args) -> int:
+    """Writes the compiled MjModel of a task at one task parameter (``.mjb``)."""
+    if args.task not in ("ball_in_cup", "basketball", "basketball2d"):
+        _fail(f"--task must be a MuJoCo task, got {args.task!r}")
+    out = Path(args.out)
+    if out.suffix != ".mjb":
+        _fail(f"--out must name a .mjb file, got {args.out!r}")
+    if out.is_symlink() or out.is_dir():
+        _fail(f"--out {args.out!r} is a link or a folder; name a new file")
+    task = _make_task(args.task, _task_kwargs(args))
+    tau = np.asarray(args.tau if len(args.tau) > 1 else args.tau[0], np.float32)
+    try:
+        from aicsm_jax.tasks.base import check_inputs
+
+        check_inputs(task, task.demo_theta(), tau)
+    except ValueError as e:
+        _fail(str(e))
+    import mujoco
+
+    from aicsm_jax.io import atomic_write
+
+    m = task.c_model(args.tau[0] if len(args.tau) == 1 else tuple(args.tau))
+    buf = np.empty(mujoco.mj_sizeModel(m), np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    atomic_write(out, lambda f: f.write(buf.tobytes()), "wb")
+    print(
+        json.dumps(
+            {
+                "out": str(out),
+                "task": args.task,
+                "tau": args.tau,
+                "physics": task.physics,
+                "timestep": m.opt.timestep,
+                "bytes": int(buf.size),
+            }
+        )
+    )
+    return 0
+
+
 def cmd_render(args) -> int:
     if args.frames < 1:
         _fail(f"--frames must be >= 1, got {args.frames}")
@@ -597,6 +637,24 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
     _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
+
+    es = sub.add_parser(
+        "export-scene",
+        help="write a task's compiled scene at one task parameter as a .mjb file",
+        description="Writes the MjModel a study simulates at --tau (its per-world "
+        "fields set, its solver settings) as a binary model file, which MuJoCo's "
+        "own speed tools read (e.g. python -m mujoco.mjx.testspeed --mjcf F.mjb).",
+    )
+    es.add_argument(
+        "--task", choices=["ball_in_cup", "basketball", "basketball2d"], required=True
+    )
+    es.add_argument(
+        "--tau", type=float, nargs="+", required=True, help="task parameter(s)"
+    )
+    es.add_argument("--horizon", type=float, default=None)
+    _add_physics_flag(es)
+    es.add_argument("--out", required=True, help="the .mjb file")
+    es.set_defaults(fn=cmd_export_scene, backend="c")
 
     re_ = sub.add_parser(
         "render",

@@ -225,3 +225,28 @@ def test_learner_flag_takes_several_learners_for_a_joint_study(tmp_path, capsys)
         assert summary["final_sp_exp_mean"] == pytest.approx(
             float(res["sp_exp"][:, -1].mean())
         )
+
+
+def test_export_scene_writes_the_model_a_study_simulates(tmp_path, capsys):
+    """The .mjb holds the scene at --tau (its per-world field set) and loads in
+    MuJoCo; a bad --tau or --out is one line, and nothing is written."""
+    import mujoco
+
+    out = tmp_path / "bic.mjb"
+    assert (
+        cli.main(
+            ["export-scene", "--task", "ball_in_cup", "--tau", "31", "--out", str(out)]
+        )
+        == 0
+    )
+    info = json.loads(capsys.readouterr().out)
+    m = mujoco.MjModel.from_binary_path(str(out))
+    assert m.tendon_range[0, 1] == pytest.approx(0.31)
+    assert info["bytes"] == out.stat().st_size and m.opt.timestep == info["timestep"]
+    for argv, msg in [
+        (["--tau", "99", "--out", str(tmp_path / "x.mjb")], "must lie in"),
+        (["--tau", "35", "--out", str(tmp_path / "x.xml")], "must name a .mjb"),
+    ]:
+        with pytest.raises(SystemExit, match=msg):
+            cli.main(["export-scene", "--task", "ball_in_cup", *argv])
+    assert not (tmp_path / "x.mjb").exists() and not (tmp_path / "x.xml").exists()
