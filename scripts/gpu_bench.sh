@@ -15,6 +15,12 @@
 #   study_N      ball-in-a-cup active and random studies of N
 #                seeds each, 40 updates (e.g. study_32)  -> study_<N>_<PHYSICS>.json
 #   profile_N    where one update's time goes at N seeds -> profile_<N>_<PHYSICS>.json
+#   warp_unpack  unpacks warp-lang from .warp/warp.tar.xz.part* into $SITE
+#   latency      scripts/latency.py over LAT_CONFIGS at BATCHES  -> lat/*.json
+#   learncheck   the learning check's candidate study with PHYSICS_JSON
+#                                                               -> learncheck.tar
+#   replicate_T  5.4 on task T: active-vs-random, SEEDS (256) per learner from
+#                base seed REP_SEED (4000), 40 updates, IMPL    -> replicate_<T>.tar
 # Settings by environment: TASK (ball_in_cup), BATCHES (1024,4096,16384,32768),
 # PHYSICS (default | fast: the solver settings of the studies and the profile;
 # fast also sets XLA_FLAGS=--xla_gpu_triton_gemm_any=true), UPDATES (40),
@@ -59,6 +65,22 @@ json.dump({'versions': versions(), 'device': device_info(), \
       n=${step#profile_}
       run env XLA_FLAGS="$STUDY_XLA" $PY scripts/bench.py --parts profile --tasks "$TASK" \
         --profile-seeds "$n" --physics "$PHYSICS" --out "$OUT/profile_${n}_${PHYSICS}.json" ;;
+    warp_unpack)
+      mkdir -p "${SITE:-/tmp/site}"
+      cat .warp/warp.tar.xz.part* | xz -dc | tar x -C "${SITE:-/tmp/site}" ;;
+    latency)
+      run $PY scripts/latency.py --out "$OUT/lat" --configs "${LAT_CONFIGS:-c,jax_default}" \
+        --batches "${LAT_BATCHES:-64,256,1024,4096,16384,32768}" \
+        --budget-s "${LAT_BUDGET:-200}" ;;
+    learncheck)
+      run $PY scripts/learning_check.py run --physics "${PHYSICS_JSON:-default}" --out lc
+      tar cf "$OUT/learncheck.tar" lc ;;
+    replicate_*)
+      t=${step#replicate_}
+      run $PY scripts/thesis_experiments.py active-vs-random --task "$t" --scale full \
+        --seeds "${SEEDS:-256}" --seed "${REP_SEED:-4000}" --batch-mode vmap \
+        $([ -n "${IMPL:-}" ] && echo --impl "$IMPL") --out rep
+      tar cf "$OUT/replicate_$t.tar" --exclude=checkpoint.npz rep ;;
     *) echo "unknown step $step" | tee -a "$OUT/log.txt" ;;
   esac
 done
