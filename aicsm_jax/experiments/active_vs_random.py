@@ -43,6 +43,7 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
+from aicsm_jax import study as study_mod
 from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 
 _LEARNER = _LearnerConfig()  # the learners' defaults
@@ -89,23 +90,51 @@ PRESETS = {
 
 
 def plan(task, o: Options) -> list:
-    """Sequential batches of the two studies, one after the other."""
-    one = study_plan(
-        int(o.seeds), len(task.tau_values), int(o.rollouts), int(o.updates)
+    """Sequential batches of the two studies, run as one program (``compute``):
+    each physics call holds both learners' worlds."""
+    return study_plan(
+        2 * int(o.seeds), len(task.tau_values), int(o.rollouts), int(o.updates)
     )
-    return 2 * one
 
 
 # ---------------------------------------------------------------- computation
 def compute(task, o: Options, out: Path) -> dict:
-    """The two studies (run, resumed or loaded), keyed by learner."""
-    results = {}
-    for name in LEARNERS:
-        cfg = learner_config(
-            o, task.name, learner=name, delta=int(o.delta), n_updates=int(o.updates)
+    """The two studies (run, resumed or loaded), keyed by learner.
+
+    Where neither is finished they run as one joint program
+    (``StudySpec.learners``): every physics call holds both learners' worlds,
+    and each learner's folder is written as its separate study would write it
+    (the same spec, fingerprint and results: ``tests/test_learners.py``), so a
+    later run, ``--reanalyse`` or another experiment loads them as before.
+    """
+    specs = {
+        name: make_spec(
+            task.name,
+            learner_config(
+                o, task.name, learner=name, delta=int(o.delta), n_updates=int(o.updates)
+            ),
+            o,
         )
-        results[name] = run_or_load(make_spec(task.name, cfg, o), out / name)
-    return results
+        for name in LEARNERS
+    }
+    if not any(_complete(out / name) for name in LEARNERS):
+        first = specs[LEARNERS[0]]
+        joint = dataclasses.replace(
+            first, learners=tuple(specs[n].learner for n in LEARNERS)
+        )
+        started = any((out / n / "config.json").exists() for n in LEARNERS)
+        try:
+            study_mod.run_study(joint, out, resume=started)
+        except study_mod.ResultsError as e:
+            raise SystemExit(f"error: {e}") from None
+    return {name: run_or_load(specs[name], out / name) for name in LEARNERS}
+
+
+def _complete(folder: Path) -> bool:
+    try:
+        return bool(study_mod.load_config(folder).get("complete"))
+    except study_mod.ResultsError:
+        return False
 
 
 # ------------------------------------------------------------------- analysis
