@@ -405,12 +405,12 @@ def cmd_export(args) -> int:
 
 
 def cmd_rollout(args) -> int:
-    from aicsm_jax.tasks import protocol
+    from aicsm_jax.tasks import base, protocol
 
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
-        res = protocol.rollout(task, theta[None], np.array([args.tau], np.float32))
+        res = base.rollout(task, theta[None], np.array([args.tau], np.float32))
     except ValueError as e:
         _fail(str(e))
     out = {k: np.asarray(getattr(res, k))[0].item() for k in protocol.RESULT_FIELDS}

@@ -15,7 +15,7 @@ from aicsm_jax import cli
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.spec import fingerprint
 from aicsm_jax.study import ResultsError, StudySpec, load_results, run_study
-from aicsm_jax.tasks import TaskError, check_task, load_task, make_task, protocol
+from aicsm_jax.tasks import TaskError, base, check_task, load_task, make_task, protocol
 from aicsm_jax.tasks.base import RolloutResult, rewards_from
 from aicsm_jax.tasks.toy import ToyTask
 
@@ -59,10 +59,10 @@ def test_the_minimal_task_passes_and_runs_without_a_rollout_method():
     t = Minimal()
     check_task(t)
     assert isinstance(t, protocol.Task)
-    res = protocol.rollout(t, t.demo_theta(), [2.0])  # check_inputs + jit(evaluate)
+    res = base.rollout(t, t.demo_theta(), [2.0])  # check_inputs + jit(evaluate)
     assert res.distance.shape == (1,) and float(res.distance[0]) == pytest.approx(0.5)
     with pytest.raises(ValueError, match=r"tau must lie in \[0, 4\] m"):
-        protocol.rollout(t, t.demo_theta(), [5.0])
+        base.rollout(t, t.demo_theta(), [5.0])
 
 
 @pytest.mark.parametrize("attr", protocol.REQUIRED)

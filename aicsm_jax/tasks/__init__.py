@@ -9,8 +9,9 @@ from __future__ import annotations
 import os
 from importlib import metadata
 
+from aicsm_jax.tasks import protocol
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
-from aicsm_jax.tasks.protocol import Task, TaskError, check_task, load_task
+from aicsm_jax.tasks.protocol import Task, TaskError, TaskValueError, check_task
 
 TASK_NAMES = ("ball_in_cup", "basketball", "basketball2d", "toy")
 
@@ -81,6 +82,45 @@ def _make(name: str, **kwargs) -> Task:
 
         return ToyTask(**kwargs)
     raise ValueError(f"task must be one of {TASK_NAMES}, got {name!r}")
+
+
+def load_task(task, **kwargs):
+    """A checked task from a built-in name, ``"module:factory"`` or a task object.
+
+    Args:
+      task: see ``aicsm_jax.tasks.protocol``'s module doc.
+      kwargs: the task's keyword arguments (``make_task``'s, or the factory's);
+        none for a task object (it is built already).
+
+    Raises:
+      TaskValueError: an unknown name, a module that cannot be imported, a
+        factory that is missing or fails, keyword arguments with a task
+        object, a spec's record of a task object (it cannot be rebuilt).
+      TaskTypeError / TaskValueError: an object that does not meet the protocol
+        (``check_task``).
+    """
+    if isinstance(task, str):
+        if protocol.is_factory(task):
+            return protocol.from_factory(task, **kwargs)
+        if task not in TASK_NAMES:
+            raise TaskValueError(
+                f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
+                f"got {task!r}"
+            )
+        return make_task(task, **kwargs)  # the built-in tasks, as before
+    if isinstance(task, dict):
+        raise TaskValueError(
+            f"this study's spec records a task object ({task.get('type')} named "
+            f"{task.get('name')!r}); run or resume it with that object: "
+            "StudySpec(task=the_task, ...)"
+        )
+    if kwargs:
+        raise TaskValueError(
+            f"task_kwargs {sorted(kwargs)} go with a task name or "
+            f"'module:factory'; {protocol._label(task)} is an object, built already"
+        )
+    check_task(task)
+    return task
 
 
 __all__ = [

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Protocol, runtime_checkable
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -131,6 +132,15 @@ def check_inputs(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:
             f"{task.units}, got {taus[bad].tolist()}"
         )
     return thetas, taus
+
+
+def rollout(task, thetas, taus):
+    """Eager, checked evaluation: ``task.rollout`` where it has one, else
+    ``check_inputs`` and a jitted ``evaluate`` (ValueError for bad inputs)."""
+    if hasattr(task, "rollout"):
+        return task.rollout(thetas, taus)
+    thetas, taus = check_inputs(task, thetas, taus)
+    return jax.jit(task.evaluate)(jnp.asarray(thetas), jnp.asarray(taus))
 
 
 def _pair_batches(task: Task, thetas, taus) -> tuple[np.ndarray, np.ndarray]:

@@ -3,8 +3,9 @@
 The learners, ``run_study``, the experiments and the command line use a task
 only through the attributes below (``Task``); any object that has them is a
 task, a subclass of nothing. ``check_task`` says which attribute is missing or
-has the wrong shape, before anything runs. ``load_task`` turns what a study
-spec or a ``--task`` flag holds into a checked task:
+has the wrong shape, before anything runs. ``aicsm_jax.tasks.load_task`` (above
+the built-in tasks, which it builds; this module imports none of them) turns
+what a study spec or a ``--task`` flag holds into a checked task:
 
 - a built-in name (``ball_in_cup``, ``basketball``, ``toy``): ``make_task``;
 - ``"package.module:factory"``: the module is imported (the current folder is
@@ -31,7 +32,7 @@ Required (``Task``):
   (``base.RolloutResult``; ``base.rewards_from`` computes both rewards).
 
 Optional capabilities, used where present: ``rollout`` (an eager, checked
-``evaluate``; ``rollout`` below falls back to ``check_inputs`` and a jitted
+``evaluate``; ``base.rollout`` falls back to ``check_inputs`` and a jitted
 ``evaluate``), ``config()`` (a JSON dict recorded in a study's spec, see
 ``spec_record``), and the built-in MuJoCo tasks' ``rollout_c``,
 ``qpos_trajectory``, ``mj_model``/``c_model`` (rendering) and ``n_control``,
@@ -293,17 +294,6 @@ def require(task, names: tuple[str, ...], what: str) -> None:
         )
 
 
-def rollout(task, thetas, taus):
-    """Eager, checked evaluation: ``task.rollout`` where it has one, else
-    ``check_inputs`` and a jitted ``evaluate`` (ValueError for bad inputs)."""
-    if hasattr(task, "rollout"):
-        return task.rollout(thetas, taus)
-    from aicsm_jax.tasks.base import check_inputs
-
-    thetas, taus = check_inputs(task, thetas, taus)
-    return jax.jit(task.evaluate)(jnp.asarray(thetas), jnp.asarray(taus))
-
-
 # ----------------------------------------------------------- naming a task
 def is_factory(name: str) -> bool:
     """Whether ``name`` is of the form ``package.module:factory``."""
@@ -385,44 +375,3 @@ def task_label(task) -> str:
     if isinstance(task, dict):
         return str(task.get("name"))
     return str(getattr(task, "name", type(task).__name__))
-
-
-def load_task(task, **kwargs):
-    """A checked task from a built-in name, ``"module:factory"`` or a task object.
-
-    Args:
-      task: see the module doc.
-      kwargs: the task's keyword arguments (``make_task``'s, or the factory's);
-        none for a task object (it is built already).
-
-    Raises:
-      TaskValueError: an unknown name, a module that cannot be imported, a
-        factory that is missing or fails, keyword arguments with a task
-        object, a spec's record of a task object (it cannot be rebuilt).
-      TaskTypeError / TaskValueError: an object that does not meet the protocol
-        (``check_task``).
-    """
-    from aicsm_jax.tasks import TASK_NAMES, make_task
-
-    if isinstance(task, str):
-        if is_factory(task):
-            return from_factory(task, **kwargs)
-        if task not in TASK_NAMES:
-            raise TaskValueError(
-                f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
-                f"got {task!r}"
-            )
-        return make_task(task, **kwargs)  # the built-in tasks, as before
-    if isinstance(task, dict):
-        raise TaskValueError(
-            f"this study's spec records a task object ({task.get('type')} named "
-            f"{task.get('name')!r}); run or resume it with that object: "
-            "StudySpec(task=the_task, ...)"
-        )
-    if kwargs:
-        raise TaskValueError(
-            f"task_kwargs {sorted(kwargs)} go with a task name or "
-            f"'module:factory'; {_label(task)} is an object, built already"
-        )
-    check_task(task)
-    return task
