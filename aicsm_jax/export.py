@@ -181,7 +181,7 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
 
     from aicsm_jax import csm
     from aicsm_jax.learners import Learner
-    from aicsm_jax.study import DB_KEYS, StudySpec
+    from aicsm_jax.spec import DB_KEYS, StudySpec
     from aicsm_jax.tasks import load_task
 
     missing = [k for k in DB_KEYS.values() if k not in results]

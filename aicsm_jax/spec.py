@@ -19,6 +19,13 @@ from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.tasks import TASK_NAMES, protocol
 
 FORMAT_VERSION = 1
+# The CSM database of each seed, saved in results.npz: Database field -> key.
+DB_KEYS = {
+    "taus": "db_taus",
+    "thetas": "db_thetas",
+    "valid": "db_valid",
+    "stamp": "db_stamp",
+}
 SEED_LIMIT = 2**32  # jax.random.PRNGKey keeps 32 bits of a seed
 # Learner fields added after studies were first written, at the value that
 # does what the studies before them did. A spec at these values is written,

@@ -58,6 +58,7 @@ from aicsm_jax.machine import (
 )
 from aicsm_jax.progress import StudyProgress, update_metrics
 from aicsm_jax.spec import (
+    DB_KEYS,
     FORMAT_VERSION,
     StudySpec,
     canonical,
@@ -65,14 +66,6 @@ from aicsm_jax.spec import (
     fingerprints_of,
 )
 from aicsm_jax.tasks import load_task
-
-# The CSM database of each seed, saved in results.npz: Database field -> key.
-DB_KEYS = {
-    "taus": "db_taus",
-    "thetas": "db_thetas",
-    "valid": "db_valid",
-    "stamp": "db_stamp",
-}
 
 
 class ResultsError(RuntimeError):
