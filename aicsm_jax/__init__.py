@@ -16,8 +16,6 @@ The public API:
 - analysis of a study's histories: :func:`updates_to_success`.
 """
 
-__version__ = "0.1.0"
-
 from aicsm_jax import (
     acquisition,
     csm,
@@ -29,12 +27,14 @@ from aicsm_jax import (
     power,
 )
 from aicsm_jax._cache import enable_compilation_cache
+from aicsm_jax._version import __version__
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
 from aicsm_jax.study import StudySpec, load_results, run_study
 from aicsm_jax.tasks import Task, check_task, load_task, make_task
 
 __all__ = [
+    "__version__",
     "History",
     "Learner",
     "LearnerConfig",

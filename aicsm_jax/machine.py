@@ -20,7 +20,7 @@ def versions() -> dict:
     import mujoco
     import optax
 
-    from aicsm_jax import __version__
+    from aicsm_jax._version import __version__
 
     out = {
         "aicsm_jax": __version__,
