@@ -17,6 +17,7 @@ cached by JAX. The folder may be deleted at any time.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 ENV_VAR = "AICSM_JAX_CACHE_DIR"
@@ -55,3 +56,12 @@ def enable_compilation_cache(
     jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_time_s)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return folder
+
+
+def compile_cache(path: str | os.PathLike | None = None) -> None:
+    """``enable_compilation_cache``, or a warning on stderr where it cannot
+    (the console scripts' switch: a missing cache never stops a run)."""
+    try:
+        enable_compilation_cache(*([] if path is None else [path]))
+    except OSError as e:
+        print(f"warning: no compilation cache ({e})", file=sys.stderr)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax._cache import compile_cache
 from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
@@ -29,7 +30,7 @@ TASK_HELP = (
 
 def task_arg(text: str) -> str:
     """An argparse type: a built-in task name or ``package.module:factory``."""
-    from aicsm_jax.experiments.common import task_arg as parse
+    from aicsm_jax.task_options import task_arg as parse
 
     return parse(text)
 
@@ -203,7 +204,7 @@ def _learner_config(args):
 
 def _task_kwargs(args) -> dict:
     """``make_task`` keyword arguments of the task flags, by the one helper."""
-    from aicsm_jax.experiments.common import TaskOptions, task_kwargs
+    from aicsm_jax.task_options import TaskOptions, task_kwargs
 
     names = [f.name for f in dataclasses.fields(TaskOptions) if hasattr(args, f.name)]
     # toy_params=None: the toy task's own default, as studies made before
@@ -253,16 +254,6 @@ def _load_policy(task, spec: str) -> np.ndarray:
     if theta.shape != (task.n_params,):
         _fail(f"policy in {path} has shape {theta.shape}, expected ({task.n_params},)")
     return theta.astype(np.float32)
-
-
-def compile_cache(path: str | None = None) -> None:
-    """Turns the persistent compilation cache on; a warning where it cannot."""
-    from aicsm_jax import _cache
-
-    try:
-        _cache.enable_compilation_cache(*([] if path is None else [path]))
-    except OSError as e:
-        print(f"warning: no compilation cache ({e})", file=sys.stderr)
 
 
 # -- commands ------------------------------------------------------------------------

@@ -12,7 +12,9 @@ import dataclasses
 import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
-from aicsm_jax.experiments.common import COMMON, get_task, task_arg
+from aicsm_jax._cache import compile_cache
+from aicsm_jax.experiments.common import COMMON, get_task
+from aicsm_jax.task_options import task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
@@ -164,8 +166,6 @@ def main(args: argparse.Namespace) -> int:
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
     if not args.no_compile_cache:
-        from aicsm_jax.cli import compile_cache
-
         compile_cache(args.cache_dir)
     if args.exp == "all":
         plan = []

@@ -21,7 +21,8 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
-from aicsm_jax.tasks import TASK_NAMES, load_task, protocol, scene
+from aicsm_jax.task_options import TaskOptions, task_kwargs
+from aicsm_jax.tasks import TASK_NAMES, load_task, protocol
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
@@ -30,20 +31,6 @@ MIN_SEEDS_FOR_TESTS = 5
 # PoWER updates on tau0 before the loop, per task (5.4: converged after 6 / 5).
 INIT_UPDATES = {"ball_in_cup": 6, "basketball": 5}
 BIC_RANGE = (29.0, 43.0)  # ball-in-a-cup's string lengths, cm
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class TaskOptions:
-    """Options of every experiment: the task and how its physics runs."""
-
-    seed: int = 0  # base seed; seed i's key is fold_in(PRNGKey(seed), i)
-    horizon: float | None = None  # episode length, s (task default if None)
-    batch_mode: str = "auto"  # worlds per device: vmap, map or auto
-    backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
-    # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
-    # overrides (None: the scene files' own)
-    physics: str | dict | None = None
-    toy_params: int | None = 4  # policy size of the toy task (None: its default)
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
@@ -70,39 +57,6 @@ class Experiment:
     vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
 
 
-def task_kwargs(name: str, o) -> dict:
-    """The ``make_task`` keyword arguments of the task options ``o``.
-
-    Args:
-      name: the task's name (a user task's ``module:factory`` gets those of a
-        MuJoCo task: ``horizon``, ``physics``, ``backend`` where given).
-      o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
-        ``physics``, ``toy_params``), e.g. parsed command-line flags.
-
-    The experiments' toy task (``toy_params`` set) sits on ball-in-a-cup's grid
-    29..43 cm with tau0 = 35 cm; with ``toy_params=None`` it is the toy task's
-    own default. The toy task has no horizon or solver; a backend other than
-    MJX is passed on (``make_task`` refuses it for the toy task). ``physics``
-    is resolved to its overrides (a preset name becomes its dict) and left out
-    when there are none, so a study's spec names the settings it ran with.
-
-    Raises:
-      ValueError: for an unknown physics preset or setting.
-    """
-    if name == "toy":
-        kw = {}
-        if o.toy_params is not None:
-            kw = {"n_params": int(o.toy_params), "tau0": 35.0}
-    else:
-        kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
-        physics = scene.check_physics(o.physics)
-        if physics:
-            kw["physics"] = physics
-    if o.backend != "mjx":
-        kw["backend"] = o.backend
-    return kw
-
-
 def kwargs_key(kw: dict) -> str:
     """A hashable key of ``make_task`` keyword arguments (physics is a dict)."""
     return json.dumps(kw, sort_keys=True)
@@ -112,24 +66,6 @@ _TASKS: dict[tuple, Any] = {}
 # A user task's name -> the "package.module:factory" that made it, and back.
 _SOURCES: dict[str, str] = {}
 _NAMES: dict[str, str] = {}
-
-
-def task_arg(text: str) -> str:
-    """An argparse type: a built-in task name or ``package.module:factory``."""
-    import argparse
-
-    if text in TASK_NAMES:
-        return text
-    if protocol.is_factory(text):
-        try:
-            protocol.check_factory_name(text)
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(str(e)) from None
-        return text
-    raise argparse.ArgumentTypeError(
-        f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
-        f"got {text!r}"
-    )
 
 
 def get_task(name: str, o: TaskOptions):

@@ -1,0 +1,82 @@
+"""The task options every command shares: which task, its physics, its seed.
+
+``TaskOptions`` (the fields every experiment's options have), ``task_kwargs``
+(the one translation of task options, or parsed flags with those names, into
+``make_task`` keyword arguments) and ``task_arg`` (the ``--task`` flag's type).
+The console script (``aicsm_jax.cli``) and the experiments
+(``aicsm_jax.experiments``) both build on this module; it imports neither, and
+imports ``aicsm_jax.tasks`` only when a function needs it, so building a parser
+does not import JAX.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TaskOptions:
+    """Options of every experiment: the task and how its physics runs."""
+
+    seed: int = 0  # base seed; seed i's key is fold_in(PRNGKey(seed), i)
+    horizon: float | None = None  # episode length, s (task default if None)
+    batch_mode: str = "auto"  # worlds per device: vmap, map or auto
+    backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
+    # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
+    # overrides (None: the scene files' own)
+    physics: str | dict | None = None
+    toy_params: int | None = 4  # policy size of the toy task (None: its default)
+
+
+def task_kwargs(name: str, o) -> dict:
+    """The ``make_task`` keyword arguments of the task options ``o``.
+
+    Args:
+      name: the task's name (a user task's ``module:factory`` gets those of a
+        MuJoCo task: ``horizon``, ``physics``, ``backend`` where given).
+      o: ``TaskOptions`` or anything with its fields (``horizon``, ``backend``,
+        ``physics``, ``toy_params``), e.g. parsed command-line flags.
+
+    The experiments' toy task (``toy_params`` set) sits on ball-in-a-cup's grid
+    29..43 cm with tau0 = 35 cm; with ``toy_params=None`` it is the toy task's
+    own default. The toy task has no horizon or solver; a backend other than
+    MJX is passed on (``make_task`` refuses it for the toy task). ``physics``
+    is resolved to its overrides (a preset name becomes its dict) and left out
+    when there are none, so a study's spec names the settings it ran with.
+
+    Raises:
+      ValueError: for an unknown physics preset or setting.
+    """
+    from aicsm_jax.tasks import scene
+
+    if name == "toy":
+        kw = {}
+        if o.toy_params is not None:
+            kw = {"n_params": int(o.toy_params), "tau0": 35.0}
+    else:
+        kw = {} if o.horizon is None else {"horizon": float(o.horizon)}
+        physics = scene.check_physics(o.physics)
+        if physics:
+            kw["physics"] = physics
+    if o.backend != "mjx":
+        kw["backend"] = o.backend
+    return kw
+
+
+def task_arg(text: str) -> str:
+    """An argparse type: a built-in task name or ``package.module:factory``."""
+    from aicsm_jax.tasks import TASK_NAMES, protocol
+
+    if text in TASK_NAMES:
+        return text
+    if protocol.is_factory(text):
+        try:
+            protocol.check_factory_name(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return text
+    raise argparse.ArgumentTypeError(
+        f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
+        f"got {text!r}"
+    )
