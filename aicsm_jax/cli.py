@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from aicsm_jax._cache import compile_cache
-from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
@@ -44,13 +43,19 @@ _LEGACY_FLAGS = {
     "csm_kernel": "--kernel",
     "csm_selection": "--selection",
 }
-# Fields whose command-line default is derived from another setting.
-_DERIVED_DEFAULTS = {
-    "n_best": (
-        f"min(n_rollouts, {DEFAULT_N_BEST})",
-        lambda a: default_n_best(a.n_rollouts),
-    )
-}
+
+
+def _derived_defaults() -> dict:
+    """Fields whose command-line default is derived from another setting:
+    field -> (shown default, function of the parsed args)."""
+    from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
+
+    return {
+        "n_best": (
+            f"min(n_rollouts, {DEFAULT_N_BEST})",
+            lambda a: default_n_best(a.n_rollouts),
+        )
+    }
 
 
 def _fail(msg: str) -> typing.NoReturn:
@@ -62,7 +67,7 @@ def _fail(msg: str) -> typing.NoReturn:
 def _version() -> str:
     import importlib.metadata as md
 
-    from aicsm_jax import __version__
+    from aicsm_jax._version import __version__
 
     def v(name):
         try:
@@ -192,10 +197,11 @@ def _learner_config(args):
     from aicsm_jax.learners import LearnerConfig
 
     kw = {}
+    derived = _derived_defaults()
     for f in dataclasses.fields(LearnerConfig):
         v = getattr(args, f.name)
-        if f.name in _DERIVED_DEFAULTS and v is None:
-            v = _DERIVED_DEFAULTS[f.name][1](args)
+        if f.name in derived and v is None:
+            v = derived[f.name][1](args)
         if f.name == "learner":  # --learner active,random: a joint study
             v = v[0]
         kw[f.name] = v
@@ -484,19 +490,37 @@ def _add_physics_flag(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from aicsm_jax.learners import LearnerConfig
+# The subcommands in the order --help lists them, with their one-line help.
+COMMANDS = {
+    "run": "run a study (many seeds of one learner)",
+    "plot": "plot one or more finished studies",
+    "export": "tidy rows (seed x update x tau) of one or more studies",
+    "rollout": "evaluate one policy on one task parameter",
+    "render": "write a GIF and a PNG filmstrip of a rollout",
+    "experiment": "regenerate an experiment of the thesis's chapter 5",
+}
 
+
+def _top_parser() -> tuple[argparse.ArgumentParser, typing.Any]:
+    """The parser without any subcommand's flags: ``--version``, ``--help``."""
     p = argparse.ArgumentParser(
         prog="aicsm-jax",
         description="Active incremental learning of a contextual skill model (JAX + MJX).",
     )
     p.add_argument("--version", action="version", version=_version())
-    sub = p.add_subparsers(dest="cmd", required=True)
+    return p, p.add_subparsers(dest="cmd", required=True)
 
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The console script's parser; with ``only`` a command, the experiments'
+    subcommands are left out unless it is ``experiment`` (they import JAX and
+    every experiment module)."""
+    from aicsm_jax.learners import LearnerConfig
+
+    p, sub = _top_parser()
     r = sub.add_parser(
         "run",
-        help="run a study (many seeds of one learner)",
+        help=COMMANDS["run"],
         description="Runs a study; prints its JSON summary on stdout, progress on "
         "stderr.",
     )
@@ -544,11 +568,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     add_dataclass_flags(
-        r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
+        r, LearnerConfig, _LEGACY_FLAGS, _derived_defaults(), several=("learner",)
     )
     r.set_defaults(fn=cmd_run)
 
-    pl = sub.add_parser("plot", help="plot one or more finished studies")
+    pl = sub.add_parser("plot", help=COMMANDS["plot"])
     pl.add_argument("dirs", nargs="+")
     pl.add_argument("--out", default=None, help="folder for PNGs (default: first dir)")
     pl.add_argument("--metric", choices=["sp_exp", "sp_lin"], default="sp_exp")
@@ -557,7 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser(
         "export",
-        help="tidy rows (seed x update x tau) of one or more studies",
+        help=COMMANDS["export"],
         description="One row per seed x policy update x task parameter: rewards of "
         "the CSM, task practised, skill performance (columns: aicsm_jax.export).",
     )
@@ -567,7 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--partial", action="store_true", help="export unfinished studies")
     ex.set_defaults(fn=cmd_export)
 
-    ro = sub.add_parser("rollout", help="evaluate one policy on one task parameter")
+    ro = sub.add_parser("rollout", help=COMMANDS["rollout"])
     ro.add_argument("--task", type=task_arg, required=True, help=TASK_HELP)
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
@@ -578,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     re_ = sub.add_parser(
         "render",
-        help="write a GIF and a PNG filmstrip of a rollout",
+        help=COMMANDS["render"],
         description="Renders the demo, a policy file, or the learned CSM of a study "
         "(--study DIR --seed I) at --tau.",
     )
@@ -594,14 +618,25 @@ def build_parser() -> argparse.ArgumentParser:
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
     re_.set_defaults(fn=cmd_render)
 
-    from aicsm_jax.experiments import cli as experiments_cli
+    if only in (None, "experiment"):
+        from aicsm_jax.experiments import cli as experiments_cli
 
-    experiments_cli.add_parser(sub)  # aicsm-jax experiment NAME ...
+        # aicsm-jax experiment NAME ...
+        experiments_cli.add_parser(sub, COMMANDS["experiment"])
+    else:
+        sub.add_parser("experiment", help=COMMANDS["experiment"])
     return p
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if a in COMMANDS), None)
+    if command is None:  # --version, --help or a usage error: no JAX imported
+        p, sub = _top_parser()
+        for name, text in COMMANDS.items():
+            sub.add_parser(name, help=text)
+        p.parse_args(argv)  # exits: no command was given
+    args = build_parser(only=command).parse_args(argv)
     try:
         return args.fn(args)
     except KeyboardInterrupt:

@@ -57,6 +57,30 @@ def test_version(capsys):
     assert out.startswith("aicsm-jax 0.1.0") and "jax" in out and "mujoco" in out
 
 
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_answer_from_package_metadata_without_jax(flag):
+    """A fresh process: --version and --help read metadata only, never JAX."""
+    code = (
+        "import sys\nfrom aicsm_jax.cli import main\ntry:\n    main(sys.argv[1:])\n"
+        "except SystemExit as e:\n    assert e.code == 0, e.code\n"
+        "heavy = sorted({'jax', 'mujoco', 'matplotlib'} & set(sys.modules))\n"
+        "print('imported:', heavy)"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, flag],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[-1] == "imported: []"
+    if flag == "--version":
+        assert p.stdout.startswith("aicsm-jax 0.1.0 (jax ")
+    else:
+        assert all(name in p.stdout for name in cli.COMMANDS)
+
+
 def test_every_learner_config_field_is_a_flag_with_help_and_default():
     parser = cli.build_parser()
     run = parser._subparsers._group_actions[0].choices["run"]

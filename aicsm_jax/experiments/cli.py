@@ -152,11 +152,9 @@ def build_parser(prog: str = "thesis_experiments.py") -> argparse.ArgumentParser
     return p
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers, help: str) -> None:
     """``aicsm-jax experiment NAME ...``: the same subcommands as the script."""
-    p = subparsers.add_parser(
-        "experiment", help="regenerate an experiment of the thesis's chapter 5"
-    )
+    p = subparsers.add_parser("experiment", help=help)
     populate(p.add_subparsers(dest="exp", required=True))
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
