@@ -264,7 +264,7 @@ def _load_policy(task, spec: str) -> np.ndarray:
 
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from aicsm_jax.analysis import updates_to_success
+    from aicsm_jax.analysis import km_median, updates_to_success
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
     from aicsm_jax.tasks import TaskError
 
@@ -304,16 +304,18 @@ def cmd_run(args) -> int:
 
     def summary(hist, out, spec) -> dict:
         first = updates_to_success(hist["success_rate"])
-        ok = np.isfinite(first)
+        # Kaplan-Meier, as the experiments report it: a seed that never
+        # succeeded is censored at the budget, not left out (None: beyond it)
+        km = km_median(first, budget=hist["success_rate"].shape[1])
         return {
             "out": str(out),
             "fingerprint": fingerprint(spec),
             "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
             "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
-            "seeds_all_success": int(ok.sum()),
-            "median_updates_to_all_success": float(np.median(first[ok]))
-            if ok.any()
-            else None,
+            "seeds_all_success": km["n_succeeded"],
+            "seeds": km["n"],
+            "median_updates_to_all_success": km["median"],
+            "median_updates_to_all_success_ci95": km["ci"],
         }
 
     if spec.learners:  # a joint study: one summary per learner's folder

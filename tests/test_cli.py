@@ -133,6 +133,37 @@ def test_run_keeps_compiled_programs_and_a_second_process_reads_them(tmp_path):
     json.loads(p.stdout)
 
 
+@pytest.mark.parametrize(
+    ("first", "median", "succeeded"),
+    [((3, 5, None, None), 5.0, 2), ((3, None, None, None), None, 1)],
+)
+def test_run_summary_gives_the_kaplan_meier_median(
+    first, median, succeeded, tmp_path, monkeypatch, capsys
+):
+    """Seeds that never succeeded are censored at the budget, not left out: two
+    of four seeds at 3 and 5 updates give 5 (the median of the two is 4); one
+    of four gives none within the budget (not 3)."""
+    import numpy as np
+
+    from aicsm_jax import study
+
+    budget = 10
+    success = np.zeros((len(first), budget))
+    for i, t in enumerate(first):
+        if t is not None:
+            success[i, t - 1 :] = 1.0
+    hist = {"success_rate": success, "sp_exp": success}
+    monkeypatch.setattr(study, "run_study", lambda *a, **k: hist)
+    argv = [*TINY_RUN, "--out", str(tmp_path / "s"), "--no-compile-cache"]
+    assert cli.main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["median_updates_to_all_success"] == median
+    assert summary["seeds_all_success"] == succeeded
+    assert summary["seeds"] == len(first)
+    lo, hi = summary["median_updates_to_all_success_ci95"]
+    assert lo is None or lo <= (median or budget)
+
+
 @pytest.mark.parametrize("opt_out", [False, True])
 def test_run_turns_the_cache_on_unless_opted_out(opt_out, tmp_path, monkeypatch):
     from aicsm_jax import _cache, study

@@ -4,25 +4,22 @@ Intervals are percentile bootstraps, group comparisons a two-sided Mann-Whitney
 U test (normal approximation with tie and continuity corrections) and a
 permutation test of a mean gap. "Updates to success" is right-censored: a seed
 that never succeeded within the budget only tells that it would need more, so
-``kaplan_meier``, ``km_median`` and ``logrank`` treat it as censored instead of
-as a count (``success_stats`` keeps the older reading, never = budget + 1).
+``kaplan_meier``, ``km_median`` (from ``aicsm_jax.analysis``) and ``logrank``
+treat it as censored instead of as a count (``success_stats`` keeps the older
+reading, never = budget + 1).
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 
 import numpy as np
 from scipy import stats
 
-
-def _sample(x, name: str = "x") -> np.ndarray:
-    x = np.asarray(x, float)
-    if x.ndim != 1 or x.size == 0:
-        raise ValueError(f"expected {name} of shape (n,) with n >= 1, got {x.shape}")
-    return x
-
+# Kaplan-Meier lives with updates_to_success (below the console script too)
+from aicsm_jax.analysis import _sample, censored
+from aicsm_jax.analysis import kaplan_meier as kaplan_meier
+from aicsm_jax.analysis import km_median as km_median
 
 N_SUBSETS = 2000  # random k-seed subsets behind ``subset_range``
 
@@ -136,66 +133,6 @@ def permutation_test(
 
 
 # ------------------------------------------------------ right-censored counts
-def censored(first: np.ndarray, budget: int) -> stats.CensoredData:
-    """Updates to success per seed as right-censored data (inf: censored at budget)."""
-    first = _sample(first, "first")
-    ok = np.isfinite(first)
-    return stats.CensoredData(
-        uncensored=first[ok], right=np.full(int((~ok).sum()), float(budget))
-    )
-
-
-def kaplan_meier(first: np.ndarray, budget: int) -> dict:
-    """Kaplan-Meier estimate of P(not yet succeeded after t updates).
-
-    Args:
-      first: (n,) updates to success per seed, inf where the seed never
-        succeeded within ``budget`` updates (censored there).
-      budget: policy updates every seed ran.
-
-    Returns:
-      dict of lists: ``t`` (updates at which a seed succeeded), ``survival``
-      and its 95 % pointwise interval ``low``, ``high`` (log-log transform).
-    """
-    first = _sample(first, "first")
-    ok = np.isfinite(first)
-    if not ok.any():
-        return {"t": [], "survival": [], "low": [], "high": []}
-    sf = stats.ecdf(censored(first, budget)).sf
-    with warnings.catch_warnings():
-        # Undefined where the survival is 0 or 1; those ends are set below.
-        warnings.filterwarnings("ignore", "The confidence interval is undefined")
-        ci = sf.confidence_interval(0.95, method="log-log")
-    keep = np.isin(sf.quantiles, np.unique(first[ok]))
-    return {
-        "t": sf.quantiles[keep].tolist(),
-        "survival": sf.probabilities[keep].tolist(),
-        "low": np.nan_to_num(ci.low.probabilities[keep], nan=0.0).tolist(),
-        "high": np.nan_to_num(ci.high.probabilities[keep], nan=1.0).tolist(),
-    }
-
-
-def km_median(first: np.ndarray, budget: int) -> dict:
-    """Median updates to success from the Kaplan-Meier curve, with a 95 % interval.
-
-    The median is the first t where the survival drops to 0.5 or below; the
-    interval's ends are where the pointwise interval's upper and lower curves
-    do (Brookmeyer-Crowley). ``None`` means beyond the budget.
-    """
-    km = kaplan_meier(first, budget)
-
-    def cross(curve):
-        hit = [t for t, s in zip(km["t"], curve) if s <= 0.5]
-        return float(hit[0]) if hit else None
-
-    return {
-        "median": cross(km["survival"]),
-        "ci": [cross(km["low"]), cross(km["high"])],
-        "n_succeeded": int(np.isfinite(_sample(first, "first")).sum()),
-        "n": int(np.asarray(first).size),
-    }
-
-
 def logrank(first_x: np.ndarray, first_y: np.ndarray, budget: int) -> dict:
     """Two-sided log-rank test: do two groups succeed at the same rate?
 
