@@ -26,6 +26,11 @@ TASK_HELP = (
     "called with the task flags, aicsm_jax.tasks.protocol)"
 )
 
+BACKEND_HELP = (
+    "physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx "
+    "where JAX sees a GPU, c on a machine without one)"
+)
+
 
 def task_arg(text: str) -> str:
     """An argparse type: a built-in task name or ``package.module:factory``."""
@@ -212,13 +217,25 @@ def _task_kwargs(args) -> dict:
     """``make_task`` keyword arguments of the task flags, by the one helper."""
     from aicsm_jax.task_options import TaskOptions, task_kwargs
 
-    names = [f.name for f in dataclasses.fields(TaskOptions) if hasattr(args, f.name)]
+    fields = dataclasses.fields(TaskOptions)  # a flag not given keeps its default
+    names = [f.name for f in fields if getattr(args, f.name, None) is not None]
     # toy_params=None: the toy task's own default, as studies made before
     o = TaskOptions(toy_params=None, **{k: getattr(args, k) for k in names})
     try:
         return task_kwargs(args.task, o)
     except ValueError as e:
         _fail(str(e))
+
+
+def _pick_backend(args) -> None:
+    """Sets ``args.backend`` where no --backend was given (task_options'
+    default_backend: MuJoCo C on a machine without a GPU, said on stderr)."""
+    from aicsm_jax.task_options import default_backend
+
+    if args.backend is None:
+        args.backend, note = default_backend(args.task)
+        if note:
+            print(note, file=sys.stderr)
 
 
 def _make_task(name, kwargs: dict):
@@ -268,6 +285,7 @@ def cmd_run(args) -> int:
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
     from aicsm_jax.tasks import TaskError
 
+    _pick_backend(args)
     try:
         cfg = _learner_config(args)
         spec = StudySpec(
@@ -406,6 +424,7 @@ def cmd_export(args) -> int:
 def cmd_rollout(args) -> int:
     from aicsm_jax.tasks import base, protocol
 
+    _pick_backend(args)
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
@@ -550,8 +569,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     r.add_argument(
         "--backend",
         choices=["mjx", "c"],
-        default="mjx",
-        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx)",
+        default=None,
+        help=BACKEND_HELP,
     )
     _add_physics_flag(r)
     r.add_argument("--out", required=True, help="the study's folder")
@@ -598,7 +617,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)
-    ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
+    ro.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
     _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
 

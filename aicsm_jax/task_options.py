@@ -2,7 +2,8 @@
 
 ``TaskOptions`` (the fields every experiment's options have), ``task_kwargs``
 (the one translation of task options, or parsed flags with those names, into
-``make_task`` keyword arguments) and ``task_arg`` (the ``--task`` flag's type).
+``make_task`` keyword arguments), ``task_arg`` (the ``--task`` flag's type)
+and ``default_backend`` (the physics a command picks when none is asked for).
 The console script (``aicsm_jax.cli``) and the experiments
 (``aicsm_jax.experiments``) both build on this module; it imports neither, and
 imports ``aicsm_jax.tasks`` only when a function needs it, so building a parser
@@ -79,4 +80,29 @@ def task_arg(text: str) -> str:
     raise argparse.ArgumentTypeError(
         f"task must be one of {list(TASK_NAMES)} or 'package.module:factory', "
         f"got {text!r}"
+    )
+
+
+def default_backend(name: str) -> tuple[str, str | None]:
+    """The physics backend of task ``name`` when none is asked for, and why.
+
+    MJX where JAX sees an accelerator; on a machine without one, MuJoCo C
+    (``c``), which runs a CPU study in minutes where MJX needs hours. The toy
+    task and user tasks have no backend choice: ``mjx`` (nothing is passed).
+
+    Returns:
+      (backend, note): ``note`` is one line for stderr when the choice is not
+      the ``make_task`` default, else None.
+    """
+    from aicsm_jax.tasks import TASK_NAMES
+
+    if name not in TASK_NAMES or name == "toy":
+        return "mjx", None
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return "mjx", None
+    return "c", (
+        "no GPU found: physics on MuJoCo C (--backend c, fast on a CPU); "
+        "pass --backend mjx for MJX"
     )

@@ -164,6 +164,40 @@ def test_run_summary_gives_the_kaplan_meier_median(
     assert lo is None or lo <= (median or budget)
 
 
+@pytest.mark.parametrize(
+    ("platform", "task", "flag", "want"),
+    [
+        ("cpu", "ball_in_cup", [], "c"),
+        ("cpu", "basketball", ["--backend", "mjx"], "mjx"),
+        ("gpu", "ball_in_cup", [], "mjx"),
+        ("cpu", "toy", [], "mjx"),  # no backend choice: nothing is passed
+    ],
+)
+def test_run_picks_mujoco_c_without_a_gpu_and_says_so(
+    platform, task, flag, want, tmp_path, monkeypatch, capsys
+):
+    import jax
+
+    from aicsm_jax import study
+
+    seen = {}
+
+    def stop(spec, *a, **k):
+        seen["spec"] = spec
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(jax, "default_backend", lambda: platform)
+    monkeypatch.setattr(study, "run_study", stop)
+    argv = ["run", "--task", task, "--out", str(tmp_path / "s"), *flag]
+    with pytest.raises(SystemExit):
+        cli.main([*argv, "--no-compile-cache"])
+    spec = seen["spec"]
+    assert spec.task_kwargs.get("backend", "mjx") == want  # recorded in the spec
+    assert spec.batch_mode == ("vmap" if want == "c" else "auto")
+    said = "no GPU found: physics on MuJoCo C" in capsys.readouterr().err
+    assert said == (want == "c")
+
+
 @pytest.mark.parametrize("opt_out", [False, True])
 def test_run_turns_the_cache_on_unless_opted_out(opt_out, tmp_path, monkeypatch):
     from aicsm_jax import _cache, study

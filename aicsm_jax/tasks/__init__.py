@@ -50,6 +50,11 @@ def make_task(name: str, backend: str = "mjx", **kwargs) -> Task:
         distance x height, a 2-D task parameter) or ``toy``.
       backend: ``mjx`` (MuJoCo MJX in the JAX program; fast on a GPU) or ``c``
         (MuJoCo C through a callback; fast on a CPU), for the MuJoCo tasks.
+        The default is ``mjx`` on every machine, so a study's spec names the
+        same physics wherever it runs; on a machine without a GPU pass
+        ``backend="c"`` (MJX there takes hours where C takes minutes), or
+        ``aicsm_jax.task_options.default_backend(name)``, the rule the console
+        script applies when no ``--backend`` is given.
 
     Raises:
       ValueError: for an unknown name or backend.
