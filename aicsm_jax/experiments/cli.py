@@ -52,8 +52,9 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         "--scale",
         choices=SCALES,
         default="full",
-        help="size preset: small = tiny CPU sizes; full = the brief's GPU sizes; "
-        "budget = full cut to about 8 minutes of GPU rollouts (see --dry-run)",
+        help="size preset: small = tiny sizes (seconds on a CPU); full = the sizes "
+        "of docs/results.md (sized for a GPU; --dry-run says how long); budget = "
+        "full cut to about 8 minutes of GPU rollouts",
     )
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
@@ -78,7 +79,8 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     p.add_argument(
         "--reanalyse",
         action="store_true",
-        help="analyse finished studies again (new analysis code), reusing them",
+        help="recompute the numbers, figures and claims of finished results from "
+        "their saved studies, without running them again",
     )
     p.add_argument(
         "--dry-run",
