@@ -305,6 +305,22 @@ def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):
     assert "rollouts" in capsys.readouterr().out
 
 
+def test_dry_run_says_which_runs_the_out_folder_would_reuse(results, tmp_path, capsys):
+    """A reproduce command into a folder that holds the result computes nothing;
+    --dry-run says so, per experiment and in the total."""
+    argv = ["csm-optima", *SMALL, "--dry-run"]
+    assert TE.main([*argv, "--out", str(results)]) == 0
+    text = capsys.readouterr().out
+    assert "REUSED: " in text and "nothing is computed" in text
+    assert "1 of 1 would reuse what --out" in text
+    assert TE.main([*argv, "--out", str(results), "--updates", "3"]) == 0
+    assert "REFUSED: " in capsys.readouterr().out  # other settings: the run refuses
+    for other in (["--out", str(results), "--force"], ["--out", str(tmp_path)]):
+        assert TE.main([*argv, *other]) == 0
+        text = capsys.readouterr().out
+        assert "REUSED" not in text and "would reuse" not in text
+
+
 def test_results_report_mentions_every_experiment(results, tmp_path):
     docs = tmp_path / "docs"
     assert RR.main(["--results", str(results), "--docs", str(docs)]) == 0

@@ -183,6 +183,7 @@ def main(args: argparse.Namespace) -> int:
     if args.dry_run:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)
+        reused = 0
         for name, t in plan:
             try:
                 est = runner.plan_experiment(name, t, args)
@@ -190,6 +191,7 @@ def main(args: argparse.Namespace) -> int:
                 raise SystemExit(f"error: {e}") from None
             for k in total:
                 total[k] += est[k]
+            reused += est["reuses_out"]
         print(
             f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
             f"physics steps, {total['sequential_rollouts']} sequential batches, "
@@ -198,6 +200,12 @@ def main(args: argparse.Namespace) -> int:
             f"MuJoCo C: --c-step-us {args.c_step_us}), "
             f"{total['programs']} programs to compile (not included)"
         )
+        if reused:
+            print(
+                f"{reused} of {len(plan)} would reuse what --out {args.out} holds "
+                "(marked REUSED above; the totals count them as if run); pass "
+                "--force or a fresh --out to compute everything"
+            )
         return 0
     try:
         for t in dict.fromkeys(args.task):

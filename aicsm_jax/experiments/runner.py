@@ -256,12 +256,15 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
         f"programs {est['programs']}{note}"
     )
     print(f"    {equivalent_command(name, task_name, o, args.out, args.scale)}")
-    return est
+    reuse = reuse_note(name, task_name, args)
+    if reuse:
+        print(f"    {reuse}")
+    return {**est, "reuses_out": reuse is not None and reuse.startswith("REUSED")}
 
 
 # ------------------------------------------------------------------ the run
-def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
-    """A finished result this run re-analyses, None to run; exits if refused."""
+def _changed(path: Path, config: dict) -> tuple[dict, set[str]]:
+    """The finished result at ``path`` and the settings ``config`` changes."""
     old = json.loads(path.read_text())
     new_cfg = jsonable(config)
     changed = {
@@ -269,6 +272,42 @@ def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
         for k in set(new_cfg) | set(old.get("config", {}))
         if new_cfg.get(k) != old.get("config", {}).get(k)
     }
+    return old, changed
+
+
+def reuse_note(name: str, task_name: str, args) -> str | None:
+    """What ``run_experiment`` would take from ``--out`` (for --dry-run), or None
+    where it computes everything afresh."""
+    out = Path(args.out) / name / task_folder(task_name)
+    if args.force:
+        return f"--force: {out} is emptied and computed again" if out.exists() else None
+    path = out / "result.json"
+    if path.exists():
+        _, changed = _changed(path, config_of(resolve_options(name, args), task_name))
+        if not changed and not args.reanalyse:
+            return (
+                f"REUSED: {path} is done with these settings; nothing is computed "
+                "(pass --force or a fresh --out to compute it again)"
+            )
+        if not changed <= set(REGISTRY[name].reanalysable):
+            return (
+                f"REFUSED: {path} was made with other settings "
+                f"({', '.join(sorted(changed))}); pass --force or another --out"
+            )
+        return f"REUSED: the studies of {path} are analysed again, not run"
+    studies = sorted(out.rglob("config.json")) if out.exists() else []
+    if studies:
+        return (
+            f"REUSED: {len(studies)} studies already in {out} are loaded or resumed "
+            "where their settings match (pass --force or a fresh --out to compute "
+            "them again)"
+        )
+    return None
+
+
+def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
+    """A finished result this run re-analyses, None to run; exits if refused."""
+    old, changed = _changed(path, config)
     if not changed and not args.reanalyse:
         return old
     if not changed <= set(REGISTRY[name].reanalysable):
