@@ -376,9 +376,25 @@ def cmd_plot(args) -> int:
     except ResultsError as e:
         _fail(str(e))
     out = args.out or args.dirs[0]
-    for p in plot_studies(results, out, metric=args.metric):
+    for p in plot_studies(results, out, metric=args.metric, units=_units(results)):
         print(p)
     return 0
+
+
+def _units(results: list[dict]) -> str | None:
+    """The task parameter's unit of a user task's studies, for the figures'
+    labels (its factory is called once); None for a built-in task (plots knows
+    them) or a task object (it cannot be rebuilt)."""
+    from aicsm_jax.tasks import TASK_NAMES, protocol
+
+    spec = results[0]["meta"]["spec"]
+    if not isinstance(spec["task"], str) or spec["task"] in TASK_NAMES:
+        return None
+    try:
+        return str(protocol.from_factory(spec["task"], **spec["task_kwargs"]).units)
+    except (ValueError, TypeError) as e:
+        print(f"warning: no units for the labels ({e})", file=sys.stderr)
+        return None
 
 
 def cmd_export(args) -> int:

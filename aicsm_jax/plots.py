@@ -17,24 +17,34 @@ _COLORS = ["tab:blue", "0.45", "tab:orange", "tab:green", "tab:red", "tab:purple
 FORMATS = ("png", "pdf", "svg")
 BANDS = ("std", "ci95")
 
-# What the task parameter is, for axis labels (units from the tasks: cm).
-_TAU_LABEL = {
-    "ball_in_cup": r"string length $\tau$ (cm)",
-    "basketball": r"basket distance $\tau$ (cm)",
-    "toy": r"task parameter $\tau$ (cm)",
-}
+# What the built-in tasks' parameter is, for axis labels (their units: cm).
+_TAU_WHAT = {"ball_in_cup": "string length", "basketball": "basket distance"}
+_BUILTIN_UNITS = {"ball_in_cup": "cm", "basketball": "cm", "toy": "cm"}
 _BAND_TEXT = {"std": "mean ± 1 std over seeds", "ci95": "mean and 95 % CI over seeds"}
+
+
+def _task_name(meta: dict) -> str:
+    task = meta["spec"]["task"]  # a name, or the record of a task object
+    return str(task.get("name")) if isinstance(task, dict) else str(task)
 
 
 def _label(meta: dict) -> str:
     spec = meta["spec"]
     lr = spec["learner"]
-    return f"{spec['task']} / {lr['learner']} ({spec['n_seeds']} seeds)"
+    return f"{_task_name(meta)} / {lr['learner']} ({spec['n_seeds']} seeds)"
 
 
-def tau_label(task: str) -> str:
-    """Returns the axis label of a task's parameter, with its unit."""
-    return _TAU_LABEL.get(task, r"task parameter $\tau$")
+def tau_label(task: str, units: str | None = None) -> str:
+    """Returns the axis label of a task's parameter, with its unit.
+
+    Args:
+      task: the task's name (a study spec's ``task``).
+      units: the task's ``units`` (protocol attribute); None: a built-in
+        task's own, and none for another task.
+    """
+    units = units or _BUILTIN_UNITS.get(task)
+    what = _TAU_WHAT.get(task, "task parameter")
+    return rf"{what} $\tau$" + (f" ({units})" if units else "")
 
 
 def update_axis(ax, label: str = "policy updates") -> None:
@@ -107,6 +117,7 @@ def plot_studies(
     *,
     formats: Sequence[str] | str = ("png",),
     band: str = "std",
+    units: str | None = None,
 ) -> list[Path]:
     """Writes the comparison figures of several studies; returns their paths.
 
@@ -120,12 +131,14 @@ def plot_studies(
       metric: ``sp_exp`` (eq. 41 rewards, as the thesis's Figs. 22-23) or ``sp_lin``.
       formats: any of ``png``, ``pdf``, ``svg``.
       band: ``std`` (+- 1 std over seeds) or ``ci95`` (95 % CI of the mean).
+      units: the task parameter's unit (the task's ``units``) for a task that
+        is not built in; None: a built-in task's own.
     """
     formats = _check_formats(formats)
     figures = {
         "skill_performance": skill_performance_figure(results, metric, band=band),
         "success_rate": success_rate_figure(results, band=band),
-        "tasks_practised": tasks_practised_figure(results),
+        "tasks_practised": tasks_practised_figure(results, units=units),
     }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -187,12 +200,12 @@ def success_rate_figure(results: Sequence[dict], *, band: str = "std"):
     return fig
 
 
-def tasks_practised_figure(results: Sequence[dict]):
+def tasks_practised_figure(results: Sequence[dict], units: str | None = None):
     """Returns the figure of how many seeds practised each tau in each update.
 
     One panel per study, on one colour scale (0 to the largest count), with a
     colour bar. For a vector task parameter ((K, k) grid) the rows are the
-    grid's points in its order (their index).
+    grid's points in its order (their index). ``units``: as ``plot_studies``.
     """
     _check_results(results)
     n = len(results)
@@ -220,7 +233,7 @@ def tasks_practised_figure(results: Sequence[dict]):
         if np.ndim(r["tau_values"]) == 2:
             ax.set_ylabel("task parameter (grid index)")
         else:
-            ax.set_ylabel(tau_label(r["meta"]["spec"]["task"]))
+            ax.set_ylabel(tau_label(_task_name(r["meta"]), units))
         ax.set_title(_label(r["meta"]), fontsize=9)
     cbar = fig.colorbar(im, ax=axes[0].tolist(), shrink=0.9)
     cbar.set_label("seeds practising it")

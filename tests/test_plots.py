@@ -136,3 +136,69 @@ def test_tasks_practised_with_a_two_dimensional_tau(tmp_path):
     fig = plots.tasks_practised_figure([r])
     assert fig.axes[0].get_ylabel() == "task parameter (grid index)"
     plt.close(fig)
+
+
+def test_a_user_task_is_labelled_with_its_own_units():
+    r = _results("active")
+    r["meta"]["spec"]["task"] = "examples.reach_task:make_task"
+    fig = plots.tasks_practised_figure([r], units="rad")
+    assert fig.axes[0].get_ylabel() == r"task parameter $\tau$ (rad)"
+    plt.close(fig)
+    fig = plots.tasks_practised_figure([r])  # no units known: none invented
+    assert fig.axes[0].get_ylabel() == r"task parameter $\tau$"
+    plt.close(fig)
+    assert plots.tau_label("ball_in_cup") == r"string length $\tau$ (cm)"
+
+
+def _by_label(ax) -> dict:
+    handles, labels = ax.get_legend_handles_labels()
+    return dict(zip(labels, handles))
+
+
+def test_5_4_figure_bands_stay_in_range_and_its_dashed_line_is_labelled():
+    from aicsm_jax.experiments import active_vs_random as avr
+
+    results = {"active": _results("active"), "random": _results("random", seed=1)}
+    big = {"at_update": 4, "at_update_is_active_median": True}
+    fig = avr.comparison_figure("Fig. 23", "basketball", results, big)
+    sp_ax, sr_ax = fig.axes
+    for ax, top in ((sp_ax, 1.0), (sr_ax, 100.0)):
+        assert len(ax.collections) == 2  # one band per study
+        for band in ax.collections:
+            y = np.concatenate([p.vertices[:, 1] for p in band.get_paths()])
+            assert y.min() >= 0.0 and y.max() <= top
+        dashed = _by_label(ax)["active: median updates to success (4)"]
+        assert dashed.get_linestyle() == "--"
+        assert ax.get_legend() is not None
+    assert sr_ax.get_ylim() == (-5.0, 105.0)
+    y = results["active"]["success_rate"]
+    assert (y.mean(0) + y.std(0)).max() > 1.0  # the clip had something to do
+    plt.close(fig)
+
+
+def test_outcomes_figure_axes_say_their_units():
+    from aicsm_jax.experiments import active_vs_random as avr
+
+    fin = [0.1, 0.5, 0.9]
+    share = {g: [0.2] * len(TAUS) for g in ("high", "stuck", "all")}
+    outcomes = {
+        k: {
+            "final_success_per_seed": fin,
+            "stuck_pct": 33.0,
+            "high_pct": 33.0,
+            "practised_share": share,
+            "tau_values": TAUS.tolist(),
+        }
+        for k in avr.LEARNERS
+    }
+    fig = avr.outcome_figure(outcomes, "basketball", 3, "cm")
+    hist_ax, share_ax = fig.axes
+    assert "fraction of the grid" in hist_ax.get_xlabel()
+    assert share_ax.get_xlabel().startswith("task parameter practised (cm)")
+    assert share_ax.get_ylabel() == "share of policy updates (%)"
+    assert set(_by_label(share_ax)) == {
+        "active, ended >= 80%",
+        "active, ended < 20%",
+        "random, all seeds",
+    }
+    plt.close(fig)

@@ -266,8 +266,9 @@ def analyse(task, o: Options, results: dict) -> dict:
 
 
 # -------------------------------------------------------------------- figures
-def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
-    """Left: final success rate per seed; right: where each group practised."""
+def outcome_figure(outcomes: dict, task_name: str, n_seeds: int, units: str = ""):
+    """Left: final success rate per seed; right: where each group practised
+    (task parameters in ``units``, the task's)."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
     bins = np.linspace(0, 1, 11)
     colors = {"active": "tab:blue", "random": "tab:grey"}
@@ -282,7 +283,9 @@ def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
             label=f"{k}: {outcomes[k]['stuck_pct']:.0f} % below {STUCK:.0%}, "
             f"{outcomes[k]['high_pct']:.0f} % from {HIGH:.0%}",
         )
-    ax1.set_xlabel("success rate over tau after the last update")
+    ax1.set_xlabel(
+        "success rate after the last update (fraction of the grid's task parameters)"
+    )
     ax1.set_ylabel("seeds")
     ax1.set_title(f"{task_name}: how the {n_seeds} seeds end")
     ax1.legend(fontsize=8)
@@ -312,7 +315,8 @@ def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
                 ls=ls,
                 label=lab,
             )
-    ax2.set_xlabel("task parameter practised (after the initial run)")
+    unit = f" ({units}{' each' if grid.ndim == 2 else ''})" if units else ""
+    ax2.set_xlabel(f"task parameter practised{unit}, after the initial run")
     ax2.set_ylabel("share of policy updates (%)")
     ax2.set_title("where the practice went")
     ax2.legend(fontsize=8)
@@ -321,33 +325,51 @@ def outcome_figure(outcomes: dict, task_name: str, n_seeds: int):
     return fig
 
 
-def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
-    """Fig. 22 or 23 (skill performance and success rate) and the outcomes."""
-    S = int(o.seeds)
-    fig_no = "Fig. 23" if task.name == "basketball" else "Fig. 22"
+def comparison_figure(fig_no: str, task_name: str, results: dict, big: dict):
+    """Fig. 22 or 23: skill performance and success rate of the two studies,
+    mean +- 1 std over seeds, each band cut to its quantity's range; a dashed
+    line at the active study's median updates to success (``big``: the
+    statistics of all seeds)."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
     for k, color in (("active", "tab:blue"), ("random", "0.45")):
-        plots.mean_band(
-            ax1, np.asarray(results[k]["sp_exp"]), f"{k} ({S} seeds)", color
-        )
-        plots.mean_band(ax2, 100 * np.asarray(results[k]["success_rate"]), k, color)
-    big = n["by_seed_count"][str(S)]
+        S = len(results[k]["sp_exp"])
+        sp = np.asarray(results[k]["sp_exp"])
+        plots.mean_band(ax1, sp, f"{k} ({S} seeds)", color, clip=(0.0, 1.0))
+        sr = 100 * np.asarray(results[k]["success_rate"])
+        plots.mean_band(ax2, sr, k, color, clip=(0.0, 100.0))
     if big["at_update_is_active_median"]:
         for ax in (ax1, ax2):
-            ax.axvline(big["at_update"], color="tab:blue", ls="--", lw=1)
+            ax.axvline(
+                big["at_update"],
+                color="tab:blue",
+                ls="--",
+                lw=1,
+                label=f"active: median updates to success ({big['at_update']})",
+            )
     ax1.set_xlabel("policy updates")
     ax1.set_ylabel("skill performance, eq. (32) with eq. (41)")
-    ax1.set_title(f"{fig_no}: {task.name}, active (blue) vs random (grey), +-1 std")
+    ax1.set_title(f"{fig_no}: {task_name}, active (blue) vs random (grey), +-1 std")
     ax1.grid(alpha=0.3)
     ax1.legend(fontsize=8)
     ax2.set_xlabel("policy updates")
     ax2.set_ylabel("task parameters with success (%)")
     ax2.set_ylim(-5, 105)
     ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    return fig
+
+
+def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
+    """Fig. 22 or 23 (skill performance and success rate) and the outcomes."""
+    S = int(o.seeds)
+    fig_no = "Fig. 23" if task.name == "basketball" else "Fig. 22"
+    big = n["by_seed_count"][str(S)]
+    fig = comparison_figure(fig_no, task.name, results, big)
     return {
         fig_no: save_figure(fig, out / fig_name(fig_no, "active_vs_random")),
         "outcomes": save_figure(
-            outcome_figure(n["outcomes"], task.name, S), out / "outcomes.png"
+            outcome_figure(n["outcomes"], task.name, S, task.units),
+            out / "outcomes.png",
         ),
         "kaplan_meier": save_figure(
             km_figure(big, task.name, S, int(o.updates)), out / "kaplan_meier.png"

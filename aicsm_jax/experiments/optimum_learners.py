@@ -150,7 +150,7 @@ def figures(exp: str, task, o: Options, res: dict, n: dict, out: Path) -> dict:
     x = np.arange(1, sp.shape[1] + 1)
     for i in range(min(3, S)):
         ax.plot(x, sp[i], lw=0.8, alpha=0.7, color=f"C{i}")
-    plots.mean_band(ax, sp, f"mean +- 1 std ({S} seeds)", "k")
+    plots.mean_band(ax, sp, f"mean +- 1 std ({S} seeds)", "k", clip=(0.0, 1.0))
     for b in range(int(o.tasks_learned) + 1):
         ax.axvline(init + b * to_opt + 0.5, color="0.85", lw=0.8, zorder=0)
     ax.set_xlabel("policy updates")
