@@ -314,3 +314,19 @@ def test_learner_flag_takes_several_learners_for_a_joint_study(tmp_path, capsys)
         assert summary["final_sp_exp_mean"] == pytest.approx(
             float(res["sp_exp"][:, -1].mean())
         )
+
+
+def test_plot_labels_a_user_task_with_the_units_of_its_factory(tmp_path, monkeypatch):
+    (tmp_path / "my_units_task.py").write_text(
+        "from aicsm_jax.tasks.toy import ToyTask\n\n"
+        "def make():\n    t = ToyTask()\n    t.name, t.units = 'mine', 'rad'\n"
+        "    return t\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def results(task):
+        return [{"meta": {"spec": {"task": task, "task_kwargs": {}}}}]
+
+    assert cli._units(results("my_units_task:make")) == "rad"
+    assert cli._units(results("ball_in_cup")) is None  # plots knows its own
+    assert cli._units(results({"name": "obj", "type": "m.C"})) is None
