@@ -228,14 +228,35 @@ def _task_kwargs(args) -> dict:
 
 
 def _pick_backend(args) -> None:
-    """Sets ``args.backend`` where no --backend was given (task_options'
-    default_backend: MuJoCo C on a machine without a GPU, said on stderr)."""
+    """Sets ``args.backend`` where no --backend was given: the one a resumed
+    study ran with, else task_options' default_backend (MuJoCo C on a machine
+    without a GPU, said on stderr)."""
     from aicsm_jax.task_options import default_backend
 
-    if args.backend is None:
-        args.backend, note = default_backend(args.task)
-        if note:
-            print(note, file=sys.stderr)
+    if args.backend is not None:
+        return
+    recorded = _recorded_backend(args.out) if getattr(args, "resume", False) else None
+    if recorded is not None:
+        args.backend = recorded
+        return
+    args.backend, note = default_backend(args.task)
+    if note:
+        print(note, file=sys.stderr)
+
+
+def _recorded_backend(out: str) -> str | None:
+    """The backend in the spec of the study (or a joint study's first part) in
+    ``out``; None where there is none to read."""
+    from aicsm_jax.study import ResultsError, load_config
+
+    folders = [Path(out), *sorted(p.parent for p in Path(out).glob("*/config.json"))]
+    for folder in folders:
+        try:
+            spec = load_config(folder)["spec"]
+        except ResultsError:
+            continue
+        return (spec.get("task_kwargs") or {}).get("backend", "mjx")
+    return None
 
 
 def _make_task(name, kwargs: dict):

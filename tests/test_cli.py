@@ -330,3 +330,25 @@ def test_plot_labels_a_user_task_with_the_units_of_its_factory(tmp_path, monkeyp
     assert cli._units(results("my_units_task:make")) == "rad"
     assert cli._units(results("ball_in_cup")) is None  # plots knows its own
     assert cli._units(results({"name": "obj", "type": "m.C"})) is None
+
+
+def test_resume_without_backend_keeps_the_backend_the_study_ran_with(
+    tmp_path, monkeypatch
+):
+    """A study begun with MJX, resumed on a machine without a GPU: the CPU
+    default would make another spec, which resume refuses."""
+    import jax
+
+    from aicsm_jax.spec import FORMAT_VERSION, StudySpec
+
+    spec = StudySpec(task="ball_in_cup", learner=LearnerConfig(), n_seeds=1)
+    meta = {"format_version": FORMAT_VERSION, "spec": spec.to_json()}
+    (tmp_path / "config.json").write_text(json.dumps({**meta, "updates_done": 0}))
+    monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
+    argv = ["run", "--task", "ball_in_cup", "--out", str(tmp_path)]
+    args = cli.build_parser().parse_args([*argv, "--resume"])
+    cli._pick_backend(args)
+    assert args.backend == "mjx"
+    args = cli.build_parser().parse_args(argv)  # a new study: the CPU default
+    cli._pick_backend(args)
+    assert args.backend == "c"
