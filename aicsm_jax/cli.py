@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
+from aicsm_jax._cache import compile_cache
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
@@ -26,10 +26,15 @@ TASK_HELP = (
     "called with the task flags, aicsm_jax.tasks.protocol)"
 )
 
+BACKEND_HELP = (
+    "physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx "
+    "where JAX sees a GPU, c on a machine without one)"
+)
+
 
 def task_arg(text: str) -> str:
     """An argparse type: a built-in task name or ``package.module:factory``."""
-    from aicsm_jax.experiments.common import task_arg as parse
+    from aicsm_jax.task_options import task_arg as parse
 
     return parse(text)
 
@@ -43,13 +48,19 @@ _LEGACY_FLAGS = {
     "csm_kernel": "--kernel",
     "csm_selection": "--selection",
 }
-# Fields whose command-line default is derived from another setting.
-_DERIVED_DEFAULTS = {
-    "n_best": (
-        f"min(n_rollouts, {DEFAULT_N_BEST})",
-        lambda a: default_n_best(a.n_rollouts),
-    )
-}
+
+
+def _derived_defaults() -> dict:
+    """Fields whose command-line default is derived from another setting:
+    field -> (shown default, function of the parsed args)."""
+    from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
+
+    return {
+        "n_best": (
+            f"min(n_rollouts, {DEFAULT_N_BEST})",
+            lambda a: default_n_best(a.n_rollouts),
+        )
+    }
 
 
 def _fail(msg: str) -> typing.NoReturn:
@@ -61,7 +72,7 @@ def _fail(msg: str) -> typing.NoReturn:
 def _version() -> str:
     import importlib.metadata as md
 
-    from aicsm_jax import __version__
+    from aicsm_jax._version import __version__
 
     def v(name):
         try:
@@ -191,10 +202,11 @@ def _learner_config(args):
     from aicsm_jax.learners import LearnerConfig
 
     kw = {}
+    derived = _derived_defaults()
     for f in dataclasses.fields(LearnerConfig):
         v = getattr(args, f.name)
-        if f.name in _DERIVED_DEFAULTS and v is None:
-            v = _DERIVED_DEFAULTS[f.name][1](args)
+        if f.name in derived and v is None:
+            v = derived[f.name][1](args)
         if f.name == "learner":  # --learner active,random: a joint study
             v = v[0]
         kw[f.name] = v
@@ -203,15 +215,48 @@ def _learner_config(args):
 
 def _task_kwargs(args) -> dict:
     """``make_task`` keyword arguments of the task flags, by the one helper."""
-    from aicsm_jax.experiments.common import TaskOptions, task_kwargs
+    from aicsm_jax.task_options import TaskOptions, task_kwargs
 
-    names = [f.name for f in dataclasses.fields(TaskOptions) if hasattr(args, f.name)]
+    fields = dataclasses.fields(TaskOptions)  # a flag not given keeps its default
+    names = [f.name for f in fields if getattr(args, f.name, None) is not None]
     # toy_params=None: the toy task's own default, as studies made before
     o = TaskOptions(toy_params=None, **{k: getattr(args, k) for k in names})
     try:
         return task_kwargs(args.task, o)
     except ValueError as e:
         _fail(str(e))
+
+
+def _pick_backend(args) -> None:
+    """Sets ``args.backend`` where no --backend was given: the one a resumed
+    study ran with, else task_options' default_backend (MuJoCo C on a machine
+    without a GPU, said on stderr)."""
+    from aicsm_jax.task_options import default_backend
+
+    if args.backend is not None:
+        return
+    recorded = _recorded_backend(args.out) if getattr(args, "resume", False) else None
+    if recorded is not None:
+        args.backend = recorded
+        return
+    args.backend, note = default_backend(args.task)
+    if note:
+        print(note, file=sys.stderr)
+
+
+def _recorded_backend(out: str) -> str | None:
+    """The backend in the spec of the study (or a joint study's first part) in
+    ``out``; None where there is none to read."""
+    from aicsm_jax.study import ResultsError, load_config
+
+    folders = [Path(out), *sorted(p.parent for p in Path(out).glob("*/config.json"))]
+    for folder in folders:
+        try:
+            spec = load_config(folder)["spec"]
+        except ResultsError:
+            continue
+        return (spec.get("task_kwargs") or {}).get("backend", "mjx")
+    return None
 
 
 def _make_task(name, kwargs: dict):
@@ -255,22 +300,13 @@ def _load_policy(task, spec: str) -> np.ndarray:
     return theta.astype(np.float32)
 
 
-def compile_cache(path: str | None = None) -> None:
-    """Turns the persistent compilation cache on; a warning where it cannot."""
-    from aicsm_jax import _cache
-
-    try:
-        _cache.enable_compilation_cache(*([] if path is None else [path]))
-    except OSError as e:
-        print(f"warning: no compilation cache ({e})", file=sys.stderr)
-
-
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    from aicsm_jax.analysis import updates_to_success
+    from aicsm_jax.analysis import km_median, updates_to_success
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
     from aicsm_jax.tasks import TaskError
 
+    _pick_backend(args)
     try:
         cfg = _learner_config(args)
         spec = StudySpec(
@@ -307,16 +343,18 @@ def cmd_run(args) -> int:
 
     def summary(hist, out, spec) -> dict:
         first = updates_to_success(hist["success_rate"])
-        ok = np.isfinite(first)
+        # Kaplan-Meier, as the experiments report it: a seed that never
+        # succeeded is censored at the budget, not left out (None: beyond it)
+        km = km_median(first, budget=hist["success_rate"].shape[1])
         return {
             "out": str(out),
             "fingerprint": fingerprint(spec),
             "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
             "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
-            "seeds_all_success": int(ok.sum()),
-            "median_updates_to_all_success": float(np.median(first[ok]))
-            if ok.any()
-            else None,
+            "seeds_all_success": km["n_succeeded"],
+            "seeds": km["n"],
+            "median_updates_to_all_success": km["median"],
+            "median_updates_to_all_success_ci95": km["ci"],
         }
 
     if spec.learners:  # a joint study: one summary per learner's folder
@@ -359,9 +397,25 @@ def cmd_plot(args) -> int:
     except ResultsError as e:
         _fail(str(e))
     out = args.out or args.dirs[0]
-    for p in plot_studies(results, out, metric=args.metric):
+    for p in plot_studies(results, out, metric=args.metric, units=_units(results)):
         print(p)
     return 0
+
+
+def _units(results: list[dict]) -> str | None:
+    """The task parameter's unit of a user task's studies, for the figures'
+    labels (its factory is called once); None for a built-in task (plots knows
+    them) or a task object (it cannot be rebuilt)."""
+    from aicsm_jax.tasks import TASK_NAMES, protocol
+
+    spec = results[0]["meta"]["spec"]
+    if not isinstance(spec["task"], str) or spec["task"] in TASK_NAMES:
+        return None
+    try:
+        return str(protocol.from_factory(spec["task"], **spec["task_kwargs"]).units)
+    except (ValueError, TypeError) as e:
+        print(f"warning: no units for the labels ({e})", file=sys.stderr)
+        return None
 
 
 def cmd_export(args) -> int:
@@ -405,12 +459,13 @@ def cmd_export(args) -> int:
 
 
 def cmd_rollout(args) -> int:
-    from aicsm_jax.tasks import protocol
+    from aicsm_jax.tasks import base, protocol
 
+    _pick_backend(args)
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
-        res = protocol.rollout(task, theta[None], np.array([args.tau], np.float32))
+        res = base.rollout(task, theta[None], np.array([args.tau], np.float32))
     except ValueError as e:
         _fail(str(e))
     out = {k: np.asarray(getattr(res, k))[0].item() for k in protocol.RESULT_FIELDS}
@@ -546,19 +601,38 @@ def _add_impl_flag(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from aicsm_jax.learners import LearnerConfig
+# The subcommands in the order --help lists them, with their one-line help.
+COMMANDS = {
+    "run": "run a study (many seeds of one learner)",
+    "plot": "plot one or more finished studies",
+    "export": "tidy rows (seed x update x tau) of one or more studies",
+    "rollout": "evaluate one policy on one task parameter",
+    "render": "write a GIF and a PNG filmstrip of a rollout",
+    "export-scene": "write a task's compiled scene at one task parameter (.mjb)",
+    "experiment": "regenerate an experiment of the thesis's chapter 5",
+}
 
+
+def _top_parser() -> tuple[argparse.ArgumentParser, typing.Any]:
+    """The parser without any subcommand's flags: ``--version``, ``--help``."""
     p = argparse.ArgumentParser(
         prog="aicsm-jax",
         description="Active incremental learning of a contextual skill model (JAX + MJX).",
     )
     p.add_argument("--version", action="version", version=_version())
-    sub = p.add_subparsers(dest="cmd", required=True)
+    return p, p.add_subparsers(dest="cmd", required=True)
 
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The console script's parser; with ``only`` a command, the experiments'
+    subcommands are left out unless it is ``experiment`` (they import JAX and
+    every experiment module)."""
+    from aicsm_jax.learners import LearnerConfig
+
+    p, sub = _top_parser()
     r = sub.add_parser(
         "run",
-        help="run a study (many seeds of one learner)",
+        help=COMMANDS["run"],
         description="Runs a study; prints its JSON summary on stdout, progress on "
         "stderr.",
     )
@@ -586,8 +660,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--backend",
         choices=["mjx", "c"],
-        default="mjx",
-        help="physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx)",
+        default=None,
+        help=BACKEND_HELP,
     )
     _add_physics_flag(r)
     r.add_argument("--out", required=True, help="the study's folder")
@@ -606,11 +680,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     add_dataclass_flags(
-        r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
+        r, LearnerConfig, _LEGACY_FLAGS, _derived_defaults(), several=("learner",)
     )
     r.set_defaults(fn=cmd_run)
 
-    pl = sub.add_parser("plot", help="plot one or more finished studies")
+    pl = sub.add_parser("plot", help=COMMANDS["plot"])
     pl.add_argument("dirs", nargs="+")
     pl.add_argument("--out", default=None, help="folder for PNGs (default: first dir)")
     pl.add_argument("--metric", choices=["sp_exp", "sp_lin"], default="sp_exp")
@@ -619,7 +693,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ex = sub.add_parser(
         "export",
-        help="tidy rows (seed x update x tau) of one or more studies",
+        help=COMMANDS["export"],
         description="One row per seed x policy update x task parameter: rewards of "
         "the CSM, task practised, skill performance (columns: aicsm_jax.export).",
     )
@@ -629,18 +703,18 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--partial", action="store_true", help="export unfinished studies")
     ex.set_defaults(fn=cmd_export)
 
-    ro = sub.add_parser("rollout", help="evaluate one policy on one task parameter")
+    ro = sub.add_parser("rollout", help=COMMANDS["rollout"])
     ro.add_argument("--task", type=task_arg, required=True, help=TASK_HELP)
     ro.add_argument("--tau", type=float, required=True)
     ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
     ro.add_argument("--horizon", type=float, default=None)
-    ro.add_argument("--backend", choices=["mjx", "c"], default="mjx")
+    ro.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
     _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
 
     es = sub.add_parser(
         "export-scene",
-        help="write a task's compiled scene at one task parameter as a .mjb file",
+        help=COMMANDS["export-scene"],
         description="Writes the MjModel a study simulates at --tau (its per-world "
         "fields set, its solver settings) as a binary model file, which MuJoCo's "
         "own speed tools read (e.g. python -m mujoco.mjx.testspeed --mjcf F.mjb).",
@@ -658,7 +732,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     re_ = sub.add_parser(
         "render",
-        help="write a GIF and a PNG filmstrip of a rollout",
+        help=COMMANDS["render"],
         description="Renders the demo, a policy file, or the learned CSM of a study "
         "(--study DIR --seed I) at --tau.",
     )
@@ -674,14 +748,25 @@ def build_parser() -> argparse.ArgumentParser:
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
     re_.set_defaults(fn=cmd_render)
 
-    from aicsm_jax.experiments import cli as experiments_cli
+    if only in (None, "experiment"):
+        from aicsm_jax.experiments import cli as experiments_cli
 
-    experiments_cli.add_parser(sub)  # aicsm-jax experiment NAME ...
+        # aicsm-jax experiment NAME ...
+        experiments_cli.add_parser(sub, COMMANDS["experiment"])
+    else:
+        sub.add_parser("experiment", help=COMMANDS["experiment"])
     return p
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if a in COMMANDS), None)
+    if command is None:  # --version, --help or a usage error: no JAX imported
+        p, sub = _top_parser()
+        for name, text in COMMANDS.items():
+            sub.add_parser(name, help=text)
+        p.parse_args(argv)  # exits: no command was given
+    args = build_parser(only=command).parse_args(argv)
     try:
         return args.fn(args)
     except KeyboardInterrupt:

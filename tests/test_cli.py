@@ -57,6 +57,30 @@ def test_version(capsys):
     assert out.startswith("aicsm-jax 0.1.0") and "jax" in out and "mujoco" in out
 
 
+@pytest.mark.parametrize("flag", ["--version", "--help"])
+def test_version_and_help_answer_from_package_metadata_without_jax(flag):
+    """A fresh process: --version and --help read metadata only, never JAX."""
+    code = (
+        "import sys\nfrom aicsm_jax.cli import main\ntry:\n    main(sys.argv[1:])\n"
+        "except SystemExit as e:\n    assert e.code == 0, e.code\n"
+        "heavy = sorted({'jax', 'mujoco', 'matplotlib'} & set(sys.modules))\n"
+        "print('imported:', heavy)"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, flag],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[-1] == "imported: []"
+    if flag == "--version":
+        assert p.stdout.startswith("aicsm-jax 0.1.0 (jax ")
+    else:
+        assert all(name in p.stdout for name in cli.COMMANDS)
+
+
 def test_every_learner_config_field_is_a_flag_with_help_and_default():
     parser = cli.build_parser()
     run = parser._subparsers._group_actions[0].choices["run"]
@@ -107,6 +131,71 @@ def test_run_keeps_compiled_programs_and_a_second_process_reads_them(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "Persistent compilation cache hit for 'jit_local" in p.stderr
     json.loads(p.stdout)
+
+
+@pytest.mark.parametrize(
+    ("first", "median", "succeeded"),
+    [((3, 5, None, None), 5.0, 2), ((3, None, None, None), None, 1)],
+)
+def test_run_summary_gives_the_kaplan_meier_median(
+    first, median, succeeded, tmp_path, monkeypatch, capsys
+):
+    """Seeds that never succeeded are censored at the budget, not left out: two
+    of four seeds at 3 and 5 updates give 5 (the median of the two is 4); one
+    of four gives none within the budget (not 3)."""
+    import numpy as np
+
+    from aicsm_jax import study
+
+    budget = 10
+    success = np.zeros((len(first), budget))
+    for i, t in enumerate(first):
+        if t is not None:
+            success[i, t - 1 :] = 1.0
+    hist = {"success_rate": success, "sp_exp": success}
+    monkeypatch.setattr(study, "run_study", lambda *a, **k: hist)
+    argv = [*TINY_RUN, "--out", str(tmp_path / "s"), "--no-compile-cache"]
+    assert cli.main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["median_updates_to_all_success"] == median
+    assert summary["seeds_all_success"] == succeeded
+    assert summary["seeds"] == len(first)
+    lo, hi = summary["median_updates_to_all_success_ci95"]
+    assert lo is None or lo <= (median or budget)
+
+
+@pytest.mark.parametrize(
+    ("platform", "task", "flag", "want"),
+    [
+        ("cpu", "ball_in_cup", [], "c"),
+        ("cpu", "basketball", ["--backend", "mjx"], "mjx"),
+        ("gpu", "ball_in_cup", [], "mjx"),
+        ("cpu", "toy", [], "mjx"),  # no backend choice: nothing is passed
+    ],
+)
+def test_run_picks_mujoco_c_without_a_gpu_and_says_so(
+    platform, task, flag, want, tmp_path, monkeypatch, capsys
+):
+    import jax
+
+    from aicsm_jax import study
+
+    seen = {}
+
+    def stop(spec, *a, **k):
+        seen["spec"] = spec
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(jax, "default_backend", lambda: platform)
+    monkeypatch.setattr(study, "run_study", stop)
+    argv = ["run", "--task", task, "--out", str(tmp_path / "s"), *flag]
+    with pytest.raises(SystemExit):
+        cli.main([*argv, "--no-compile-cache"])
+    spec = seen["spec"]
+    assert spec.task_kwargs.get("backend", "mjx") == want  # recorded in the spec
+    assert spec.batch_mode == ("vmap" if want == "c" else "auto")
+    said = "no GPU found: physics on MuJoCo C" in capsys.readouterr().err
+    assert said == (want == "c")
 
 
 @pytest.mark.parametrize("opt_out", [False, True])
@@ -250,3 +339,41 @@ def test_export_scene_writes_the_model_a_study_simulates(tmp_path, capsys):
         with pytest.raises(SystemExit, match=msg):
             cli.main(["export-scene", "--task", "ball_in_cup", *argv])
     assert not (tmp_path / "x.mjb").exists() and not (tmp_path / "x.xml").exists()
+
+
+def test_plot_labels_a_user_task_with_the_units_of_its_factory(tmp_path, monkeypatch):
+    (tmp_path / "my_units_task.py").write_text(
+        "from aicsm_jax.tasks.toy import ToyTask\n\n"
+        "def make():\n    t = ToyTask()\n    t.name, t.units = 'mine', 'rad'\n"
+        "    return t\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def results(task):
+        return [{"meta": {"spec": {"task": task, "task_kwargs": {}}}}]
+
+    assert cli._units(results("my_units_task:make")) == "rad"
+    assert cli._units(results("ball_in_cup")) is None  # plots knows its own
+    assert cli._units(results({"name": "obj", "type": "m.C"})) is None
+
+
+def test_resume_without_backend_keeps_the_backend_the_study_ran_with(
+    tmp_path, monkeypatch
+):
+    """A study begun with MJX, resumed on a machine without a GPU: the CPU
+    default would make another spec, which resume refuses."""
+    import jax
+
+    from aicsm_jax.spec import FORMAT_VERSION, StudySpec
+
+    spec = StudySpec(task="ball_in_cup", learner=LearnerConfig(), n_seeds=1)
+    meta = {"format_version": FORMAT_VERSION, "spec": spec.to_json()}
+    (tmp_path / "config.json").write_text(json.dumps({**meta, "updates_done": 0}))
+    monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
+    argv = ["run", "--task", "ball_in_cup", "--out", str(tmp_path)]
+    args = cli.build_parser().parse_args([*argv, "--resume"])
+    cli._pick_backend(args)
+    assert args.backend == "mjx"
+    args = cli.build_parser().parse_args(argv)  # a new study: the CPU default
+    cli._pick_backend(args)
+    assert args.backend == "c"

@@ -12,7 +12,9 @@ import dataclasses
 import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
-from aicsm_jax.experiments.common import COMMON, get_task, task_arg
+from aicsm_jax._cache import compile_cache
+from aicsm_jax.experiments.common import COMMON, get_task
+from aicsm_jax.task_options import task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
 
@@ -50,8 +52,9 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         "--scale",
         choices=SCALES,
         default="full",
-        help="size preset: small = tiny CPU sizes; full = the brief's GPU sizes; "
-        "budget = full cut to about 8 minutes of GPU rollouts (see --dry-run)",
+        help="size preset: small = tiny sizes (seconds on a CPU); full = the sizes "
+        "of docs/results.md (sized for a GPU; --dry-run says how long); budget = "
+        "full cut to about 8 minutes of GPU rollouts",
     )
     p.add_argument("--out", default="results", help="output folder")
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
@@ -82,7 +85,8 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     p.add_argument(
         "--reanalyse",
         action="store_true",
-        help="analyse finished studies again (new analysis code), reusing them",
+        help="recompute the numbers, figures and claims of finished results from "
+        "their saved studies, without running them again",
     )
     p.add_argument(
         "--dry-run",
@@ -156,11 +160,9 @@ def build_parser(prog: str = "thesis_experiments.py") -> argparse.ArgumentParser
     return p
 
 
-def add_parser(subparsers) -> None:
+def add_parser(subparsers, help: str) -> None:
     """``aicsm-jax experiment NAME ...``: the same subcommands as the script."""
-    p = subparsers.add_parser(
-        "experiment", help="regenerate an experiment of the thesis's chapter 5"
-    )
+    p = subparsers.add_parser("experiment", help=help)
     populate(p.add_subparsers(dest="exp", required=True))
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
@@ -170,8 +172,6 @@ def main(args: argparse.Namespace) -> int:
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
     if not args.no_compile_cache:
-        from aicsm_jax.cli import compile_cache
-
         compile_cache(args.cache_dir)
     if args.exp == "all":
         plan = []
@@ -189,6 +189,7 @@ def main(args: argparse.Namespace) -> int:
     if args.dry_run:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)
+        reused = 0
         for name, t in plan:
             try:
                 est = runner.plan_experiment(name, t, args)
@@ -196,6 +197,7 @@ def main(args: argparse.Namespace) -> int:
                 raise SystemExit(f"error: {e}") from None
             for k in total:
                 total[k] += est[k]
+            reused += est["reuses_out"]
         print(
             f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
             f"physics steps, {total['sequential_rollouts']} sequential batches, "
@@ -204,6 +206,12 @@ def main(args: argparse.Namespace) -> int:
             f"MuJoCo C: --c-step-us {args.c_step_us}), "
             f"{total['programs']} programs to compile (not included)"
         )
+        if reused:
+            print(
+                f"{reused} of {len(plan)} would reuse what --out {args.out} holds "
+                "(marked REUSED above; the totals count them as if run); pass "
+                "--force or a fresh --out to compute everything"
+            )
         return 0
     try:
         for t in dict.fromkeys(args.task):
