@@ -1,8 +1,11 @@
 """Writes docs/results.md from the folders of scripts/thesis_experiments.py.
 
-    python scripts/results_report.py --results results [results-fresh ...] --docs docs
+    python scripts/results_report.py [--results RUN [RUN ...]] [--docs docs]
 
-For every ``RESULTS/<experiment>/<task>/result.json``: the thesis's numbers
+Each RUN is one ``--out`` folder of scripts/thesis_experiments.py (by default
+the committed runs that docs/results.md reports, in ``DEFAULT_RUNS``; the
+tree is described in results/README.md). For every
+``RUN/<experiment>/<task>/result.json``: the thesis's numbers
 next to ours (with 95 % bootstrap intervals), one generated sentence per number
 saying whether they agree, the thesis's qualitative claims with our evidence,
 the device and the command that produced it, and its figures (copied to
@@ -34,6 +37,13 @@ EXPERIMENTS = (
     ("reward-model", "5.3", "Reward model"),
     ("active-vs-random", "5.4", "Active incremental learning vs random task order"),
     ("ablation", "5.4 / 6", "Ablation of the hand-made choices"),
+)
+# The committed runs docs/results.md reports, in its order: results of the first
+# are labelled by task alone, those of the others with their seeds and folder.
+DEFAULT_RUNS = (
+    "results/5.1-5.3_ball_in_cup+basketball_seed0",
+    "results/5.4_basketball2d_seed0",
+    "results/5.4+ablation_ball_in_cup+basketball_seed3000",
 )
 CLOSE = 0.10  # relative gap below which a number counts as close to the thesis's
 
@@ -363,9 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--results",
         nargs="+",
-        default=["results"],
-        help="thesis_experiments.py --out folders; results of the second and "
-        "later ones (say, a larger-seed rerun) are labelled with their folder",
+        default=list(DEFAULT_RUNS),
+        help="thesis_experiments.py --out folders (default: the committed runs); "
+        "results of the second and later ones are labelled with their folder",
     )
     p.add_argument("--docs", default="docs", help="folder of results.md and figures/")
     args = p.parse_args(argv)
