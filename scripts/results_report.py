@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -71,18 +72,109 @@ def _ci(ci, unit: str = "") -> str:
     )
 
 
-def verdict(row: dict) -> str:
+def _in_ci(v: float, ci, budget: int | None = None) -> bool:
+    """Whether ``v`` lies in ``ci``; an end of None lies beyond the budget.
+
+    An open upper end reaches to infinity; an interval whose both ends lie
+    beyond the budget holds only numbers beyond it (never one, without a budget).
+    """
+    if not ci:
+        return False
+    lo, hi = ci
+    if lo is None:
+        return budget is not None and v > budget
+    return lo <= v and (hi is None or v <= hi)
+
+
+def verdict(row: dict, n_updates: int | None = None) -> str:
     """``consistent`` | ``close`` | ``differs`` | ``not reached`` | ``no thesis number``."""
     th, ours, ci = row.get("thesis"), row.get("ours"), row.get("ci")
     if th is None:
         return "no thesis number"
     if ours is None:
         return "not reached"
-    if ci and ci[0] is not None and ci[1] is not None and ci[0] <= th <= ci[1]:
+    if _in_ci(th, ci, n_updates):
         return "consistent"
     if th == 0:
         return "close" if abs(ours) <= 1e-9 else "differs"
     return "close" if abs(ours - th) / abs(th) <= CLOSE else "differs"
+
+
+# Records write None where a number lies beyond the budget or the thesis gives
+# none; the text says so in words.
+_NONE_WORDS = (
+    (re.compile(r"\(thesis None\)"), "(no thesis number)"),
+    (re.compile(r"'None' is beyond the budget; "), ""),
+    (re.compile(r"\[None, None\]"), "beyond the budget"),
+    (re.compile(r"\[([^\[\],]+), None\]"), r"[\1, beyond the budget]"),
+    (re.compile(r"median None updates"), "median beyond the budget"),
+    (re.compile(r"\bNone\b"), "beyond the budget"),
+)
+
+
+def words(text: str) -> str:
+    """``text`` of a record with its Python ``None`` said in words."""
+    for pattern, repl in _NONE_WORDS:
+        text = pattern.sub(repl, text)
+    return text
+
+
+_MEDIAN_ROW = re.compile(
+    r"^active: median updates to success on every tau \((\d+) seeds\)$"
+)
+
+
+def km_rows(res: dict) -> list[dict]:
+    """The comparison rows, a median of updates to success as the Kaplan-Meier
+    median (and its interval) of the same seeds, as the claims and tests use.
+
+    Records of 5.4 compare the plain median (the mean of the middle two for an
+    even count); where the record has the Kaplan-Meier median it replaces it.
+    """
+    by_k = res.get("numbers", {}).get("by_seed_count", {})
+    rows = []
+    for row in res.get("comparisons", []):
+        m = _MEDIAN_ROW.match(row["quantity"])
+        km = by_k.get(m.group(1), {}).get("km_median", {}).get("active") if m else None
+        rows.append({**row, "ours": km["median"], "ci": km["ci"]} if km else row)
+    return rows
+
+
+def summary(res: dict) -> str:
+    """The record's summary; for 5.4, written from its numbers with the
+    Kaplan-Meier medians and the log-rank test of its tables and claims."""
+    n = res.get("numbers", {})
+    by_k = n.get("by_seed_count")
+    if res.get("experiment") != "active-vs-random" or not by_k:
+        return words(res.get("summary", ""))
+    k = max(by_k, key=int)
+    big = by_k[k]
+    km, at = big.get("km_median"), big.get("at_update")
+    if not km or "logrank" not in big:
+        return words(res.get("summary", ""))
+    u = n.get("n_updates")
+
+    def med(name: str) -> str:
+        m = km[name]["median"]
+        return (
+            f"median {_fmt(m)} updates" if m is not None else "median beyond the budget"
+        ) + f", {_fmt(big[name]['succeeded_pct'], '%')} of seeds"
+
+    th_u = next(
+        (
+            r.get("thesis")
+            for r in res.get("comparisons", [])
+            if _MEDIAN_ROW.match(r["quantity"])
+        ),
+        None,
+    )
+    thesis = f"thesis {_fmt(th_u)}" if th_u is not None else "no thesis number"
+    return (
+        f"{k} seeds, {u} updates: active {med('active')} ({thesis}); random "
+        f"{med('random')}; random at update {at}: "
+        f"{_fmt(big['random_success_rate_pct'], '%')} of tau; log-rank p = "
+        f"{big['logrank']['p']:.2g}"
+    )
 
 
 def sentence(row: dict, n_updates: int | None = None) -> str:
@@ -90,7 +182,7 @@ def sentence(row: dict, n_updates: int | None = None) -> str:
     q, th, ours, unit = row["quantity"], row.get("thesis"), row.get("ours"), row["unit"]
     ci = _ci(row.get("ci"), unit)
     ci_txt = f" (95 % CI {ci})" if ci else ""
-    v = verdict(row)
+    v = verdict(row, n_updates)
     if v == "no thesis number":
         return f"{q}: ours {_fmt(ours, unit)}{ci_txt}; the thesis gives no number here."
     if v == "not reached":
@@ -122,6 +214,15 @@ def sentence(row: dict, n_updates: int | None = None) -> str:
         f"the thesis's {_fmt(th, unit)}{judge}; the thesis reports one run or a few, "
         "on its own simulator and demonstration, so the gap is ours to explain."
     )
+
+
+def fresh_out(res: dict) -> str:
+    """The record's single equivalent command, writing to ``runs/<run folder>``
+    (ignored by git) instead of the folder it wrote, so that it recomputes
+    rather than finding the committed run and reusing it."""
+    cmd = res["equivalent_command"]
+    run = Path(res["_dir"]).parent.parent.name
+    return re.sub(r"--out \S+", lambda _: f"--out runs/{run}", cmd)
 
 
 def _device(res: dict) -> str:
@@ -262,13 +363,14 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
     ]
     for exp, sec, _title in EXPERIMENTS:
         for res in results.get(exp, []):
-            for row in res.get("comparisons", []):
+            n_upd = res.get("numbers", {}).get("n_updates")
+            for row in km_rows(res):
                 if row.get("thesis") is None:
                     continue
                 lines.append(
                     f"| {sec} | {exp} | {_label(res)} | {row['quantity']} | "
                     f"{_fmt(row['thesis'], row['unit'])} | {_fmt(row['ours'], row['unit'])} "
-                    f"| {verdict(row)} |"
+                    f"| {verdict(row, n_upd)} |"
                 )
             for c in res.get("claims", []):
                 holds = {True: "supported", False: "not supported", None: "undecided"}
@@ -308,15 +410,18 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     f"{res.get('rollouts', 0):,} rollouts of "
                     f"{res.get('physics_steps_per_rollout', 0):,} physics steps."
                 ),
-                f"- Command: `{made['command']}`{again}",
-                f"- Equivalent single command: `{res['equivalent_command']}`",
+                (
+                    f"- Ran as: `{made['command']}`{again}; its folder is now "
+                    f"`{Path(res['_dir']).parent.parent}`."
+                ),
+                f"- To recompute it (into a fresh folder): `{fresh_out(res)}`",
                 (
                     f"- Versions: jax {made['versions'].get('jax')}, mujoco "
                     f"{made['versions'].get('mujoco')}, mujoco-mjx "
                     f"{made['versions'].get('mujoco_mjx')}, aicsm_jax "
                     f"{made['versions'].get('aicsm_jax')}."
                 ),
-                f"- Summary: {res.get('summary', '')}",
+                f"- Summary: {summary(res)}",
                 "",
             ]
             if task == "toy":
@@ -329,7 +434,7 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     "",
                 ]
             lines += variants_table(res)
-            rows = res.get("comparisons", [])
+            rows = km_rows(res)
             if rows:
                 lines += [
                     "| Quantity | Thesis | Ours | 95 % CI | Verdict |",
@@ -339,7 +444,8 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     lines.append(
                         f"| {row['quantity']} | {_fmt(row['thesis'], row['unit'])} | "
                         f"{_fmt(row['ours'], row['unit'])} | "
-                        f"{_ci(row.get('ci'), row['unit']) or '-'} | {verdict(row)} |"
+                        f"{_ci(row.get('ci'), row['unit']) or '-'} | "
+                        f"{verdict(row, n_upd)} |"
                     )
                 lines.append("")
                 for row in rows:
@@ -350,7 +456,8 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     c["holds"]
                 ]
                 lines.append(
-                    f"- Thesis: *{c['claim']}*. {mark} by our numbers: {c['evidence']}."
+                    f"- Thesis: *{c['claim']}*. {mark} by our numbers: "
+                    f"{words(c['evidence'])}."
                 )
             if res.get("claims"):
                 lines.append("")

@@ -372,6 +372,62 @@ def test_results_report_labels_a_second_results_folder(results, tmp_path):
     )
 
 
+def test_results_report_reads_an_open_interval_as_reaching_beyond_the_budget():
+    row = {"quantity": "q", "thesis": 20, "ours": 26, "unit": "updates"}
+    assert RR.verdict({**row, "ci": [19, None]}, 40) == "consistent"
+    assert RR.verdict({**row, "ci": [21, None]}, 40) == "differs"
+    # Both ends beyond the budget: only a number beyond it lies inside.
+    assert RR.verdict({**row, "ci": [None, None]}, 40) == "differs"
+    assert RR.verdict({**row, "thesis": 45, "ci": [None, None]}, 40) == "consistent"
+    assert "is consistent with" in RR.sentence({**row, "ci": [19, None]}, 40)
+
+
+def test_results_report_says_none_in_words():
+    text = RR.words(
+        "median 21.5 vs None; random None (95 % CI [None, None]); 'None' is beyond "
+        "the budget; random 54.0 (95 % CI [44.0, None]); active: median None "
+        "updates (thesis None)"
+    )
+    assert "None" not in text
+    assert "[44.0, beyond the budget]" in text and "(no thesis number)" in text
+    assert "median beyond the budget" in text
+
+
+def test_results_report_gives_the_kaplan_meier_median_of_5_4():
+    """Table, sentence and summary give the median the claims and tests use."""
+    km = {"active": {"median": 34.0, "ci": [27.0, 39.0]}, "random": {}}
+    res = {
+        "experiment": "active-vs-random",
+        "comparisons": [
+            {
+                "quantity": "active: median updates to success on every tau (32 seeds)",
+                "thesis": None,
+                "ours": 34.5,
+                "ci": [28.5, 38.5],
+                "unit": "updates",
+            }
+        ],
+        "numbers": {"by_seed_count": {"32": {"km_median": km}}},
+    }
+    (row,) = RR.km_rows(res)
+    assert (row["ours"], row["ci"]) == (34.0, [27.0, 39.0])
+    assert res["comparisons"][0]["ours"] == 34.5  # the record is left as it is
+
+
+def test_committed_results_regenerate_docs_results_md(tmp_path):
+    """docs/results.md is what the report makes of the committed runs."""
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    for name in ("results_preface.md", "results_discussion.md"):
+        (docs / name).write_bytes((ROOT / "docs" / name).read_bytes())
+    runs = [str(ROOT / d) for d in RR.DEFAULT_RUNS]
+    assert RR.main(["--results", *runs, "--docs", str(docs)]) == 0
+    made = (docs / "results.md").read_text().replace(f"{ROOT}/", "")
+    assert made == (ROOT / "docs" / "results.md").read_text()
+    for fig in (docs / "figures").iterdir():
+        assert fig.read_bytes() == (ROOT / "docs" / "figures" / fig.name).read_bytes()
+
+
 # --------------------------------------------------------------- the pieces
 def test_power_runs_batched_equals_alone_and_eager():
     """A (seed, tau) curve does not depend on what runs beside it; jit == eager."""
