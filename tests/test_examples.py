@@ -4,6 +4,7 @@ as ``--task examples.reach_task:make_task`` from the repository root."""
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -124,3 +125,83 @@ def test_the_parsers_take_the_factory():
     assert args.task == FACTORY
     p = experiments_cli.build_parser()
     assert p.parse_args(["active-vs-random", "--task", FACTORY]).task == [FACTORY]
+
+
+# ------------------------------------------------ examples/quickstart.ipynb
+NOTEBOOK = ROOT / "examples" / "quickstart.ipynb"
+
+
+def test_the_quickstart_notebook_runs_at_a_toy_size(tmp_path, monkeypatch):
+    """Every cell runs (AICSM_NOTEBOOK_TOY=1: 2 seeds, 3 updates, 0.5 s episodes)
+    and shows what it says: the study, its curves, the table, the rendered
+    skill and the user task's study."""
+    nbformat = pytest.importorskip("nbformat")
+    nbclient = pytest.importorskip("nbclient")
+    monkeypatch.setenv("AICSM_NOTEBOOK_TOY", "1")
+    # The compile is the cost at this size; XLA's cheapest CPU passes halve it.
+    flags = (
+        "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes=true"
+    )
+    monkeypatch.setenv("XLA_FLAGS", f"{os.environ.get('XLA_FLAGS', '')} {flags}")
+    path = [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(path))  # this checkout's package
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    client = nbclient.NotebookClient(
+        nb,
+        timeout=600,
+        kernel_name="python3",
+        resources={"metadata": {"path": tmp_path}},
+    )
+    try:
+        client.execute()
+    except nbclient.exceptions.CellExecutionError as e:
+        if "MUJOCO_GL" in str(e):  # the render cell, on a machine without GL
+            pytest.skip(f"no offscreen OpenGL here: {str(e).splitlines()[-1]}")
+        raise
+    out = tmp_path / "runs" / "quickstart_toy"
+    for name in ("active", "random"):
+        res = load_results(out / name)
+        assert res["sp_exp"].shape == (2, 3) and np.all(np.isfinite(res["sp_exp"]))
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    mimes = [{k for o in c.outputs for k in o.get("data", {})} for c in code]
+    text = ["".join(_text(o) for o in c.outputs) for c in code]
+    assert "(2, 3)" in text[2]  # the study cell: (seeds, updates) per learner
+    assert sum("image/png" in m for m in mimes[3:4]) == 1  # the curves' figures
+    assert sum(o.get("output_type") == "display_data" for o in code[3].outputs) == 2
+    assert "sp_exp" in text[4] and "success_rate" in text[4]  # the table
+    assert {"image/gif", "image/png"} <= mimes[5]  # the learned skill
+    assert (out / "learned_39cm.gif").read_bytes()[:6] == b"GIF89a"
+    assert "array(" in text[6]  # the user task's success rate per update
+
+
+def _text(output) -> str:
+    return output.get("text", "") + output.get("data", {}).get("text/plain", "")
+
+
+def test_the_saved_quickstart_notebook_reads_well():
+    """Saved with the outputs of a real run, small, without errors or machine paths."""
+    nbformat = pytest.importorskip("nbformat")
+    raw = NOTEBOOK.read_text()
+    assert len(raw.encode()) < 1_000_000
+    assert "/work/" not in raw and "/home/" not in raw and "/tmp/" not in raw
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.outputs for c in code[1:]), "a code cell without its output"
+    assert not [o for c in code for o in c.outputs if o.output_type == "error"]
+    # the outputs of the 8-seed, 20-update study the notebook describes
+    assert "(8, 20)" in "".join(_text(o) for o in code[2].outputs)
+
+
+def test_the_readme_is_a_front_page_with_the_ci_commands():
+    """At most about 150 lines; its first commands install as .ci/run does and
+    run the tests as .ci/run does."""
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 150
+    block = readme.split("```bash\n", 1)[1].split("```", 1)[0].splitlines()
+    assert len(block) == 2, block
+    ci = (ROOT / ".ci" / "run").read_text()
+    install = 'pip install -q -c constraints.txt -e ".[test,video]"'
+    assert install in ci and install.replace("-q ", "") in block[0]
+    assert "aicsm-jax run" in block[0] and "--out runs/" in block[0]
+    assert block[1] == ".venv/bin/python -m pytest"
+    assert ".venv/bin/python -m pytest\n" in ci
