@@ -1,0 +1,39 @@
+"""Writes tests/data/old_checkpoint/: a toy study stopped after its first chunk,
+as the code before named checkpoint leaves wrote it (``leaf_0000``, ...).
+
+Kept so that the fixture can be remade and read; it was run once, with the
+package at commit b08dd8a, from the repository root:
+``PYTHONPATH=. python tests/data/make_old_checkpoint.py``. Rerunning it with
+newer code writes the newer checkpoint format, not the old one.
+"""
+
+import shutil
+from pathlib import Path
+
+from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.study import StudySpec, run_study
+
+CFG = LearnerConfig(
+    n_updates=4, n_init_updates=2, n_rollouts=4, n_best=4, gp_steps=5, gp_restarts=1
+)
+SPEC = StudySpec(task="toy", learner=CFG, n_seeds=2, chunk=2)
+OUT = Path(__file__).parent / "old_checkpoint"
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_after_first_chunk(update, metrics):
+    if update == SPEC.chunk:  # the first chunk is on disk by now
+        raise _Stop
+
+
+if __name__ == "__main__":
+    shutil.rmtree(OUT, ignore_errors=True)
+    try:
+        run_study(SPEC, OUT, progress=None, callback=_stop_after_first_chunk)
+    except _Stop:
+        pass
+    (OUT / ".aicsm_jax.lock").unlink(missing_ok=True)
+    print(sorted(p.name for p in OUT.iterdir()))
