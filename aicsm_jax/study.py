@@ -11,7 +11,8 @@ finished chunk.
 Files in the output folder:
 - ``config.json``: the study spec, its fingerprint, the seeds, package
   versions, device, progress.
-- ``checkpoint.npz``: the carried learner state after the last finished chunk.
+- ``checkpoint.npz``: the carried learner state after the last finished chunk,
+  one array per leaf named by its path in the state (``state.power.theta``).
 - ``results.npz``: the histories (seeds, updates, ...) of the finished chunks
   and each seed's CSM database after the last of them (``db_*``).
 - ``.aicsm_jax.lock``: the lock a running study holds on the folder.
@@ -175,19 +176,50 @@ class _Runner:
         return self._advance[n](self.put(state), jnp.int32(done))
 
 
+# Checkpoint entries are named by their path in the learner state
+# ("state.power.theta"), so a checkpoint says what it holds and a reordered or
+# renamed field is refused by name. Checkpoints written before held the leaves
+# in flattening order as "leaf_0000", ...; they are still read that way.
+_STATE = "state"
+_OLD_LEAF = "leaf_"
+
+
+def _leaf_names(tree) -> list[str]:
+    """``"state" + keystr(path)`` of every leaf, in flattening order."""
+    paths = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return [_STATE + jax.tree_util.keystr(path) for path, _ in paths]
+
+
 def _tree_to_arrays(tree) -> dict:
     leaves = jax.tree.leaves(tree)
-    return {f"leaf_{i:04d}": np.asarray(x) for i, x in enumerate(leaves)}
+    return {n: np.asarray(x) for n, x in zip(_leaf_names(tree), leaves)}
 
 
 def _arrays_to_tree(template, arrays: dict):
+    """The state of ``template``'s structure from a checkpoint's arrays (named
+    leaves, or the positional ``leaf_NNNN`` of older checkpoints)."""
     leaves, treedef = jax.tree.flatten(template)
-    loaded = [arrays[f"leaf_{i:04d}"] for i in range(len(leaves))]
-    for a, t in zip(loaded, leaves):
-        if a.shape != t.shape:
+    names = _leaf_names(template)
+    if any(k.startswith(_OLD_LEAF) for k in arrays):
+        stored = [f"{_OLD_LEAF}{i:04d}" for i in range(len(leaves))]
+        extra = sorted(k for k in arrays if k.startswith(_OLD_LEAF))[len(leaves) :]
+    else:
+        stored = names
+        extra = sorted(k for k in arrays if k.startswith(_STATE) and k not in names)
+    missing = [n for n, k in zip(names, stored) if k not in arrays]
+    if missing or extra:
+        what = f"lacks {', '.join(missing)}" if missing else ""
+        what += " and " if missing and extra else ""
+        what += f"holds unknown {', '.join(extra)}" if extra else ""
+        raise ResultsError(
+            f"checkpoint does not match this study's learner state: it {what}"
+        )
+    loaded = [arrays[k] for k in stored]
+    for n, a, t in zip(names, loaded, leaves):
+        if a.shape != t.shape or a.dtype != t.dtype:
             raise ResultsError(
-                f"checkpoint does not match this study: a leaf has shape {a.shape}, "
-                f"expected {t.shape}"
+                f"checkpoint does not match this study: {n} is {a.dtype} "
+                f"{a.shape}, expected {t.dtype} {t.shape}"
             )
     return jax.tree.unflatten(treedef, [jnp.asarray(a) for a in loaded])
 

@@ -1,0 +1,107 @@
+"""Checkpoints name each leaf by its path in the learner state, and a
+checkpoint written before that (positional ``leaf_NNNN``) still resumes."""
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from aicsm_jax.learners import History
+from aicsm_jax.spec import StudySpec
+from aicsm_jax.study import ResultsError, load_results, run_study
+
+# A toy study stopped after its first chunk by the code before named leaves
+# (tests/data/make_old_checkpoint.py says how it was made).
+OLD = Path(__file__).parent / "data" / "old_checkpoint"
+
+
+def _spec() -> StudySpec:
+    return StudySpec.from_json(json.loads((OLD / "config.json").read_text())["spec"])
+
+
+@pytest.fixture(scope="module")
+def uninterrupted():
+    return run_study(_spec(), None, progress=None)
+
+
+@pytest.fixture(scope="module")
+def resumed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("old") / "study"
+    shutil.copytree(OLD, out)
+    with np.load(out / "checkpoint.npz") as ck:
+        assert "leaf_0000" in ck.files and not any(
+            k.startswith("state") for k in ck.files
+        )
+    notes = []
+    hist = run_study(_spec(), out, resume=True, progress=notes.append)
+    return out, hist, notes
+
+
+def test_an_old_checkpoint_resumes_to_the_uninterrupted_run(resumed, uninterrupted):
+    out, hist, notes = resumed
+    spec = _spec()
+    assert any("2/4 policy updates already done" in n for n in notes), notes
+    for k in History._fields:
+        assert hist[k].shape == uninterrupted[k].shape, k
+        assert hist[k].shape[:2] == (2, 4), k
+        np.testing.assert_allclose(hist[k], uninterrupted[k], rtol=1e-5, atol=1e-6)
+    res = load_results(out)
+    np.testing.assert_allclose(res["sp_exp"], uninterrupted["sp_exp"], rtol=1e-5)
+    assert spec.learner.n_updates == 4
+
+
+def test_the_resumed_study_writes_named_leaves(resumed):
+    out, _hist, _notes = resumed
+    with np.load(out / "checkpoint.npz") as ck:
+        names = set(ck.files)
+    assert not any(n.startswith("leaf_") for n in names)
+    for n in ("state.key", "state.power.theta", "state.db.thetas", "state.lr.a"):
+        assert n in names, sorted(names)
+    with np.load(out / "checkpoint.npz") as ck:
+        assert ck["state.power.theta"].shape == (2, 8)
+        assert ck["state.key"].dtype == np.uint32
+
+
+def _break(out: Path, edit) -> None:
+    with np.load(out / "checkpoint.npz") as ck:
+        arrays = dict(ck)
+    edit(arrays)
+    np.savez(out / "checkpoint.npz", **arrays)
+
+
+def test_a_named_checkpoint_is_checked_by_name(resumed, tmp_path):
+    out, _hist, _notes = resumed
+    spec = _spec()
+    for i, (edit, msg) in enumerate(
+        [
+            (lambda a: a.pop("state.power.sigma"), "lacks state.power.sigma"),
+            (
+                lambda a: a.update({"state.power.extra": np.zeros(2)}),
+                "holds unknown state.power.extra",
+            ),
+            (
+                lambda a: a.update(
+                    {"state.power.theta": a["state.power.theta"].astype(np.float64)}
+                ),
+                "state.power.theta is float64 (2, 8), expected float32 (2, 8)",
+            ),
+        ]
+    ):
+        copy = tmp_path / str(i)
+        shutil.copytree(out, copy)
+        _break(copy, edit)
+        with pytest.raises(ResultsError, match=re.escape(msg)):
+            # resume reads the checkpoint; a finished study has nothing to run
+            run_study(spec, copy, resume=True, progress=None)
+
+
+def test_leaf_names_follow_the_state():
+    from aicsm_jax.study import _leaf_names
+
+    tree = {"a": (np.zeros(1), np.ones(2)), "b": np.zeros(3)}
+    assert _leaf_names(tree) == ["state['a'][0]", "state['a'][1]", "state['b']"]
+    assert len(_leaf_names(tree)) == len(jax.tree.leaves(tree))
