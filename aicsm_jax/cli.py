@@ -20,6 +20,7 @@ import numpy as np
 from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
+LOGGERS = ["csv", "tensorboard", "wandb"]  # loggers.NAMES
 TASK_HELP = (
     f"a built-in task ({', '.join(TASKS)}) or a user task "
     "'package.module:factory' (importable from the current folder or PYTHONPATH; "
@@ -286,6 +287,7 @@ def cmd_run(args) -> int:
         spec.check()
     except ValueError as e:
         _fail(str(e))
+    log = _loggers(args, spec)
     if not args.no_compile_cache:
         compile_cache()
     try:
@@ -295,6 +297,7 @@ def cmd_run(args) -> int:
             resume=args.resume,
             force=args.force,
             progress=None if args.quiet else "bar",
+            callback=log,
         )
     except (ResultsError, FileExistsError, ValueError, TaskError) as e:
         _fail(str(e))
@@ -304,6 +307,8 @@ def cmd_run(args) -> int:
         if spec.learners:
             _interrupted(*(Path(args.out) / k for k in spec.parts()))
         _interrupted(args.out)
+    finally:
+        log.close()
 
     def summary(hist, out, spec) -> dict:
         first = updates_to_success(hist["success_rate"])
@@ -328,6 +333,16 @@ def cmd_run(args) -> int:
         msg = summary(hist, args.out, spec)
     print(json.dumps(msg, indent=2))
     return 0
+
+
+def _loggers(args, spec):
+    """The ``--log`` loggers of a study (a missing extra: one line, exit 1)."""
+    from aicsm_jax.loggers import Loggers, MissingExtraError
+
+    try:
+        return Loggers.named([n for names in args.log for n in names], args.out, spec)
+    except MissingExtraError as e:
+        _fail(str(e))
 
 
 def _interrupted(*outs) -> typing.NoReturn:
@@ -552,6 +567,16 @@ def build_parser() -> argparse.ArgumentParser:
         "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--log",
+        action="append",
+        type=_comma_list("--log", LOGGERS),
+        default=[],
+        metavar="|".join(LOGGERS),
+        help="also log every update: csv (OUT/log.csv), tensorboard "
+        "(OUT/tensorboard/, needs the tensorboard extra), wandb (needs the wandb "
+        "extra; WANDB_MODE=offline keeps it on disk); repeatable or comma-separated",
+    )
     add_dataclass_flags(
         r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
     )
