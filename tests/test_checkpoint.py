@@ -14,9 +14,11 @@ from aicsm_jax.learners import History
 from aicsm_jax.spec import StudySpec
 from aicsm_jax.study import ResultsError, load_results, run_study
 
-# A toy study stopped after its first chunk by the code before named leaves
-# (tests/data/make_old_checkpoint.py says how it was made).
+# A toy study stopped after its first chunk by the code before named leaves,
+# and its histories run without a stop by the same code
+# (tests/data/make_old_checkpoint.py says how they were made).
 OLD = Path(__file__).parent / "data" / "old_checkpoint"
+UNINTERRUPTED = Path(__file__).parent / "data" / "old_checkpoint_uninterrupted.npz"
 
 
 def _spec() -> StudySpec:
@@ -25,7 +27,8 @@ def _spec() -> StudySpec:
 
 @pytest.fixture(scope="module")
 def uninterrupted():
-    return run_study(_spec(), None, progress=None)
+    with np.load(UNINTERRUPTED) as f:
+        return dict(f)
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +55,10 @@ def test_an_old_checkpoint_resumes_to_the_uninterrupted_run(resumed, uninterrupt
     res = load_results(out)
     np.testing.assert_allclose(res["sp_exp"], uninterrupted["sp_exp"], rtol=1e-5)
     assert spec.learner.n_updates == 4
+    # the stop is real: the folder held the first chunk only
+    np.testing.assert_array_equal(
+        load_results(OLD, allow_incomplete=True)["sp_exp"], hist["sp_exp"][:, :2]
+    )
 
 
 def test_the_resumed_study_writes_named_leaves(resumed):

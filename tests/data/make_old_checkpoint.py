@@ -1,7 +1,9 @@
 """Writes tests/data/old_checkpoint/: a toy study stopped after its first chunk,
-as the code before named checkpoint leaves wrote it (``leaf_0000``, ...).
+as the code before named checkpoint leaves wrote it (``leaf_0000``, ...), and
+tests/data/old_checkpoint_uninterrupted.npz: the same study's histories run
+without a stop, by the same code.
 
-Kept so that the fixture can be remade and read; it was run once, with the
+Kept so that the fixtures can be remade and read; they were made with the
 package at commit b08dd8a, from the repository root:
 ``PYTHONPATH=. python tests/data/make_old_checkpoint.py``. Rerunning it with
 newer code writes the newer checkpoint format, not the old one.
@@ -9,6 +11,8 @@ newer code writes the newer checkpoint format, not the old one.
 
 import shutil
 from pathlib import Path
+
+import numpy as np
 
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import StudySpec, run_study
@@ -18,6 +22,7 @@ CFG = LearnerConfig(
 )
 SPEC = StudySpec(task="toy", learner=CFG, n_seeds=2, chunk=2)
 OUT = Path(__file__).parent / "old_checkpoint"
+UNINTERRUPTED = Path(__file__).parent / "old_checkpoint_uninterrupted.npz"
 
 
 class _Stop(Exception):
@@ -36,4 +41,5 @@ if __name__ == "__main__":
     except _Stop:
         pass
     (OUT / ".aicsm_jax.lock").unlink(missing_ok=True)
+    np.savez(UNINTERRUPTED, **run_study(SPEC, None, progress=None))
     print(sorted(p.name for p in OUT.iterdir()))
