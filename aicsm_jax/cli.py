@@ -340,7 +340,8 @@ def _loggers(args, spec):
     from aicsm_jax.loggers import Loggers, MissingExtraError
 
     try:
-        return Loggers.named([n for names in args.log for n in names], args.out, spec)
+        names = [n for group in args.log for n in group]
+        return Loggers.named(names, args.out, spec, resume=args.resume)
     except MissingExtraError as e:
         _fail(str(e))
 

@@ -11,8 +11,8 @@ dict of them per learner folder, logged as ``active/sp_exp``, ...) with a
 TensorBoard needs ``tensorboardX`` (``pip install 'aicsm-jax[tensorboard]'``)
 and W&B needs ``wandb`` (``pip install 'aicsm-jax[wandb]'``); a missing one is
 named when the logger is made, before the study runs. The CSV logger needs
-nothing: it rewrites ``log.csv`` atomically after every update, keeping the
-rows already there, so a resumed study continues its log.
+nothing: it rewrites ``log.csv`` atomically after every update; a resumed
+study continues the rows already there.
 """
 
 from __future__ import annotations
@@ -69,15 +69,17 @@ class CSVLogger:
     """One row per policy update: ``update`` and the metrics, as columns.
 
     Args:
-      path: the CSV file. Rows already in it are kept (a resumed study logs
-        from its next update on); an update logged again replaces its row.
+      path: the CSV file, rewritten (atomically) after every update.
+      keep: keep the rows already in it (a resumed study logs from its next
+        update on; an update logged again replaces its row); False: the first
+        update starts the file afresh.
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, keep: bool = True):
         self.path = Path(path)
         self.rows: dict[int, dict[str, float]] = {}
         self.columns: list[str] = []
-        if self.path.exists():
+        if keep and self.path.exists():
             with open(self.path, newline="") as f:
                 for row in csv.DictReader(f):
                     u = int(row.pop("update"))
@@ -182,6 +184,7 @@ class Loggers:
         names: Iterable[str],
         out_dir: str | os.PathLike,
         spec=None,
+        resume: bool = False,
     ) -> Loggers:
         """The loggers ``names`` (of :data:`NAMES`) writing into the study's
         folder: ``log.csv``, ``tensorboard/``, ``wandb/``.
@@ -190,6 +193,8 @@ class Loggers:
           names: e.g. ``["csv", "wandb"]``; repeated names count once.
           out_dir: the study's folder.
           spec: the :class:`~aicsm_jax.StudySpec`, recorded as W&B's config.
+          resume: the study resumes: ``log.csv`` keeps its rows (else a study
+            started afresh, ``force`` included, starts it afresh too).
 
         Raises:
           ValueError: a name not in :data:`NAMES`.
@@ -197,7 +202,7 @@ class Loggers:
         """
         out = Path(out_dir)
         make: dict[str, Callable[[], Logger]] = {
-            "csv": lambda: CSVLogger(out / CSV_FILE),
+            "csv": lambda: CSVLogger(out / CSV_FILE, keep=resume),
             "tensorboard": lambda: TensorBoardLogger(out / TENSORBOARD_DIR),
             "wandb": lambda: WandbLogger(
                 out,

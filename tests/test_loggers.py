@@ -167,6 +167,10 @@ def test_csv_logger_keeps_earlier_rows_and_replaces_a_rerun_update(tmp_path):
         "b/sp_exp": "0.5",
     }
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically
+    # a study started afresh in the folder (not resumed) starts the file afresh
+    log = loggers.Loggers.named(["csv"], tmp_path, resume=False)
+    log(1, {"sp_exp": 0.3})
+    assert path.read_text() == "update,sp_exp\n1,0.3\n"
 
 
 def test_a_missing_extra_is_one_line_before_the_study_runs(
