@@ -21,7 +21,7 @@ import evosax.algorithms
 import jax
 import jax.numpy as jnp
 
-from aicsm_jax.interop import TaskProblem
+from aicsm_jax.interop import MUJOCO_TASKS, TaskProblem
 
 
 def search(
@@ -60,7 +60,7 @@ def main(argv=None) -> dict:
     p.add_argument("--population", type=int, default=16)
     p.add_argument("--horizon", type=float, default=None, help="episode length (s)")
     args = p.parse_args(argv)
-    kw = {} if args.task == "toy" else {"backend": "c"}
+    kw = {"backend": "c"} if args.task in MUJOCO_TASKS else {}
     if args.horizon is not None:
         kw["horizon"] = args.horizon
     problem = TaskProblem(args.task, args.tau, **kw)
