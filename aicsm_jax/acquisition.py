@@ -174,6 +174,95 @@ def eisp_learning_rate(
     return jax.vmap(one)(taus, dr)
 
 
+def predicted_rewards(
+    cfg: EISPConfig,
+    lr_cfg: lr.LRConfig,
+    lr_params: lr.LRParams,
+    taus: Array,
+    r_model: Array,
+    idx: Array,
+) -> Array:
+    """Returns eq. (38)'s r(tau; S_{t+1}) (K,) after practising candidate ``idx``.
+
+    Args:
+      taus: (K, d) or (K,) task grid; r_model: (K,) R(tau) on it; idx: () int.
+    """
+    taus = _as_grid("taus", taus)
+    dr = predicted_improvement(cfg, lr_cfg, lr_params, r_model)  # (K,)
+    tau_c = taus[idx]
+    if isinstance(cfg.c_d, tuple):
+        c_d = jnp.asarray(cfg.c_d, taus.dtype)
+        w = jnp.exp(jnp.sum(c_d * (taus - tau_c) ** 2, axis=-1))
+    else:
+        w = jnp.exp(cfg.c_d * jnp.sum((taus - tau_c) ** 2, axis=-1))
+    gain = dr if cfg.variant == "as_written" else dr[idx]
+    return r_model + gain * w
+
+
+def exploration_bonus(eisp: Array, counts: Array, bonus: float) -> Array:
+    """Returns EISP (K,) plus a bonus for rarely practised candidates.
+
+    ``eisp + bonus * max(eisp) / sqrt(1 + counts)``: scaled by the best EISP
+    so that it has EISP's units and no scale of its own (docs/design.md,
+    "Beyond the thesis"). ``counts`` (K,) is how often each candidate's region
+    was practised.
+    """
+    eisp = jnp.asarray(eisp)
+    top = jnp.maximum(jnp.max(eisp), 0.0)
+    return eisp + bonus * top / jnp.sqrt(1.0 + jnp.asarray(counts, eisp.dtype))
+
+
+def exclude(scores: Array, allowed: Array) -> Array:
+    """Returns scores (K,) with -inf where not ``allowed`` (K,) bool; where no
+    candidate is allowed, the scores unchanged (a pick must remain)."""
+    allowed = jnp.asarray(allowed, bool)
+    keep = allowed | ~jnp.any(allowed)
+    return jnp.where(keep, scores, -jnp.inf)
+
+
+def select_batch(
+    cfg: EISPConfig,
+    lr_cfg: lr.LRConfig,
+    lr_params: lr.LRParams,
+    taus: Array,
+    r_model: Array,
+    tau_low,
+    tau_high,
+    n: int,
+    adjust=None,
+) -> tuple[Array, Array]:
+    """Greedy batch of ``n`` EISP picks (parallel practice of n tasks).
+
+    The first pick is eq. (40)'s; before each further pick R(tau) is replaced
+    by eq. (38)'s prediction r(tau; S_{t+1}) for the picks so far and the EISP
+    is computed again, the picks made excluded.
+
+    Args:
+      n: picks (static), at most K.
+      adjust: optional ``(eisp (K,)) -> scores (K,)`` applied before each
+        argmax (an exploration bonus, an exclusion).
+
+    Returns:
+      (picks (n,) int, EISP (K,) of the first pick's round).
+    """
+    taus = _as_grid("taus", taus)
+    K = taus.shape[0]
+    if not 1 <= n <= K:
+        raise ValueError(f"n must lie in [1, {K}] picks, got {n}")
+    r = jnp.asarray(r_model)
+    taken = jnp.zeros(K, bool)
+    picks, first = [], None
+    for _ in range(n):
+        eisp = eisp_learning_rate(cfg, lr_cfg, lr_params, taus, r, tau_low, tau_high)
+        first = eisp if first is None else first
+        score = eisp if adjust is None else adjust(eisp)
+        idx = select(jnp.where(taken, -jnp.inf, score))
+        picks.append(idx)
+        taken = taken.at[idx].set(True)
+        r = predicted_rewards(cfg, lr_cfg, lr_params, taus, r, idx)
+    return jnp.stack(picks), first
+
+
 def select(eisp: Array) -> Array:
     """Returns the index () of the best candidate, eq. (4)/(40); ties: the first."""
     eisp = jnp.asarray(eisp)

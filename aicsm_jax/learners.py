@@ -39,6 +39,13 @@ a side-by-side study costs the sequential calls of one run.
 
 ``Learner.init`` / ``Learner.advance`` split a run into chunks of updates, so a
 study can show progress and checkpoint between chunks (``aicsm_jax.study``).
+
+Beyond the thesis (docs/design.md, "Beyond the thesis"): options of
+``LearnerConfig`` that are off by default, so the default learner is
+Algorithm 2 unchanged: an exploration bonus and a cap on consecutive picks in
+one region (the task choice), an online refit of J(t), and several task
+parameters practised side by side per block (``n_parallel``).
+``LearnerConfig.preset(name)`` gives a named learner (``PRESETS``).
 """
 
 from __future__ import annotations
@@ -105,6 +112,19 @@ class LearnerConfig:
         (``gp.GPConfig.polish_steps``); 0, see there.
       gp_normalize: fit the reward GP to normalised rewards (zero mean, unit
         variance; scikit-learn's ``normalize_y``), docs/design.md.
+      explore_bonus: active only: the pick maximises EISP + explore_bonus x
+        max EISP / sqrt(1 + n), n the database's samples in the candidate's
+        CSM region (0 = off, the thesis).
+      max_region_streak: active only: when the newest max_region_streak x
+        n_parallel samples of the database lie in one CSM region, the next
+        pick avoids that region (0 = off, the thesis).
+      lr_refit: active only: refit J(t)'s a and c at every block start after
+        the first from the improvements observed so far (exponential models;
+        False = fitted once on tau0, the thesis).
+      n_parallel: task parameters practised side by side per block, greedy
+        EISP picks (random: distinct draws), each with n_rollouts /
+        n_parallel rollouts per update; the history's ``task`` records the
+        first pick (1 = the thesis).
     """
 
     learner: LearnerKind = "active"
@@ -132,9 +152,19 @@ class LearnerConfig:
     gp_init_noise: float = 0.1
     gp_polish_steps: int = 0
     gp_normalize: bool = True
+    explore_bonus: float = 0.0
+    max_region_streak: int = 0
+    lr_refit: bool = False
+    n_parallel: int = 1
 
     def replace(self, **kw) -> LearnerConfig:
         return dataclasses.replace(self, **kw)
+
+    @classmethod
+    def preset(cls, name: str, task: str | None = None, **kw) -> LearnerConfig:
+        """The learner of the named preset (``PRESETS``) for ``task``, with ``kw``
+        on top; ``"thesis"`` is the default learner."""
+        return cls(**{**preset_overrides(name, task), **kw})
 
     def validate(self) -> None:
         """Raises ValueError for settings that cannot run."""
@@ -157,10 +187,41 @@ class LearnerConfig:
                 f"n_updates ({self.n_updates}) must be >= n_init_updates "
                 f"({self.n_init_updates})"
             )
-        for name in ("delta", "dasilva_task_updates", "n_rollouts", "n_best"):
+        for name in (
+            "delta",
+            "dasilva_task_updates",
+            "n_rollouts",
+            "n_best",
+            "n_parallel",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        policy_search.check_name(self.policy_search, self.n_rollouts)
+        if not self.explore_bonus >= 0:
+            raise ValueError(f"explore_bonus must be >= 0, got {self.explore_bonus}")
+        if self.max_region_streak < 0:
+            raise ValueError(
+                f"max_region_streak must be >= 0 (0: off), got {self.max_region_streak}"
+            )
+        if self.lr_refit and self.lr_model == "logistic":
+            raise ValueError(
+                "lr_refit needs an exponential lr_model ('exponential' or "
+                f"'exponential_c0'), got {self.lr_model!r}"
+            )
+        if self.n_parallel > 1:
+            if self.learner == "dasilva":
+                raise ValueError(
+                    "n_parallel > 1 runs with 'active' or 'random', not 'dasilva'"
+                )
+            if (
+                self.n_rollouts % self.n_parallel
+                or self.n_rollouts < 2 * self.n_parallel
+            ):
+                raise ValueError(
+                    f"n_rollouts must be a multiple of n_parallel with >= 2 rollouts "
+                    f"per task, got n_rollouts {self.n_rollouts} and n_parallel "
+                    f"{self.n_parallel}"
+                )
+        policy_search.check_name(self.policy_search, self.n_rollouts // self.n_parallel)
 
     @property
     def block_updates(self) -> int:
@@ -209,11 +270,52 @@ class LearnerState(NamedTuple):
     next_thetas: Array  # (N, P) PoWER rollouts of the next update, where it is in
     next_reward: Array  # (N,)   the same block (run by this update's physics call)
     learner_idx: Array  # () int32, which of a joint learner's configs this run uses
+    # Carried only where an option needs them (None adds no leaves, so the
+    # default learner's state and checkpoints are as before).
+    refit: RefitState | None = None  # lr_refit: the observed improvements
+    par: ParallelState | None = None  # n_parallel > 1: the tasks and searches
+
+
+class RefitState(NamedTuple):
+    """Improvements observed on the practised tasks (``lr_refit``)."""
+
+    start: Array  # (p,) model reward of the block's tasks when it started
+    before: Array  # (B,) model reward of a finished block's task at its start
+    after: Array  # (B,) ... and at its end
+    mask: Array  # (B,) bool
+
+
+class ParallelState(NamedTuple):
+    """The tasks of a block practised side by side (``n_parallel`` = p > 1)."""
+
+    task_idx: Array  # (p,) int32 indices into tau_eval
+    power: policy_search.PolicySearchState  # leading axis p
 
 
 # Settings in which the configs of a joint learner may differ: the ones that only
 # the choice of the next task reads (``Learner._choose``).
-JOINT_FIELDS = ("learner", "c_d", "eisp_variant")
+JOINT_FIELDS = (
+    "learner",
+    "c_d",
+    "eisp_variant",
+    "explore_bonus",
+    "max_region_streak",
+    "lr_refit",
+)
+
+# Named learners: overrides of LearnerConfig's defaults, optionally with
+# per-task overrides on top under "per_task" ({task name: {field: value}}).
+# docs/design.md, "Beyond the thesis", says how a preset is chosen.
+PRESETS: dict[str, dict] = {"thesis": {}}
+
+
+def preset_overrides(name: str, task: str | None = None) -> dict:
+    """The ``LearnerConfig`` fields the preset ``name`` sets on ``task``."""
+    if name not in PRESETS:
+        raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
+    over = dict(PRESETS[name])
+    per_task = over.pop("per_task", {})
+    return {**over, **per_task.get(task, {})}
 
 
 class Learner:
@@ -287,7 +389,21 @@ class Learner:
         if idx0.size != 1:
             raise ValueError(f"tau0 = {task.tau0} must be one of tau_values {taus}")
         self.idx0 = int(idx0[0])
+        self.n_par = cfg.n_parallel
+        if self.n_par > self.n_tasks:
+            raise ValueError(
+                f"n_parallel must be <= the {self.n_tasks} task parameters, got "
+                f"{self.n_par}"
+            )
+        # Finished blocks after the initial run, at most (slots of RefitState).
+        self.n_block_slots = (cfg.n_updates - cfg.n_init_updates) // max(
+            cfg.block_updates, 1
+        ) + 1
         self.capacity = cfg.n_updates + 2
+        if self.n_par > 1:
+            self.capacity = max(
+                self.capacity, self.n_par * (self.n_block_slots + 1) + 1
+            )
         if self.vector_tau:
             bounds = tuple(self._tau_lo.tolist()), tuple(self._tau_hi.tolist())
         else:
@@ -313,6 +429,16 @@ class Learner:
         )
         # The policy search of every update: PoWER's config itself, or an ES's.
         self.search_cfg = policy_search.config(cfg.policy_search, self.power_cfg)
+        if self.n_par > 1:  # each parallel task's search: N / p rollouts
+            n = cfg.n_rollouts // self.n_par
+            self.par_search_cfg = policy_search.config(
+                cfg.policy_search,
+                dataclasses.replace(
+                    self.power_cfg,
+                    n_rollouts=n,
+                    memory=max(cfg.n_best, n * cfg.block_updates),
+                ),
+            )
         self.sigma0 = jnp.asarray(task.exploration_std(), jnp.float32) * cfg.sigma_scale
         self.theta_demo = jnp.asarray(task.demo_theta(), jnp.float32)
         # Section 5.2: the logistic model (eq. 43, d = best reward on tau0) goes
@@ -340,6 +466,15 @@ class Learner:
         self._choosers = [self._choose_own] + [
             Learner(task, c)._choose_own for c in joint
         ]
+        # Carried where any of the configs needs it (a joint learner's state
+        # is one pytree for all).
+        self._keep_refit = any(c.lr_refit for c in self.configs)
+        # CSM region of each candidate (the exploration bonus, the streak cap).
+        self._cand_region = np.asarray(
+            jax.vmap(lambda t: csm.region_index(self.csm_cfg, self.tau_vector(t)))(
+                self.tau_eval
+            )
+        )
 
     # -- helpers ---------------------------------------------------------------
     def _scaled(self, tau: Array) -> Array:
@@ -423,21 +558,45 @@ class Learner:
             next_thetas=jnp.zeros((N, P)),
             next_reward=jnp.zeros(N),
             learner_idx=jnp.int32(learner_idx),
+            refit=self._empty_refit() if self._keep_refit else None,
+            par=self._empty_par() if self.n_par > 1 else None,
+        )
+
+    def _empty_refit(self) -> RefitState:
+        B = self.n_block_slots * self.n_par
+        return RefitState(
+            start=jnp.zeros(self.n_par),
+            before=jnp.zeros(B),
+            after=jnp.zeros(B),
+            mask=jnp.zeros(B, bool),
+        )
+
+    def _empty_par(self) -> ParallelState:
+        thetas = jnp.broadcast_to(self.theta_demo, (self.n_par, self.task.n_params))
+        return ParallelState(
+            task_idx=jnp.full(self.n_par, self.idx0, jnp.int32),
+            power=jax.vmap(
+                lambda th: policy_search.init(self.par_search_cfg, th, self.sigma0)
+            )(thetas),
         )
 
     # -- the choice of the next task: one chooser per learner --------------------
-    def _choose(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
-        """Returns (task index, EISP values (K,)) for the next block."""
+    def _choose(self, key: Array, s: LearnerState) -> tuple[Array, Array, Array]:
+        """Returns (task index () or (n_parallel,), EISP values (K,), the
+        learning-rate model in force) for the next block."""
         if len(self._choosers) == 1:
             return self._choose_own(key, s)
         return jax.lax.switch(s.learner_idx, self._choosers, key, s)
 
-    def _choose_random(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+    def _choose_random(self, key: Array, s: LearnerState):
         """The thesis's baseline: a task drawn uniformly from tau_eval."""
         K = self.n_tasks
-        return jax.random.randint(key, (), 0, K), jnp.zeros(K)
+        if self.n_par > 1:  # distinct tasks, uniformly
+            idx = jax.random.choice(key, K, (self.n_par,), replace=False)
+            return idx.astype(jnp.int32), jnp.zeros(K), s.lr
+        return jax.random.randint(key, (), 0, K), jnp.zeros(K), s.lr
 
-    def _choose_active(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+    def _choose_active(self, key: Array, s: LearnerState):
         """Algorithm 2, lines 7-13: reward GP R(tau), EISP (eqs. 36-39), eq. (40)."""
         K = self.n_tasks
         x = self._as_grid(self._scaled(self.tau_eval))
@@ -446,21 +605,86 @@ class Learner:
         params = gp.fit(key, self.reward_gp, x, y, mask)
         post = gp.posterior(self.reward_gp, params, x, y, mask)
         mu, _ = gp.predict_batch(self.reward_gp, post, x)
+        lr = self._refit_lr(s) if self.cfg.lr_refit else s.lr
+        bounds = (
+            (self._tau_lo, self._tau_hi)
+            if self.vector_tau
+            else (self.task.tau_low, self.task.tau_high)
+        )
+        adjust = self._adjust(s)
+        if self.n_par > 1:
+            picks, eisp = acquisition.select_batch(
+                self.eisp_cfg,
+                self.lr_cfg,
+                lr,
+                self._as_grid(self.tau_eval),
+                mu[:, 0],
+                *bounds,
+                self.n_par,
+                adjust,
+            )
+            return picks.astype(jnp.int32), eisp, lr
         eisp = acquisition.eisp_learning_rate(
             self.eisp_cfg,
             self.lr_cfg,
-            s.lr,
+            lr,
             self._as_grid(self.tau_eval),
             mu[:, 0],
-            *(
-                (self._tau_lo, self._tau_hi)
-                if self.vector_tau
-                else (self.task.tau_low, self.task.tau_high)
-            ),
+            *bounds,
         )
-        return acquisition.select(eisp), eisp
+        if adjust is None:  # the thesis's choice
+            return acquisition.select(eisp), eisp, lr
+        return acquisition.select(adjust(eisp)), eisp, lr
 
-    def _choose_dasilva(self, key: Array, s: LearnerState) -> tuple[Array, Array]:
+    def _adjust(self, s: LearnerState):
+        """The score the pick maximises in place of EISP (exploration bonus,
+        streak cap), or None for the thesis's (EISP itself)."""
+        cfg = self.cfg
+        if not (cfg.explore_bonus or cfg.max_region_streak):
+            return None
+        db = s.db
+        cell = jax.vmap(csm.region_index, in_axes=(None, 0))(self.csm_cfg, db.taus)
+        cand = jnp.asarray(self._cand_region)  # (K,)
+
+        def adjust(eisp: Array) -> Array:
+            out = eisp
+            if cfg.explore_bonus:
+                counts = jnp.sum(
+                    (cell[None, :] == cand[:, None]) & db.valid[None, :], axis=1
+                )
+                out = acquisition.exploration_bonus(out, counts, cfg.explore_bonus)
+            if cfg.max_region_streak:
+                m = cfg.max_region_streak * cfg.n_parallel
+                newest = db.valid & (db.stamp >= db.count - m)
+                last = cell[jnp.argmax(jnp.where(db.valid, db.stamp, -1))]
+                streak = (db.count >= m) & jnp.all(
+                    jnp.where(newest, cell == last, True)
+                )
+                out = acquisition.exclude(out, ~(streak & (cand == last)))
+            return out
+
+        return adjust
+
+    def _refit_lr(self, s: LearnerState) -> learning_rate.LRParams:
+        """J(t) refitted to the improvements observed so far (``lr_refit``):
+        the initial run's consecutive rewards and each finished block's; the
+        model in force until a block after the initial one has finished."""
+        n0, bu = self.cfg.n_init_updates, self.cfg.block_updates
+        r = s.init_rewards
+        B = s.refit.before.shape[0]
+        new = learning_rate.refit_improvements(
+            self.lr_cfg,
+            s.lr,
+            jnp.concatenate([r[:-1], s.refit.before]),
+            jnp.concatenate([r[1:], s.refit.after]),
+            jnp.concatenate([jnp.ones(n0), jnp.full(B, float(bu))]),
+            jnp.concatenate([jnp.ones(n0, bool), s.refit.mask]),
+            learning_rate.evaluate(self.lr_cfg, s.lr, 0.0),
+        )
+        # n_blocks counts the initial block: > 1 once a later block finished.
+        return jax.tree.map(lambda a, b: jnp.where(s.n_blocks > 1, a, b), new, s.lr)
+
+    def _choose_dasilva(self, key: Array, s: LearnerState):
         """da Silva et al. 2014: spatio-temporal reward GP over (tau, time), eqs. 1-4."""
         params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
         x = self._as_grid(self._scaled(self.tau_eval))
@@ -474,7 +698,7 @@ class Learner:
             x,
             (s.n_blocks - 1).astype(jnp.float32),
         )
-        return acquisition.select(eisp), eisp
+        return acquisition.select(eisp), eisp, s.lr
 
     def _fit_lr(self, s: LearnerState) -> learning_rate.LRParams:
         t_init = jnp.arange(self.cfg.n_init_updates + 1, dtype=jnp.float32)
@@ -483,8 +707,9 @@ class Learner:
         )
 
     def _start_block(self, k_choose, k_csm, s: LearnerState):
-        """Chooses the next task; returns (its index, EISP (K,), PoWER state on it)."""
-        idx_new, eisp_new = self._choose(k_choose, s)
+        """Chooses the next task; returns (its index, EISP (K,), PoWER state on
+        it, the learning-rate model in force)."""
+        idx_new, eisp_new, lr = self._choose(k_choose, s)
         theta_start = csm.predict(
             self.csm_cfg,
             csm.fit(k_csm, self.csm_cfg, s.db),
@@ -494,7 +719,34 @@ class Learner:
             idx_new,
             eisp_new,
             policy_search.init(self.search_cfg, theta_start, self.sigma0),
+            lr,
         )
+
+    def _start_block_par(self, k_choose, k_csm, s: LearnerState):
+        """``_start_block`` for n_parallel tasks: (first pick, EISP (K,), the
+        block's ParallelState, the learning-rate model in force)."""
+        picks, eisp_new, lr = self._choose(k_choose, s)
+        model = csm.fit(k_csm, self.csm_cfg, s.db)
+        thetas = jax.vmap(
+            lambda t: csm.predict(self.csm_cfg, model, self.tau_vector(t))
+        )(self.tau_eval[picks])
+        pws = jax.vmap(
+            lambda th: policy_search.init(self.par_search_cfg, th, self.sigma0)
+        )(thetas)
+        return picks[0], eisp_new, ParallelState(task_idx=picks, power=pws), lr
+
+    def _par_taus(self, par: ParallelState) -> Array:
+        """(N,) or (N, k) task parameters of the parallel rollouts, task by task."""
+        n = self.cfg.n_rollouts // self.n_par
+        return jnp.repeat(self.tau_eval[par.task_idx], n, axis=0)
+
+    def _par_sample(self, key: Array, par: ParallelState) -> Array:
+        """(N, P) rollouts of the parallel searches, task by task."""
+        keys = jax.random.split(key, self.n_par)
+        th = jax.vmap(lambda k, st: policy_search.sample(k, self.par_search_cfg, st))(
+            keys, par.power
+        )
+        return th.reshape(self.cfg.n_rollouts, -1)
 
     def _step(self, s: LearnerState, u: Array) -> tuple[LearnerState, History]:
         """One policy update; ``u`` is its index, the same for every seed.
@@ -513,12 +765,23 @@ class Learner:
         lr = jax.lax.cond(u == n0, self._fit_lr, lambda st: st.lr, s)
         s = s._replace(lr=lr)
         start = (u >= n0) & ((u - n0) % bu == 0)
-        task_idx, eisp, pw = jax.lax.cond(
-            start,
-            lambda st: self._start_block(k_choose, k_csm, st),
-            lambda st: (st.task_idx, st.eisp, st.power),
-            s,
-        )
+        k_sample_next = jax.random.split(key, 4)[2]
+        if self.n_par == 1:
+            task_idx, eisp, pw, lr = jax.lax.cond(
+                start,
+                lambda st: self._start_block(k_choose, k_csm, st),
+                lambda st: (st.task_idx, st.eisp, st.power, st.lr),
+                s,
+            )
+            par = s.par
+        else:
+            task_idx, eisp, par, lr = jax.lax.cond(
+                start,
+                lambda st: self._start_block_par(k_choose, k_csm, st),
+                lambda st: (st.task_idx, st.eisp, st.par, st.lr),
+                s,
+            )
+            pw = s.power
         block_end = self._block_end(u)
         tau = self.tau_eval[task_idx]
 
@@ -530,17 +793,36 @@ class Learner:
             res = self.task.evaluate(thetas, self._repeat(tau, N))
             return thetas, res.reward_exp
 
-        thetas, reward = jax.lax.cond(
-            start | (u == 0),
-            fresh,
-            lambda _: (s.next_thetas, s.next_reward),
-            None,
-        )
-        pw = policy_search.update(self.search_cfg, pw, thetas, reward)
+        if self.n_par == 1:
+            thetas, reward = jax.lax.cond(
+                start | (u == 0),
+                fresh,
+                lambda _: (s.next_thetas, s.next_reward),
+                None,
+            )
+            pw = policy_search.update(self.search_cfg, pw, thetas, reward)
 
-        # Lines 15-16: the current policy of tau is the CSM's newest sample; it is
-        # committed to D when the block ends.
-        db_prov = csm.add(s.db, self.tau_vector(tau), policy_search.mean(pw))
+            # Lines 15-16: the current policy of tau is the CSM's newest sample;
+            # it is committed to D when the block ends.
+            db_prov = csm.add(s.db, self.tau_vector(tau), policy_search.mean(pw))
+            roll_taus = self._repeat(tau, N)
+
+            def sample_next():
+                return policy_search.sample(k_sample_next, self.search_cfg, pw)
+        else:
+            pw, par, db_prov, th_par = jax.lax.cond(
+                u < n0,
+                lambda _: self._update_single(s, pw, par, tau, u, fresh, k_sample_next),
+                lambda _: self._update_par(s, pw, par, start, k_sample, k_sample_next),
+                None,
+            )
+            roll_taus = jnp.where(
+                u < n0, self._repeat(self.tau_eval[self.idx0], N), self._par_taus(par)
+            )
+
+            def sample_next():
+                return th_par
+
         end = u + 1 == block_end
         db = jax.tree.map(lambda a, b: jnp.where(end, a, b), db_prov, s.db)
 
@@ -548,21 +830,20 @@ class Learner:
         # ends here, the next update's PoWER rollouts (sampled with the key that
         # update would use, so the run is the same as with two calls).
         theta_csm = self.csm_thetas(k_csm, db_prov)
-        k_sample_next = jax.random.split(key, 4)[2]
 
         def eval_only(_):
             ev = self.task.evaluate(theta_csm, self.tau_eval)
             return ev, jnp.zeros_like(s.next_thetas), jnp.zeros_like(s.next_reward)
 
         def eval_and_next(_):
-            th_next = policy_search.sample(k_sample_next, self.search_cfg, pw)
+            th_next = sample_next()
             if not self.fuse_physics:
                 ev = self.task.evaluate(theta_csm, self.tau_eval)
-                nxt = self.task.evaluate(th_next, self._repeat(tau, N))
+                nxt = self.task.evaluate(th_next, roll_taus)
                 return ev, th_next, nxt.reward_exp
             res = self.task.evaluate(
                 jnp.concatenate([theta_csm, th_next]),
-                jnp.concatenate([self.tau_eval, self._repeat(tau, N)]),
+                jnp.concatenate([self.tau_eval, roll_taus]),
             )
             ev = jax.tree.map(lambda x: x[:K], res)
             return ev, th_next, res.reward_exp[K:]
@@ -605,6 +886,8 @@ class Learner:
             next_thetas=next_thetas,
             next_reward=next_reward,
             learner_idx=s.learner_idx,
+            refit=self._record_refit(s, ev, task_idx, par, start, end),
+            par=par,
         )
         rec = History(
             sp_exp=jnp.mean(ev.reward_exp),  # eq. (32), uniform P(tau) on tau_eval
@@ -618,6 +901,61 @@ class Learner:
             rollouts=new.rollouts,
         )
         return new, rec
+
+    def _update_single(self, s, pw, par, tau, u, fresh, k_next):
+        """n_parallel > 1, the initial run: the thesis's one search on tau0.
+        Returns (its state, ParallelState, provisional D, next rollouts)."""
+        thetas, reward = jax.lax.cond(
+            u == 0, fresh, lambda _: (s.next_thetas, s.next_reward), None
+        )
+        pw = policy_search.update(self.search_cfg, pw, thetas, reward)
+        db_prov = csm.add(s.db, self.tau_vector(tau), policy_search.mean(pw))
+        return pw, par, db_prov, policy_search.sample(k_next, self.search_cfg, pw)
+
+    def _update_par(self, s, pw, par, start, k_sample, k_next):
+        """n_parallel > 1, a block: one update of each task's search on its
+        N / p rollouts. Returns (the tau0 search, ParallelState, provisional D
+        holding every task's current policy, next rollouts)."""
+        p, n = self.n_par, self.cfg.n_rollouts // self.n_par
+
+        def fresh(_):
+            th = self._par_sample(k_sample, par)
+            return th, self.task.evaluate(th, self._par_taus(par)).reward_exp
+
+        thetas, reward = jax.lax.cond(
+            start, fresh, lambda _: (s.next_thetas, s.next_reward), None
+        )
+        pws = jax.vmap(
+            lambda st, th, r: policy_search.update(self.par_search_cfg, st, th, r)
+        )(par.power, thetas.reshape(p, n, -1), reward.reshape(p, n))
+        par = par._replace(power=pws)
+        means = jax.vmap(policy_search.mean)(pws)  # (p, P)
+        db_prov = s.db
+        for j in range(p):
+            db_prov = csm.add(
+                db_prov, self.tau_vector(self.tau_eval[par.task_idx[j]]), means[j]
+            )
+        return pw, par, db_prov, self._par_sample(k_next, par)
+
+    def _record_refit(self, s, ev, task_idx, par, start, end):
+        """RefitState after this update: the model reward of the block's tasks
+        at its start, and the (start, end) pairs of each finished block after
+        the initial one; None where no config refits."""
+        if not self._keep_refit:
+            return None
+        p = self.n_par
+        idx = task_idx[None] if p == 1 else par.task_idx
+        r_prev = s.r_exp if self._model_reward == "reward_exp" else s.r_lin
+        st = jnp.where(start, r_prev[idx], s.refit.start)
+        after = getattr(ev, self._model_reward)[idx]
+        slots = jnp.maximum(s.n_blocks - 1, 0) * p + jnp.arange(p)
+        rec = end & (s.n_blocks >= 1)
+        return RefitState(
+            start=st,
+            before=jnp.where(rec, s.refit.before.at[slots].set(st), s.refit.before),
+            after=jnp.where(rec, s.refit.after.at[slots].set(after), s.refit.after),
+            mask=jnp.where(rec, s.refit.mask.at[slots].set(True), s.refit.mask),
+        )
 
     def advance(
         self, state: LearnerState, n: int, first_update: int | Array

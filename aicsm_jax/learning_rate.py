@@ -278,6 +278,14 @@ def fit(cfg: LRConfig, t: Array, J: Array, mask: Array) -> LRParams:
     def residual(z):
         return w * (evaluate(cfg, _unpack(cfg, z, d_fixed), t) - J0)
 
+    z0 = _initial_guess(cfg, t, J0, mask, d_fixed)
+    return _unpack(cfg, _levenberg_marquardt(residual, z0, cfg.n_iter), d_fixed)
+
+
+def _levenberg_marquardt(residual, z0: Array, n_iter: int) -> Array:
+    """Minimises 0.5 |residual(z)|^2 from z0: Marquardt's diagonal scaling,
+    ``n_iter`` fixed iterations (one compiled loop); returns z."""
+
     def cost(z):
         r = residual(z)
         r = jnp.where(jnp.isfinite(r), r, jnp.inf)
@@ -300,7 +308,71 @@ def fit(cfg: LRConfig, t: Array, J: Array, mask: Array) -> LRParams:
         lam = jnp.clip(jnp.where(good, lam / 3.0, lam * 4.0), 1e-12, 1e12)
         return (z, lam, f), None
 
-    z0 = _initial_guess(cfg, t, J0, mask, d_fixed)
-    carry = (z0, jnp.asarray(1e-3, J.dtype), cost(z0))
-    (z, _, _), _ = jax.lax.scan(step, carry, None, length=cfg.n_iter)
-    return _unpack(cfg, z, d_fixed)
+    carry = (z0, jnp.asarray(1e-3, z0.dtype), cost(z0))
+    (z, _, _), _ = jax.lax.scan(step, carry, None, length=n_iter)
+    return z
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def refit_improvements(
+    cfg: LRConfig,
+    params: LRParams,
+    before: Array,
+    after: Array,
+    steps: Array,
+    mask: Array,
+    j0: Array,
+) -> LRParams:
+    """Refits eq. (34)'s a and c to observed improvements (online refit of J).
+
+    For the exponential model J(t + n) = c - (c - J(t)) exp(-a n) whatever the
+    time shift b, so each pair (reward before, reward n updates later) is a
+    residual in (a, c) alone, and eq. (37)'s Delta R does not depend on b.
+    Least squares by the same Levenberg-Marquardt loop as :func:`fit`,
+    started from ``params``; c stays fixed where ``cfg.fixed_c`` is set.
+    b is then chosen so that J(0) = ``j0`` (the first fit's J(0), to which the
+    clamp of :func:`inverse` refers); where c <= j0 the old b is kept.
+
+    Args:
+      cfg: an exponential model (static).
+      params: the model in force (the start of the fit).
+      before, after: (T,) rewards before and after ``steps`` (T,) updates.
+      mask: (T,) bool, valid pairs; at least ``n_free - 1`` should be valid
+        (with fewer, the fit stays near ``params``).
+      j0: () the reward J(0) the model keeps.
+
+    Returns:
+      LRParams of scalars.
+    """
+    if cfg.model != "exponential":
+        raise ValueError(
+            f"the online refit needs the exponential model, got {cfg.model!r}"
+        )
+    _check(before, after, mask)
+    if jnp.shape(steps) != jnp.shape(before):
+        raise ValueError(
+            f"steps must have shape {jnp.shape(before)}, got {jnp.shape(steps)}"
+        )
+    dtype = jnp.result_type(params.a, float)
+    mask = jnp.asarray(mask, bool)
+    w = mask.astype(dtype)
+    x0 = jnp.where(mask, jnp.asarray(before, dtype), 0.0)
+    x1 = jnp.where(mask, jnp.asarray(after, dtype), 0.0)
+    n = jnp.asarray(steps, dtype)
+
+    def unpack(z):
+        c = z[1] if cfg.fixed_c is None else jnp.asarray(cfg.fixed_c, dtype)
+        return jnp.exp(z[0]), c
+
+    def residual(z):
+        a, c = unpack(z)
+        return w * (c - (c - x0) * jnp.exp(-a * n) - x1)
+
+    z0 = [jnp.log(jnp.maximum(params.a, 1e-6))]
+    z0 += [params.c] if cfg.fixed_c is None else []
+    a, c = unpack(
+        _levenberg_marquardt(residual, jnp.stack(z0).astype(dtype), cfg.n_iter)
+    )
+    gap = c - jnp.asarray(j0, dtype)
+    b = jnp.where(gap > 0, jnp.log(jnp.where(gap > 0, gap, 1.0)) / a, params.b)
+    return LRParams(a, b, c, jnp.zeros((), dtype))

@@ -32,6 +32,11 @@ ADDED_FIELDS = {
     "gp_learning_rate": 0.1,
     "gp_init_lengthscale": 1.0,
     "gp_init_noise": 1e-2,
+    # options beyond the thesis (docs/design.md), off in every earlier study
+    "explore_bonus": 0.0,
+    "max_region_streak": 0,
+    "lr_refit": False,
+    "n_parallel": 1,
 }
 
 

@@ -428,3 +428,82 @@ def test_per_dimension_c_d_checks():
     grid[:, 0] = [0.0, 1.0, 2.0]
     with pytest.raises(ValueError, match="2 entries but tau has 3"):
         acq.eisp_learning_rate(cfg, lr.eq45(), P45, grid, -np.ones(3), 0.0, 2.0)
+
+
+# ------------------------------------------------ options beyond the thesis
+def _toy_model():
+    taus = jnp.arange(29.0, 44.0, 2.0)  # (8,)
+    params = lr.LRParams(
+        a=jnp.float32(0.5), b=jnp.float32(-2.0), c=jnp.float32(0.0), d=jnp.float32(0)
+    )
+    r = -jnp.linspace(3.0, 0.2, taus.size)  # the short strings are worst
+    return taus, params, r
+
+
+def test_exploration_bonus_lifts_unpractised_candidates():
+    eisp = jnp.array([1.5, 2.0, 0.5])
+    counts = jnp.array([0, 8, 3])
+    got = acq.exploration_bonus(eisp, counts, 0.5)
+    np.testing.assert_allclose(got, eisp + 0.5 * 2.0 / np.sqrt(1 + np.array([0, 8, 3])))
+    assert int(acq.select(got)) == 0  # the never-practised one overtakes
+    np.testing.assert_allclose(acq.exploration_bonus(eisp, counts, 0.0), eisp)
+
+
+def test_exclude_keeps_a_pick_when_everything_is_excluded():
+    s = jnp.array([3.0, 1.0, 2.0])
+    assert int(acq.select(acq.exclude(s, jnp.array([False, True, True])))) == 2
+    np.testing.assert_array_equal(acq.exclude(s, jnp.zeros(3, bool)), s)
+
+
+def test_select_batch_first_pick_is_eq40_and_picks_are_distinct():
+    taus, params, r = _toy_model()
+    cfg = acq.EISPConfig(delta=2.0, c_d=-0.1)
+    eisp = acq.eisp_learning_rate(cfg, lr.eq34(), params, taus, r, 29.0, 43.0)
+    picks, first = acq.select_batch(cfg, lr.eq34(), params, taus, r, 29.0, 43.0, 3)
+    np.testing.assert_allclose(first, eisp, rtol=1e-6)
+    assert int(picks[0]) == int(acq.select(eisp))
+    assert len(set(np.asarray(picks).tolist())) == 3
+    # the second pick sees eq. (38)'s predicted rewards after the first: the
+    # region the first pick improves loses EISP, so the second lies away from it
+    r1 = acq.predicted_rewards(cfg, lr.eq34(), params, taus, r, picks[0])
+    assert np.all(np.asarray(r1) >= np.asarray(r))
+    e1 = acq.eisp_learning_rate(cfg, lr.eq34(), params, taus, r1, 29.0, 43.0)
+    assert int(picks[1]) == int(acq.select(e1.at[picks[0]].set(-jnp.inf)))
+    # jit and vmap over seeds' reward models agree with the eager picks
+    f = jax.jit(
+        jax.vmap(
+            lambda rr: acq.select_batch(
+                cfg, lr.eq34(), params, taus, rr, 29.0, 43.0, 3
+            )[0]
+        )
+    )
+    np.testing.assert_array_equal(f(jnp.stack([r, r]))[1], picks)
+    with pytest.raises(ValueError, match="n must lie"):
+        acq.select_batch(cfg, lr.eq34(), params, taus, r, 29.0, 43.0, 9)
+
+
+def test_refit_recovers_the_exponential_from_improvements():
+    """Pairs (J(t), J(t + n)) of a known eq. (34) model give back its a and c
+    from a wrong start; b keeps J(0)."""
+    true = lr.LRParams(
+        a=jnp.float32(0.4), b=jnp.float32(-3.0), c=jnp.float32(-0.5), d=jnp.float32(0)
+    )
+    t = jnp.array([0.0, 1.0, 2.0, 3.0, 5.0, 8.0])
+    n = jnp.array([1.0, 1.0, 2.0, 2.0, 2.0, 2.0])
+    before = lr.evaluate(lr.eq34(), true, t)
+    after = lr.evaluate(lr.eq34(), true, t + n)
+    start = lr.LRParams(
+        a=jnp.float32(0.1), b=jnp.float32(-1.0), c=jnp.float32(-2.0), d=jnp.float32(0)
+    )
+    j0 = lr.evaluate(lr.eq34(), start, 0.0)
+    mask = jnp.ones(t.size, bool).at[-1].set(False)  # a masked pair is ignored
+    got = lr.refit_improvements(
+        lr.eq34(), start, before, after.at[-1].set(99.0), n, mask, j0
+    )
+    np.testing.assert_allclose([got.a, got.c], [0.4, -0.5], rtol=1e-3)
+    np.testing.assert_allclose(lr.evaluate(lr.eq34(), got, 0.0), j0, rtol=1e-5)
+    # eq. (45): c stays 0, only a is refitted
+    fixed = lr.refit_improvements(lr.eq45(), start, before, after, n, mask, j0)
+    assert float(fixed.c) == 0.0
+    with pytest.raises(ValueError, match="exponential"):
+        lr.refit_improvements(lr.eq43(), start, before, after, n, mask, j0)

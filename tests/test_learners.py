@@ -412,3 +412,154 @@ def test_vector_task_checks():
         TASK2.rollout(np.zeros(4), np.array([35.0, 50.0]))
     r = TASK2.rollout(np.zeros(4), TASK2.tau_values[:3])
     assert r.reward_exp.shape == (3,)
+
+
+# ------------------------------------------------ options beyond the thesis
+# docs/design.md, "Beyond the thesis": each option is off by default; here each
+# is switched on alone on the toy task (grid 29..43 cm step 2; CSM regions
+# {29, 31, 33}, {35, 37}, {39, 41, 43}; tau0 = 35 in the middle one).
+BEYOND = SMALL.replace(learner="active", n_updates=14)
+BEYOND_VARIANTS = (
+    BEYOND,
+    BEYOND.replace(max_region_streak=1),
+    BEYOND.replace(explore_bonus=100.0),
+    BEYOND.replace(lr_refit=True),
+)
+
+
+def _region(tau):
+    return np.digitize(np.asarray(tau, float), [29 + 14 / 3, 29 + 28 / 3])
+
+
+@pytest.fixture(scope="module")
+def beyond():
+    """The variants as one joint program (2 seeds each), and its jitted run."""
+    lrn = Learner(TASK, BEYOND_VARIANTS[0], joint=BEYOND_VARIANTS[1:])
+    run = jax.jit(jax.vmap(lrn.run))
+    keys = jax.random.split(jax.random.PRNGKey(11), 2)
+    n = len(BEYOND_VARIANTS)
+    idx = jnp.repeat(jnp.arange(n), 2)
+    hist = run(jnp.tile(keys, (n, 1)), idx)
+    return (
+        lrn,
+        run,
+        keys,
+        {i: jax.tree.map(lambda a: a[2 * i : 2 * i + 2], hist) for i in range(n)},
+    )
+
+
+def _block_tasks(h, cfg):
+    starts = [0, *range(cfg.n_init_updates, cfg.n_updates, cfg.delta)]
+    return np.asarray(h.task)[:, starts]  # (seeds, blocks)
+
+
+def test_presets_and_new_options_default_to_the_thesis(monkeypatch):
+    from aicsm_jax import learners
+
+    assert LearnerConfig.preset("thesis") == LearnerConfig()
+    assert LearnerConfig.preset("thesis", task="basketball", delta=4).delta == 4
+    monkeypatch.setitem(
+        learners.PRESETS,
+        "test",
+        {"c_d": -0.01, "per_task": {"ball_in_cup": {"policy_search": "sep_cma_es"}}},
+    )
+    bic = LearnerConfig.preset("test", task="ball_in_cup")
+    assert (bic.c_d, bic.policy_search) == (-0.01, "sep_cma_es")
+    assert LearnerConfig.preset("test", task="basketball").policy_search == "power"
+    with pytest.raises(ValueError, match="preset must be one of"):
+        LearnerConfig.preset("chosen")
+    for bad, match in (
+        ({"explore_bonus": -1.0}, "explore_bonus"),
+        ({"max_region_streak": -1}, "max_region_streak"),
+        ({"lr_refit": True, "lr_model": "logistic"}, "lr_refit"),
+        ({"n_parallel": 3}, "multiple of n_parallel"),
+        ({"n_parallel": 2, "learner": "dasilva"}, "dasilva"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            SMALL.replace(**bad).validate()
+
+
+def test_default_spec_is_written_as_before():
+    """The new fields at their defaults leave a study's spec (and fingerprint)
+    as studies written before them have it."""
+    from aicsm_jax.spec import StudySpec
+
+    spec = StudySpec(task="toy", learner=LearnerConfig()).to_json()
+    for name in ("explore_bonus", "max_region_streak", "lr_refit", "n_parallel"):
+        assert name not in spec["learner"]
+
+
+def test_streak_cap_never_repeats_a_region(beyond):
+    _, _, _, h = beyond
+    tasks = _block_tasks(h[1], BEYOND_VARIANTS[1])
+    regions = _region(tasks)
+    assert np.all(regions[:, 1:] != regions[:, :-1]), tasks
+    # without the cap the thesis's learner does repeat a region here
+    plain = _region(_block_tasks(h[0], BEYOND))
+    assert np.any(plain[:, 1:] == plain[:, :-1])
+
+
+def test_exploration_bonus_visits_every_region_first(beyond):
+    _, _, _, h = beyond
+    regions = _region(_block_tasks(h[2], BEYOND_VARIANTS[2]))
+    for row in regions:
+        assert set(row[:3].tolist()) == {0, 1, 2}, regions
+    # the recorded EISP is the thesis's, without the bonus
+    assert np.all(np.isfinite(np.asarray(h[2].eisp)))
+
+
+def test_online_refit_moves_the_learning_rate_model(beyond):
+    lrn, run, keys, h = beyond
+    n0, d = BEYOND.n_init_updates, BEYOND.delta
+    fixed = np.asarray(h[0].lr_params)[:, n0:]
+    np.testing.assert_allclose(fixed, fixed[:, :1].repeat(fixed.shape[1], 1))
+    refit = np.asarray(h[3].lr_params)
+    assert np.all(np.isfinite(refit))
+    # the first block starts with the thesis's fit; from the second on, a refit
+    np.testing.assert_allclose(refit[:, n0 : n0 + d], fixed[:, :d], rtol=1e-5)
+    assert np.any(np.abs(refit[:, n0 + d :] - fixed[:, d:]) > 1e-4)
+    # the joint program's refit runs equal the refit learner alone
+    alone = jax.jit(jax.vmap(Learner(TASK, BEYOND_VARIANTS[3]).run))(keys)
+    for a, b, f in zip(h[3], alone, alone._fields):
+        np.testing.assert_allclose(
+            np.asarray(a, np.float64),
+            np.asarray(b, np.float64),
+            rtol=1e-5,
+            atol=1e-6,
+            err_msg=f,
+        )
+    # one compiled program serves other seeds (no retrace)
+    n = len(BEYOND_VARIANTS)
+    run(
+        jnp.tile(jax.random.split(jax.random.PRNGKey(12), 2), (n, 1)),
+        jnp.repeat(jnp.arange(n), 2),
+    )
+    assert run._cache_size() == 1
+
+
+def test_parallel_picks_practise_two_tasks_per_block_at_equal_rollouts():
+    cfg = BEYOND.replace(n_parallel=2)
+    lrn = Learner(TASK, cfg)
+    keys = jax.random.split(jax.random.PRNGKey(13), 2)
+    state, h = jax.jit(jax.vmap(lambda k: lrn.advance(lrn.init(k), cfg.n_updates, 0)))(
+        keys
+    )
+    K = TASK.tau_values.size
+    for leaf in jax.tree.leaves(h):
+        assert np.all(np.isfinite(np.asarray(leaf, np.float64)))
+    # the same N rollouts (split over the two tasks) and one grid per update
+    np.testing.assert_array_equal(np.diff(np.asarray(h.rollouts)), cfg.n_rollouts + K)
+    n_blocks = (cfg.n_updates - cfg.n_init_updates) // cfg.delta
+    db = state.db
+    np.testing.assert_array_equal(np.asarray(db.count), 1 + 2 * n_blocks)
+    for i in range(2):  # each block's two samples are distinct task parameters
+        order = np.argsort(np.where(db.valid[i], db.stamp[i], 10**6))
+        taus = np.asarray(db.taus[i])[order][1 : 1 + 2 * n_blocks, 0].reshape(-1, 2)
+        assert np.all(taus[:, 0] != taus[:, 1]), taus
+        # the first pick of a block is eq. (40)'s, and the history records it
+        u = cfg.n_init_updates
+        assert float(h.task[i, u]) == pytest.approx(
+            TASK.tau_values[int(np.argmax(np.asarray(h.eisp[i, u])))]
+        )
+        assert taus[0, 0] == pytest.approx(float(h.task[i, u]))
+    assert np.asarray(h.sp_exp)[:, -1].mean() > np.asarray(h.sp_exp)[:, 0].mean()
