@@ -187,9 +187,38 @@ def _comma_list(flag: str, choices: list):
     return parse
 
 
+# The parsed value of a LearnerConfig flag that was not given: it takes the
+# --preset's value where the preset sets the field, else the flag's default.
+# (Not a string: argparse would run a string default through the flag's type.)
+_NOT_GIVEN = type("NotGiven", (), {"__repr__": lambda self: "<not given>"})()
+
+
+def _apply_preset(args) -> None:
+    """Replaces the LearnerConfig flags not given by the --preset's values (or
+    the defaults); flags given explicitly override the preset."""
+    from aicsm_jax.learners import LearnerConfig, preset_overrides
+
+    name = getattr(args, "preset", None)
+    try:
+        over = preset_overrides(name, args.task) if name else {}
+    except ValueError as e:
+        _fail(str(e))
+    for f in dataclasses.fields(LearnerConfig):
+        if getattr(args, f.name, None) is not _NOT_GIVEN:
+            continue
+        if f.name in over:
+            v = over[f.name]
+        elif f.name in _DERIVED_DEFAULTS:
+            v = None
+        else:
+            v = f.default
+        setattr(args, f.name, (v,) if f.name == "learner" else v)
+
+
 def _learner_config(args):
     from aicsm_jax.learners import LearnerConfig
 
+    _apply_preset(args)
     kw = {}
     for f in dataclasses.fields(LearnerConfig):
         v = getattr(args, f.name)
@@ -552,10 +581,19 @@ def build_parser() -> argparse.ArgumentParser:
         "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_dataclass_flags(
+    names = add_dataclass_flags(
         r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
     )
-    r.set_defaults(fn=cmd_run)
+    from aicsm_jax.learners import PRESETS
+
+    r.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="a named learner (LearnerConfig.preset, docs/design.md); the "
+        "LearnerConfig flags given override it (default: none, the defaults)",
+    )
+    r.set_defaults(fn=cmd_run, **dict.fromkeys(names, _NOT_GIVEN))
 
     pl = sub.add_parser("plot", help="plot one or more finished studies")
     pl.add_argument("dirs", nargs="+")

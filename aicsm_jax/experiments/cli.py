@@ -13,6 +13,7 @@ import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
 from aicsm_jax.experiments.common import COMMON, get_task, task_arg
+from aicsm_jax.learners import PRESETS
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
@@ -71,6 +72,13 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     )
     p.add_argument(
         "--toy-params", type=int, default=None, help="policy size of the toy task"
+    )
+    p.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="the learners' named preset (LearnerConfig.preset, docs/design.md); "
+        "each experiment's own settings and variants go on top",
     )
     p.add_argument("--force", action="store_true", help="recompute finished results")
     p.add_argument(

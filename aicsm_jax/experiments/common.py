@@ -44,6 +44,9 @@ class TaskOptions:
     # overrides (None: the scene files' own)
     physics: str | dict | None = None
     toy_params: int | None = 4  # policy size of the toy task (None: its default)
+    # the learners' named preset (LearnerConfig.preset; None: the defaults); the
+    # experiment's own settings (rollouts, Delta, ...) and variants go on top
+    preset: str | None = None
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))

@@ -65,8 +65,9 @@ def resolve_options(name: str, args):
 def config_of(o, task_name: str) -> dict:
     """The options as result.json records them (and compares them on reruns)."""
     cfg = {k: getattr(o, k) for k in (*own_fields(o), *COMMON)}
-    if cfg["physics"] is None:  # the records made before the option match
-        del cfg["physics"]
+    for k in ("physics", "preset"):
+        if cfg[k] is None:  # the records made before the option match
+            del cfg[k]
     cfg["task_kwargs"] = task_kwargs(task_name, o)
     return cfg
 
@@ -113,6 +114,21 @@ def calibrate_c_step_us(paths) -> float | None:
     return statistics.median(per_step) if per_step else None
 
 
+def batches_time(
+    seq: list,
+    n_steps: int,
+    backend: str,
+    step_ms: float = STEP_MS,
+    world_us: float = WORLD_US,
+    c_step_us: float = C_STEP_US,
+) -> float:
+    """Rollout time (s) of sequential batches [(count, worlds)] by the time
+    model (``estimate``), ``n_steps`` physics steps per rollout."""
+    if backend == "c":
+        return sum(c * b for c, b in seq) * n_steps * c_step_us / 1e6
+    return sum(c * n_steps * (step_ms + b * world_us / 1e3) / 1e3 for c, b in seq)
+
+
 def estimate(
     name: str,
     task,
@@ -147,10 +163,7 @@ def estimate(
         seq, programs = [], 0
     r = sum(c * b for c, b in seq)
     n_steps = steps_per_rollout(task)
-    if o.backend == "c":
-        t = r * n_steps * c_step_us / 1e6
-    else:
-        t = sum(c * n_steps * (step_ms + b * world_us / 1e3) / 1e3 for c, b in seq)
+    t = batches_time(seq, n_steps, o.backend, step_ms, world_us, c_step_us)
     return {
         "rollouts": int(r),
         "physics_steps": int(r * n_steps),

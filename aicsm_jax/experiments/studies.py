@@ -47,7 +47,11 @@ def learner_config(o, task_name: str, **kw) -> LearnerConfig:
         "gp_restarts": int(o.gp_restarts),
     }
     base.update(kw)
-    cfg = LearnerConfig(**base)
+    preset = getattr(o, "preset", None)
+    if preset is None:
+        cfg = LearnerConfig(**base)
+    else:
+        cfg = LearnerConfig.preset(preset, task_name, **base)
     cfg.validate()
     return cfg
 
