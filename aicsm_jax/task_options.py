@@ -29,6 +29,9 @@ class TaskOptions:
     physics: str | dict | None = None
     impl: str | None = None  # MJX's implementation: "jax" or "warp" (None: jax)
     toy_params: int | None = 4  # policy size of the toy task (None: its default)
+    # the learners' named preset (LearnerConfig.preset; None: the defaults); the
+    # experiment's own settings (rollouts, Delta, ...) and variants go on top
+    preset: str | None = None
 
 
 def task_kwargs(name: str, o) -> dict:

@@ -15,6 +15,7 @@ from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runne
 from aicsm_jax._cache import compile_cache
 from aicsm_jax.experiments.common import COMMON, get_task
 from aicsm_jax.task_options import task_arg
+from aicsm_jax.learners import PRESETS
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
 
@@ -80,6 +81,13 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     )
     p.add_argument(
         "--toy-params", type=int, default=None, help="policy size of the toy task"
+    )
+    p.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default=None,
+        help="the learners' named preset (LearnerConfig.preset, docs/design.md); "
+        "each experiment's own settings and variants go on top",
     )
     p.add_argument("--force", action="store_true", help="recompute finished results")
     p.add_argument(
