@@ -3,6 +3,8 @@ deprecation warning, it holds every module, the scenes and py.typed, and its
 metadata has the SPDX license, the extras and the console script."""
 
 import email
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -81,3 +83,43 @@ def test_wheel_metadata_has_the_spdx_license_extras_and_script(wheel):
     extras = set(meta.get_all("Provides-Extra"))
     assert {"test", "es", "tensorboard", "wandb", "gym", "video"} <= extras
     assert "aicsm-jax = aicsm_jax.cli:main" in scripts
+
+
+@pytest.mark.slow  # a fresh venv from PyPI (network) and a compile: minutes
+def test_wheel_installs_in_a_fresh_venv_and_runs_the_quick_start(wheel, tmp_path):
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    pip = [str(venv / "bin" / "pip"), "install", "-q"]
+    pip += ["-c", str(ROOT / "constraints.txt"), str(wheel)]
+    proc = subprocess.run(pip, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    where = tmp_path / "elsewhere"  # outside the repository: no sources near
+    where.mkdir()
+    out = where / "study"
+    cmd = [str(venv / "bin" / "aicsm-jax"), "run", "--task", "ball_in_cup"]
+    cmd += ["--backend", "c", "--horizon", "0.5", "--seeds", "2", "--updates", "2"]
+    cmd += ["--init-updates", "2", "--rollouts", "4", "--chunk", "1"]
+    cmd += ["--gp-steps", "5", "--gp-restarts", "1", "--quiet", "--no-compile-cache"]
+    cmd += ["--log", "csv", "--out", str(out)]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run(
+        cmd, cwd=where, env=env, capture_output=True, text=True, timeout=1200
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout)
+    assert summary["out"] == str(out)
+    assert 0.0 <= summary["final_sp_exp_mean"] <= 1.0
+    assert len((out / "log.csv").read_text().splitlines()) == 3  # header, 2 rows
+    where_from = subprocess.run(
+        [
+            str(venv / "bin" / "python"),
+            "-c",
+            "import aicsm_jax; print(aicsm_jax.__file__)",
+        ],
+        cwd=where,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert where_from.startswith(str(venv)), where_from
