@@ -212,7 +212,7 @@ def _apply_preset(args) -> None:
             v = None
         else:
             v = f.default
-        setattr(args, f.name, (v,) if f.name == "learner" else v)
+        setattr(args, f.name, v)
 
 
 def _learner_config(args):
@@ -593,7 +593,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="a named learner (LearnerConfig.preset, docs/design.md); the "
         "LearnerConfig flags given override it (default: none, the defaults)",
     )
-    r.set_defaults(fn=cmd_run, **dict.fromkeys(names, _NOT_GIVEN))
+    # --learner keeps its default: a preset sets a learner's options, not which
+    # learner runs (--learner active,random runs the preset's both ways)
+    given = [n for n in names if n != "learner"]
+    r.set_defaults(fn=cmd_run, **dict.fromkeys(given, _NOT_GIVEN))
 
     pl = sub.add_parser("plot", help="plot one or more finished studies")
     pl.add_argument("dirs", nargs="+")

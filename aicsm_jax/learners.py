@@ -305,6 +305,8 @@ JOINT_FIELDS = (
 
 # Named learners: overrides of LearnerConfig's defaults, optionally with
 # per-task overrides on top under "per_task" ({task name: {field: value}}).
+# A preset sets a learner's options, never ``learner`` itself (the command line
+# runs a preset as the active learner, random order, or both).
 # docs/design.md, "Beyond the thesis", says how a preset is chosen.
 PRESETS: dict[str, dict] = {"thesis": {}}
 
@@ -315,7 +317,10 @@ def preset_overrides(name: str, task: str | None = None) -> dict:
         raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
     over = dict(PRESETS[name])
     per_task = over.pop("per_task", {})
-    return {**over, **per_task.get(task, {})}
+    over = {**over, **per_task.get(task, {})}
+    if "learner" in over:
+        raise ValueError(f"preset {name!r} sets 'learner'; a preset sets options only")
+    return over
 
 
 class Learner:
@@ -586,9 +591,15 @@ class Learner:
         learning-rate model in force) for the next block."""
         if len(self._choosers) == 1:
             return self._choose_own(key, s)
-        return jax.lax.switch(s.learner_idx, self._choosers, key, s)
+        # Under vmap a switch runs every branch: the reward GP, the same for
+        # every active config (its settings are not JOINT_FIELDS), is fitted
+        # once for all of them, outside the switch.
+        mu = None
+        if any(c.learner == "active" for c in self.configs):
+            mu = self._reward_model(key, s)
+        return jax.lax.switch(s.learner_idx, self._choosers, key, s, mu)
 
-    def _choose_random(self, key: Array, s: LearnerState):
+    def _choose_random(self, key: Array, s: LearnerState, mu=None):
         """The thesis's baseline: a task drawn uniformly from tau_eval."""
         K = self.n_tasks
         if self.n_par > 1:  # distinct tasks, uniformly
@@ -596,8 +607,8 @@ class Learner:
             return idx.astype(jnp.int32), jnp.zeros(K), s.lr
         return jax.random.randint(key, (), 0, K), jnp.zeros(K), s.lr
 
-    def _choose_active(self, key: Array, s: LearnerState):
-        """Algorithm 2, lines 7-13: reward GP R(tau), EISP (eqs. 36-39), eq. (40)."""
+    def _reward_model(self, key: Array, s: LearnerState) -> Array:
+        """Algorithm 2, lines 7-8: the reward GP R(tau)'s mean (K, 1) on tau_eval."""
         K = self.n_tasks
         x = self._as_grid(self._scaled(self.tau_eval))
         y = (s.r_exp if self._model_reward == "reward_exp" else s.r_lin)[:, None]
@@ -605,6 +616,14 @@ class Learner:
         params = gp.fit(key, self.reward_gp, x, y, mask)
         post = gp.posterior(self.reward_gp, params, x, y, mask)
         mu, _ = gp.predict_batch(self.reward_gp, post, x)
+        return mu
+
+    def _choose_active(self, key: Array, s: LearnerState, mu=None):
+        """Algorithm 2, lines 7-13: reward GP R(tau), EISP (eqs. 36-39), eq. (40).
+
+        ``mu``: the reward GP's mean where the caller fitted it already."""
+        if mu is None:
+            mu = self._reward_model(key, s)
         lr = self._refit_lr(s) if self.cfg.lr_refit else s.lr
         bounds = (
             (self._tau_lo, self._tau_hi)
@@ -684,7 +703,7 @@ class Learner:
         # n_blocks counts the initial block: > 1 once a later block finished.
         return jax.tree.map(lambda a, b: jnp.where(s.n_blocks > 1, a, b), new, s.lr)
 
-    def _choose_dasilva(self, key: Array, s: LearnerState):
+    def _choose_dasilva(self, key: Array, s: LearnerState, mu=None):
         """da Silva et al. 2014: spatio-temporal reward GP over (tau, time), eqs. 1-4."""
         params = gp.fit(key, self.dasilva_gp, s.obs_x, s.obs_y[:, None], s.obs_mask)
         x = self._as_grid(self._scaled(self.tau_eval))
