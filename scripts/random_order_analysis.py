@@ -190,10 +190,11 @@ def main(argv=None) -> int:
                         int(sel.sum()),
                     ]
                     for n in range(int(n_reg[:, r].max()) + 1)
-                    if (sel := np.minimum(n_reg[:, r], 3) == n).any()
+                    if (sel := n_reg[:, r] == n).any()
                 }
                 for r in range(3)
             },
+            "mean_samples_per_region": n_reg.mean(0).tolist(),
             "region_age_counts": {
                 str(v): int((age == v).sum()) for v in sorted(set(age.ravel().tolist()))
             },
