@@ -50,7 +50,11 @@ def compare(reference: str, candidate: str, n_seeds: int = N_SEEDS) -> dict:
     """The criterion over the first ``n_seeds`` seeds of both studies."""
     from aicsm_jax.study import load_results
 
-    ref, cand = load_results(reference), load_results(candidate)
+    return compare_results(load_results(reference), load_results(candidate), n_seeds)
+
+
+def compare_results(ref: dict, cand: dict, n_seeds: int = N_SEEDS) -> dict:
+    """``compare`` on two loaded studies (``study.load_results`` dicts)."""
     rs, cs = ref["meta"]["spec"], cand["meta"]["spec"]
     if rs["learner"] != cs["learner"]:
         diff = sorted(
