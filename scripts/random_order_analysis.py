@@ -11,7 +11,7 @@ CSM's success fraction and rewards are checked against the history before
 anything is reported.
 
   python scripts/random_order_analysis.py \\
-      --run results-fresh3000/active-vs-random/ball_in_cup --update 20 \\
+      --run results/5.4+ablation_ball_in_cup+basketball_seed3000/active-vs-random/ball_in_cup --update 20 \\
       --out docs/figures/beyond_random_order_ball_in_cup.png \\
       --json random_order.json
 """
