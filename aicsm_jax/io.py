@@ -5,8 +5,12 @@ One writer for the whole package: studies, experiments, reports and scripts.
 
 from __future__ import annotations
 
+import errno
 import json
+import math
 import os
+import re
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +30,7 @@ def atomic_write(
       mode: ``"wb"`` or ``"w"``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folder(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, mode) as f:
@@ -44,9 +48,26 @@ def atomic_write(
         raise
 
 
+def finite_json(obj: Any) -> Any:
+    """``obj`` with every NaN or infinite float as None (JSON's null), so that
+    what is written is JSON that any reader parses (no ``NaN`` tokens)."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
+def dumps(obj: Any, **kw) -> str:
+    """Strict JSON of ``obj`` (``finite_json``; non-JSON values via ``str``)."""
+    return json.dumps(finite_json(obj), default=str, allow_nan=False, **kw)
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    """Writes ``obj`` as indented JSON, atomically (non-JSON values via ``str``)."""
-    atomic_write(path, lambda f: f.write(json.dumps(obj, indent=2, default=str)), "w")
+    """Writes ``obj`` as indented, strict JSON (``dumps``), atomically."""
+    atomic_write(path, lambda f: f.write(dumps(obj, indent=2)), "w")
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
@@ -59,31 +80,81 @@ def write_npz(path: str | os.PathLike, arrays: dict) -> None:
     atomic_write(path, lambda f: np.savez(f, **arrays))
 
 
-def stale_tmp_files(folder: str | os.PathLike) -> list[Path]:
-    """The temporary files ``atomic_write`` leaves in ``folder`` when killed."""
+# mkstemp's names: the prefix, 8 characters of this alphabet, the suffix.
+_TMP_RANDOM = r"[a-z0-9_]{8}"
+
+
+def stale_tmp_files(folder: str | os.PathLike, names: tuple[str, ...]) -> list[Path]:
+    """The temporary files ``atomic_write`` leaves in ``folder`` when killed while
+    writing one of ``names``: ``.{name}.{8 random characters}.tmp``, regular
+    files (never a link), nothing else."""
     folder = Path(folder)
     if not folder.is_dir():
         return []
-    return sorted(
-        p
-        for p in folder.glob(".*.tmp")
-        if p.is_file() and p.name.count(".") >= 3  # .{name}.{random}.tmp
+    pattern = re.compile(
+        r"\.(?:" + "|".join(map(re.escape, names)) + r")\." + _TMP_RANDOM + r"\.tmp"
     )
+    out = []
+    for p in folder.iterdir():
+        if not pattern.fullmatch(p.name):
+            continue
+        try:
+            if stat.S_ISREG(p.lstat().st_mode):
+                out.append(p)
+        except FileNotFoundError:
+            pass
+    return sorted(out)
 
 
-def remove_stale_tmp(folder: str | os.PathLike) -> list[Path]:
-    """Deletes ``stale_tmp_files(folder)``; returns them.
+def remove_stale_tmp(folder: str | os.PathLike, names: tuple[str, ...]) -> list[Path]:
+    """Deletes ``stale_tmp_files(folder, names)``; returns them.
 
     Only safe while no one else writes into the folder (hold its ``FolderLock``).
     """
     removed = []
-    for p in stale_tmp_files(folder):
+    for p in stale_tmp_files(folder, names):
         try:
             p.unlink()
             removed.append(p)
         except FileNotFoundError:
             pass
     return removed
+
+
+def make_folder(folder: str | os.PathLike) -> None:
+    """Creates ``folder`` (and its parents) if missing, with errors in words."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise FileExistsError(
+            errno.EEXIST,
+            f"{folder} (or a folder above it) exists and is not a folder; choose "
+            "another path",
+        ) from None
+    except NotADirectoryError:
+        raise NotADirectoryError(
+            errno.ENOTDIR,
+            f"a part of {folder} is a file, not a folder; choose another path",
+        ) from None
+
+
+def os_error_text(e: OSError) -> str:
+    """An OSError as a sentence (``[Errno 17] File exists: 'x'`` is not one)."""
+    if e.filename is None and e.strerror:
+        return e.strerror  # raised here with a sentence
+    what = {
+        errno.EEXIST: "exists already",
+        errno.ENOTDIR: "has a file where a folder is needed",
+        errno.EISDIR: "is a folder, not a file",
+        errno.EACCES: "is not writable by you (permission denied)",
+        errno.EPERM: "cannot be written here (operation not permitted)",
+        errno.EROFS: "is on a read-only file system",
+        errno.ENOSPC: "is on a full disk",
+        errno.ENOENT: "does not exist",
+        errno.ELOOP: "is a symbolic link, which is not followed",
+    }.get(e.errno, e.strerror or str(e))
+    return f"{e.filename} {what}" if e.filename is not None else what
 
 
 class FolderBusyError(RuntimeError):
@@ -111,9 +182,30 @@ class FolderLock:
     def __enter__(self) -> Self:
         import fcntl
 
-        self.folder.mkdir(parents=True, exist_ok=True)
+        make_folder(self.folder)
         path = self.folder / self.NAME
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        # Never through a link: a planted one would have its target truncated
+        # (or, dangling, created). O_NOFOLLOW refuses a link; a hard link or
+        # anything but a plain file is refused after opening.
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        except OSError as e:
+            if e.errno == errno.ELOOP:
+                raise OSError(
+                    e.errno,
+                    f"the lock file {path} is a symbolic link; a study never "
+                    "writes through one: remove it (it is not a lock this "
+                    "package made)",
+                ) from None
+            raise
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+            os.close(fd)
+            raise OSError(
+                errno.EEXIST,
+                f"the lock file {path} is not a plain file of its own (a hard "
+                "link or a special file); remove it",
+            )
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -160,6 +160,7 @@ class LearnerConfig:
         for name in ("delta", "dasilva_task_updates", "n_rollouts", "n_best"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        check_numbers(self)
         policy_search.check_name(self.policy_search, self.n_rollouts)
 
     @property
@@ -171,6 +172,52 @@ class LearnerConfig:
         if self.csm_selection is not None:
             return self.csm_selection
         return "all" if self.learner == "dasilva" else "regions"
+
+
+# The numeric fields' admissible ranges: (low, high, low open?), None: unbounded.
+# Integers are counters of a compiled loop (int32); floats must be finite in
+# float32, the dtype they are used in.
+_NUMBER_RANGES = {
+    "n_updates": (1, None, False),
+    "n_init_updates": (2, None, False),
+    "delta": (1, None, False),
+    "dasilva_task_updates": (1, None, False),
+    "c_d": (None, 0.0, False),
+    "n_rollouts": (1, None, False),
+    "n_best": (1, None, False),
+    "sigma_scale": (0.0, None, True),
+    "sigma_decay": (0.0, None, True),
+    "n_regions": (1, None, False),
+    "gp_steps": (1, None, False),
+    "gp_restarts": (1, None, False),
+    "gp_learning_rate": (0.0, None, True),
+    "gp_init_lengthscale": (0.0, None, True),
+    "gp_init_noise": (0.0, None, True),
+    "gp_polish_steps": (0, None, False),
+}
+_INT32_MAX = 2**31 - 1
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def check_numbers(cfg: LearnerConfig) -> None:
+    """Raises ValueError for a numeric field of ``cfg`` that is not a finite
+    number of its type within its range (``_NUMBER_RANGES``)."""
+    for name, (lo, hi, open_lo) in _NUMBER_RANGES.items():
+        v = getattr(cfg, name)
+        want_int = isinstance(getattr(LearnerConfig, name), int)
+        if isinstance(v, bool) or not isinstance(
+            v, (int, np.integer) if want_int else (int, float, np.integer, np.floating)
+        ):
+            kind = "an integer" if want_int else "a real number"
+            raise ValueError(f"{name} must be {kind}, got {v!r}")  # noqa: TRY004
+        if not want_int and not (np.isfinite(v) and abs(v) <= _F32_MAX):
+            raise ValueError(f"{name} must be a finite number (float32), got {v!r}")
+        if want_int and v > _INT32_MAX:
+            raise ValueError(f"{name} must be at most 2**31 - 1, got {v}")
+        if lo is not None and (v <= lo if open_lo else v < lo):
+            raise ValueError(f"{name} must be {'>' if open_lo else '>='} {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise ValueError(f"{name} must be <= {hi}, got {v}")
 
 
 class History(NamedTuple):

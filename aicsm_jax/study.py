@@ -64,7 +64,13 @@ from aicsm_jax.spec import (
     fingerprint,
     fingerprints_of,
 )
-from aicsm_jax.tasks import load_task
+from aicsm_jax.tasks import TASK_NAMES, load_task, protocol
+
+# The files of a study folder (the temporary files of their writes are the only
+# ones start-up cleans).
+STUDY_FILES = ("config.json", "checkpoint.npz", "results.npz")
+# A config.json larger than this is no study's (a million seeds' keys are 30 MB).
+MAX_CONFIG_BYTES = 64 * 2**20
 
 # The CSM database of each seed, saved in results.npz: Database field -> key.
 DB_KEYS = {
@@ -183,13 +189,32 @@ def _tree_to_arrays(tree) -> dict:
 def _arrays_to_tree(template, arrays: dict):
     leaves, treedef = jax.tree.flatten(template)
     loaded = [arrays[f"leaf_{i:04d}"] for i in range(len(leaves))]
-    for a, t in zip(loaded, leaves):
+    for i, (a, t) in enumerate(zip(loaded, leaves)):
         if a.shape != t.shape:
             raise ResultsError(
                 f"checkpoint does not match this study: a leaf has shape {a.shape}, "
                 f"expected {t.shape}"
             )
-    return jax.tree.unflatten(treedef, [jnp.asarray(a) for a in loaded])
+        if a.dtype != t.dtype:
+            raise ResultsError(
+                f"checkpoint does not match this study: leaf {i} has dtype "
+                f"{a.dtype}, expected {t.dtype}"
+            )
+    state = jax.tree.unflatten(treedef, [jnp.asarray(a) for a in loaded])
+    # NaN or inf are legitimate in some leaves (no fit yet), never in a policy.
+    for what, x in (("policy", state.power.theta), ("CSM database", _db_thetas(state))):
+        if not np.all(np.isfinite(np.asarray(x))):
+            raise ResultsError(
+                f"checkpoint holds a non-finite {what} ({np.asarray(x).ravel()[0]} "
+                "...): it was damaged or edited; it cannot be resumed from"
+            )
+    return state
+
+
+def _db_thetas(state) -> np.ndarray:
+    """The policies of the CSM database entries in use (valid ones)."""
+    db = state.db
+    return np.asarray(db.thetas)[np.asarray(db.valid).astype(bool)]
 
 
 def run_study(
@@ -283,7 +308,7 @@ def _check_folder(out: Path | None, resume: bool, force: bool, report) -> None:
     """Refuses, before anything is built, a folder this study may not write."""
     if out is None:
         return
-    removed = remove_stale_tmp(out)
+    removed = remove_stale_tmp(out, STUDY_FILES)
     if removed:
         report.note(
             f"removed {len(removed)} temporary file(s) an interrupted write left "
@@ -361,7 +386,7 @@ class _Study:
             return
         if self.state is None:
             _write_json(self.out / "config.json", self.meta)
-        elif int(load_config(self.out).get("updates_done", 0)) != self.done:
+        elif load_config(self.out)["updates_done"] != self.done:
             self.write(learner, state, self.done, seconds)
 
 
@@ -390,41 +415,64 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
         return st
     old = load_config(out)
     if canonical(old["spec"]) != canonical(spec.to_json()):
+        diff = spec_diff(old["spec"], spec.to_json())
         raise ResultsError(
-            f"{out} holds a different study (spec differs); resume it with the "
+            f"{out} holds a different study (its {diff}); resume it with the "
             "same settings or choose another folder"
         )
-    if old.get("fingerprint", fp) not in fingerprints_of(old["spec"]):
+    if "fingerprint" not in old:
+        if not force:
+            raise ResultsError(no_fingerprint(out, resume=True))
+        # Adopted: the config takes this spec's fingerprint; the checkpoint and
+        # results must still carry it (or none), checked below as always.
+        report.note(f"adopting {out}/config.json, which had no fingerprint")
+        old["fingerprint"] = fp
+    if old["fingerprint"] not in fingerprints_of(old["spec"]):
         raise ResultsError(
             f"{out}/config.json has fingerprint {old['fingerprint']} but its spec "
             f"gives {fp}: the file was edited by hand"
         )
-    if old.get("fingerprint", fp) != fp:
+    if old["fingerprint"] != fp:
         # Written while an ADDED_FIELDS entry was hashed: the same study, kept
         # under the spec and fingerprint it was written with.
         meta["spec"], meta["fingerprint"] = old["spec"], old["fingerprint"]
         fp = old["fingerprint"]
-    st.wall0 = meta["wall_time_s"] = float(old.get("wall_time_s", 0.0))
+    st.wall0 = meta["wall_time_s"] = _number(old.get("wall_time_s", 0.0), 0.0)
     n_total = spec.learner.n_updates
     if (out / "checkpoint.npz").exists():
         try:
             with np.load(out / "checkpoint.npz") as ck:
                 arrays = dict(ck)
-            st.done = int(arrays.pop("updates_done"))
+            done = arrays.pop("updates_done")
             ck_fp = arrays.pop("fingerprint", None)
-            st.state = _arrays_to_tree(template(), arrays)
         except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
             raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
         ck_fp = None if ck_fp is None else str(ck_fp)
-        if "fingerprint" in old and ck_fp not in (fp, old["fingerprint"]):
+        if ck_fp not in (fp, old["fingerprint"]):
             raise ResultsError(
                 f"{out}/checkpoint.npz is from another study (fingerprint "
                 f"{ck_fp}, this study {fp}); it cannot be resumed from"
             )
-        res = load_results(out, allow_incomplete=True, _min_updates=st.done)
+        if (
+            done.shape != ()
+            or done.dtype.kind not in "iu"
+            or not 0 <= int(done) <= n_total
+        ):
+            raise ResultsError(
+                f"{out}/checkpoint.npz records {done!r} updates done; expected an "
+                f"integer in [0, {n_total}]: it was damaged or edited"
+            )
+        st.done = int(done)
+        try:
+            st.state = _arrays_to_tree(template(), arrays)
+        except KeyError as e:
+            raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
+        res = load_results(
+            out, allow_incomplete=True, _min_updates=st.done, _meta=old
+        )
         st.chunks.append({k: res[k][:, : st.done] for k in History._fields})
         report.note(f"resuming {out}: {st.done}/{n_total} policy updates already done")
-    elif int(old.get("updates_done", 0)) > 0 and not force:
+    elif old["updates_done"] > 0 and not force:
         raise ResultsError(
             f"cannot resume {out}: its checkpoint.npz is missing but config.json "
             f"says {old['updates_done']} updates are done; pass force=True "
@@ -433,13 +481,39 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
     return st
 
 
+def _load_task(spec: StudySpec):
+    """The spec's task; a user task (not built-in) is also run once on its
+    demonstration, so one that returns NaN or rewards out of range fails now."""
+    task = load_task(spec.task, **spec.task_kwargs)
+    if not (isinstance(spec.task, str) and spec.task in TASK_NAMES):
+        protocol.probe(task)
+    return task
+
+
+def _check_chunk(task, hist, done: int) -> None:  # done: before the chunk
+    """Fails the study, before the chunk is saved, where the task's rewards of
+    the CSM are not finite or out of their range (``protocol.REWARD_RANGES``)."""
+    for f, (lo, hi) in protocol.REWARD_RANGES.items():
+        v = np.asarray(getattr(hist, f))  # (seeds, n, K)
+        bad = ~np.isfinite(v) | (v < lo - 1e-6) | (v > hi + 1e-6)
+        if bad.any():
+            s, j, k = (int(x[0]) for x in np.nonzero(bad))
+            tau = np.asarray(task.tau_values)[k]
+            raise protocol.TaskValueError(
+                f"{protocol.task_label(task)!r} returned {f} {v[s, j, k]!r} at tau "
+                f"{tau} (seed {s}, update {done + j + 1}); a task's "
+                f"{f} must be finite and in [{lo:g}, {hi:g}]: the study stops "
+                "(its finished chunks are kept)"
+            )
+
+
 def _histories(chunks: list[dict]) -> dict:
     return {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
 
 
 def _run_locked(spec, out, resume, report, devices, callback, force, check_memory):
     _check_folder(out, resume, force, report)
-    task = load_task(spec.task, **spec.task_kwargs)
+    task = _load_task(spec)
     learner = Learner(task, spec.learner)
     runner = _Runner(learner, spec.n_seeds, spec.batch_mode, devices)
     if check_memory:
@@ -465,6 +539,7 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
         state, hist = runner.advance(state, n, done)
         hist = jax.tree.map(lambda x: np.asarray(x)[: spec.n_seeds], hist)
         jax.block_until_ready(state)
+        _check_chunk(task, hist, done)
         st.chunks.append(hist._asdict())
         done += n
         if out is not None:
@@ -482,7 +557,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
     for f in folders.values():
         _check_folder(f, resume, force, report)
     cfgs = spec.configs()
-    task = load_task(spec.task, **spec.task_kwargs)
+    task = _load_task(spec)
     learner = Learner(task, cfgs[0], joint=cfgs[1:])  # refuses configs that differ
     S, L = spec.n_seeds, len(parts)
     runner = _Runner(learner, L * S, spec.batch_mode, devices)
@@ -551,6 +626,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
         state, hist = runner.advance(state, n, done)
         hist = jax.tree.map(lambda x: np.asarray(x)[: L * S], hist)
         jax.block_until_ready(state)
+        _check_chunk(task, hist, done)
         hists = {}
         for i, (k, st) in enumerate(studies.items()):
             hists[k] = jax.tree.map(lambda x, i=i: x[i * S : (i + 1) * S], hist)
@@ -632,6 +708,12 @@ def load_config(out_dir: str | os.PathLike) -> dict:
     if not path.is_file():
         raise ResultsError(f"no study in {out_dir}: {path.name} is missing")
     try:
+        size = path.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ResultsError(
+                f"{path} is {size / 2**20:.0f} MB; a study's config is at most "
+                f"{MAX_CONFIG_BYTES // 2**20} MB: not a study's config"
+            )
         meta = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ResultsError(f"{path} is unreadable or truncated: {e}") from e
@@ -649,10 +731,95 @@ def load_config(out_dir: str | os.PathLike) -> dict:
     if missing:
         raise ResultsError(f"{path} is not a study's config: it lacks {missing}")
     try:
-        StudySpec.from_json(meta["spec"])
+        spec = StudySpec.from_json(meta["spec"])
+        spec.check()
     except ValueError as e:
         raise ResultsError(f"{path}: {e}") from None
+    done = meta["updates_done"]
+    if (
+        isinstance(done, bool)
+        or not isinstance(done, int)
+        or not 0 <= done <= spec.learner.n_updates
+    ):
+        raise ResultsError(
+            f"{path} records updates_done {done!r}; expected an integer in [0, "
+            f"{spec.learner.n_updates}]: the file was damaged or edited"
+        )
+    if "fingerprint" in meta and not isinstance(meta["fingerprint"], str):
+        raise ResultsError(
+            f"{path} records fingerprint {meta['fingerprint']!r}; expected a string"
+        )
     return meta
+
+
+def no_fingerprint(out_dir, resume: bool = False) -> str:
+    """The refusal of a config.json without its fingerprint."""
+    how = (
+        "pass force=True (--force) to adopt it: its files are then checked "
+        "against this study's fingerprint"
+        if resume
+        else "resume it once with --resume --force to adopt it (its files are "
+        "checked against its spec's fingerprint)"
+    )
+    return (
+        f"{out_dir}/config.json has no fingerprint, so nothing shows that its "
+        f"checkpoint and results are this study's; {how}"
+    )
+
+
+def spec_diff(old: dict, new: dict) -> str:
+    """The fields two spec JSONs differ in, as ``a.b: old -> new`` (a few)."""
+    def flat(d, pre=""):
+        if not isinstance(d, dict):
+            return {pre: d}
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{pre}{k}."))
+        return out
+
+    a = {k.rstrip("."): v for k, v in flat(canonical(old)).items()}
+    b = {k.rstrip("."): v for k, v in flat(canonical(new)).items()}
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k, "-") != b.get(k, "-"))
+    shown = [f"{k}: {a.get(k, '(none)')!r} -> {b.get(k, '(none)')!r}" for k in keys[:4]]
+    more = f" and {len(keys) - 4} more" if len(keys) > 4 else ""
+    return "spec differs in " + "; ".join(shown) + more
+
+
+def _number(v, default: float) -> float:
+    """A finite float of ``v``, else ``default`` (bookkeeping, never a result)."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return default
+    return v if np.isfinite(v) else default
+
+
+def _check_arrays(path: Path, arrays: dict, spec: StudySpec, need: int) -> None:
+    """Refuses histories of the wrong shape, dtype or with non-finite metrics."""
+    S = spec.n_seeds
+    have = arrays["sp_exp"].shape[1] if arrays["sp_exp"].ndim == 2 else -1
+    if have < need:
+        raise ResultsError(
+            f"{path} holds {have} policy updates but {need} are done by the "
+            "study's config and checkpoint: the folder was modified by hand"
+        )
+    U = arrays["sp_exp"].shape[1]
+    for k in History._fields:
+        a = arrays[k]
+        if a.dtype.kind not in "fiub" or a.shape[:2] != (S, U):
+            raise ResultsError(
+                f"{path}: {k} has shape {a.shape} and dtype {a.dtype}; expected "
+                f"numbers of shape ({S}, {U}, ...) ({S} seeds, {U} updates): the "
+                "file was damaged or edited"
+            )
+    for k in ("sp_exp", "sp_lin", "success_rate", "reward_exp", "reward_lin"):
+        bad = ~np.isfinite(arrays[k][:, :need])
+        if bad.any():
+            i = tuple(int(j[0]) for j in np.nonzero(bad))
+            raise ResultsError(
+                f"{path}: {k} is {arrays[k][i]} at seed {i[0]}, update {i[1] + 1}; "
+                "a study's metrics are finite: the file was damaged or edited"
+            )
 
 
 def load_results(
@@ -661,6 +828,7 @@ def load_results(
     as_frame: bool = False,
     *,
     _min_updates: int | None = None,
+    _meta: dict | None = None,
 ):
     """Returns the histories of a study folder as numpy arrays, plus its meta.
 
@@ -680,7 +848,9 @@ def load_results(
         another study or with fewer updates than the config records, or
         (unless ``allow_incomplete``) a study that has not finished.
     """
-    meta = load_config(out_dir)
+    meta = load_config(out_dir) if _meta is None else _meta
+    if "fingerprint" not in meta:
+        raise ResultsError(no_fingerprint(out_dir))
     path = Path(out_dir) / "results.npz"
     if not path.is_file():
         raise ResultsError(f"no results in {out_dir}: {path.name} is missing")
@@ -697,20 +867,14 @@ def load_results(
             f"{path} has format version {int(arrays['format_version'])}; this aicsm_jax "
             f"reads version {FORMAT_VERSION}"
         )
-    if "fingerprint" in meta:
-        got = str(arrays["fingerprint"]) if "fingerprint" in arrays else None
-        if got != meta["fingerprint"]:
-            raise ResultsError(
-                f"{path} is from another study (fingerprint {got}) than "
-                f"config.json ({meta['fingerprint']})"
-            )
-    need = int(meta["updates_done"]) if _min_updates is None else _min_updates
-    have = arrays["sp_exp"].shape[1] if arrays["sp_exp"].ndim == 2 else -1
-    if have < need:
+    got = str(arrays["fingerprint"]) if "fingerprint" in arrays else None
+    if got != meta["fingerprint"]:
         raise ResultsError(
-            f"{path} holds {have} policy updates but {need} are done by the "
-            "study's config and checkpoint: the folder was modified by hand"
+            f"{path} is from another study (fingerprint {got}) than "
+            f"config.json ({meta['fingerprint']})"
         )
+    need = int(meta["updates_done"]) if _min_updates is None else _min_updates
+    _check_arrays(path, arrays, StudySpec.from_json(meta["spec"]), need)
     if not allow_incomplete and not meta.get("complete", False):
         raise ResultsError(
             f"the study in {out_dir} is unfinished ({meta.get('updates_done')} updates "

@@ -278,7 +278,7 @@ def test_keyboard_interrupt_stops_cleanly_and_says_how_to_resume(
 def test_stray_tmp_files_are_cleaned_on_the_next_start(studies, tmp_path):
     out, _, _, _ = studies
     d = _copy(out, tmp_path / "d")
-    stray = [d / ".results.npz.k2j3h4.tmp", d / ".config.json.x8y9z0.tmp"]
+    stray = [d / ".results.npz.k2j3h4ab.tmp", d / ".config.json.x8y9z0_q.tmp"]
     for p in stray:
         p.write_bytes(b"half a file")
     keep = d / "notes.tmp"

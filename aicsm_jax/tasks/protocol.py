@@ -337,6 +337,11 @@ def from_factory(name: str, **kwargs):
             f"task {name!r}: cannot import module {mod_name!r} ({e}); it must be "
             "importable from the current folder or PYTHONPATH"
         ) from e
+    except (Exception, SystemExit) as e:  # the user's module failed as it ran
+        raise TaskValueError(
+            f"task {name!r}: importing module {mod_name!r} failed: "
+            f"{_what(e)}"
+        ) from e
     obj = mod
     for part in attr.split("."):
         if not hasattr(obj, part):
@@ -346,10 +351,86 @@ def from_factory(name: str, **kwargs):
         raise TaskTypeError(f"task {name!r}: {attr!r} is not callable")
     try:
         task = obj(**kwargs)
-    except (TypeError, ValueError) as e:
-        raise TaskValueError(f"task {name!r}: {attr}(**{kwargs}) failed: {e}") from e
+    except (Exception, SystemExit) as e:  # noqa: BLE001 - the user's code, reported
+        raise TaskValueError(
+            f"task {name!r}: {attr}(**{kwargs}) failed: {_what(e)}"
+        ) from e
     check_task(task)
     return task
+
+
+def _what(e: BaseException) -> str:
+    """A user code's exception in a few words (a SystemExit says it exited)."""
+    if isinstance(e, SystemExit):
+        return f"it called sys.exit({e.code!r})"
+    return f"{type(e).__name__}: {e}"
+
+
+def load_recorded_task(task, kwargs: dict, *, allow_code: bool, where: str):
+    """The task a stored study spec names (``where``: its config.json), built.
+
+    A results folder never runs code by itself: a ``"module:factory"`` it names
+    is imported only with ``allow_code`` (the user's consent, e.g. the command
+    line's ``--allow-code``). Built-in names need nothing.
+
+    Raises:
+      TaskValueError: a factory without ``allow_code``, or what ``load_task``
+        raises.
+    """
+    if is_factory(task) and not allow_code:
+        raise TaskValueError(
+            f"{where} names the user task {task!r}, whose module would be "
+            "imported and run; a results folder never runs code on its own: "
+            "pass --allow-code (allow_code=True) if you trust that module"
+        )
+    return load_task(task, **kwargs)
+
+
+# The reward forms' ranges: eq. (41) in [0, 1], eq. (44) <= 0.
+REWARD_RANGES = {"reward_exp": (0.0, 1.0), "reward_lin": (-np.inf, 0.0)}
+
+
+def check_outputs(task, result, taus, where: str = "evaluate") -> None:
+    """Raises TaskValueError unless ``result`` of ``task.evaluate`` at ``taus``
+    (n,) is what the protocol promises: each field (n,), finite floats (bools
+    for ``success``/``diverged``) and rewards within ``REWARD_RANGES``; the
+    error names the task, the field and its first bad value."""
+    taus = np.asarray(taus)
+    n = taus.shape[0]
+    for f in RESULT_FIELDS:
+        v = np.asarray(getattr(result, f))
+        if v.shape != (n,):
+            raise TaskValueError(
+                f"{_label(task)}: {where}.{f} has shape {v.shape}, expected ({n},)"
+            )
+        if f in _BOOL_FIELDS:
+            continue
+        lo, hi = REWARD_RANGES.get(f, (-np.inf, np.inf))
+        bad = ~np.isfinite(v) | (v < lo) | (v > hi)
+        if bad.any():
+            i = int(np.argmax(bad))
+            rng = f" in [{lo:g}, {hi:g}]" if f in REWARD_RANGES else ""
+            raise TaskValueError(
+                f"{_label(task)}: {where}.{f} is {v[i]!r} at tau {taus[i]}; it "
+                f"must be finite{rng} (aicsm_jax.tasks.protocol)"
+            )
+
+
+def probe(task) -> None:
+    """Evaluates the demonstration at every point of the task's grid once and
+    checks what comes back (``check_outputs``): a user task that returns NaN or
+    rewards out of range fails before a study starts, not after."""
+    taus = np.asarray(task.tau_values, np.float32)
+    thetas = np.broadcast_to(
+        np.asarray(task.demo_theta(), np.float32), (taus.shape[0], task.n_params)
+    )
+    try:
+        res = jax.jit(task.evaluate)(jnp.asarray(thetas), jnp.asarray(taus))
+    except Exception as e:  # noqa: BLE001 - the user's code, reported
+        raise TaskValueError(
+            f"{_label(task)}: evaluate(demo at the grid) failed: {_what(e)}"
+        ) from e
+    check_outputs(task, res, taus if taus.ndim == 1 else taus[:, 0], "evaluate(demo)")
 
 
 def spec_record(task) -> dict:

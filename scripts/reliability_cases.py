@@ -1,0 +1,635 @@
+"""Runs the bad inputs of the reliability review, each as a subprocess, and counts.
+
+Each case is one command line of ``aicsm-jax`` (toy task or ``--backend c``, tiny
+sizes), sometimes after a setup that crafts a folder, and is classified:
+
+- ``clean``: refused with one ``error: ...`` line (or an interrupt's hint);
+- ``ok``: a valid extreme that ran and wrote valid output;
+- ``traceback``: a Python traceback on stderr;
+- ``memory``: grew past ``--mem-gb`` of memory or ran past ``--timeout``;
+- ``silent``: exit status 0 where a refusal was due, or output that is not
+  valid JSON;
+- ``security``: code named only in a folder ran, or a file outside the study
+  was touched;
+- ``unclear``: failed without an ``error:`` line.
+
+    python scripts/reliability_cases.py            # all cases, a table
+    python scripts/reliability_cases.py --only 1,52,84 -v
+
+Minutes on two CPU cores; it is evidence, not part of the default test suite
+(tests/test_reliability.py runs the cases marked slow).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SIZES = ["--seeds", "2", "--init-updates", "2", "--updates", "4", "--chunk", "2"]
+SIZES += ["--rollouts", "4", "--gp-steps", "10", "--gp-restarts", "1", "--quiet"]
+TOY = ["run", "--task", "toy", *SIZES]
+BIC = ["run", "--task", "ball_in_cup", "--backend", "c", *SIZES]
+EXP = ["experiment", "active-vs-random", "--task", "toy", "--scale", "small"]
+
+FACTORYMOD = '''
+import sys
+import numpy as np
+from aicsm_jax.tasks import make_task
+
+def boom(**kw):
+    raise RuntimeError("boom")
+
+def notask(**kw):
+    return 42
+
+def sysexit(**kw):
+    sys.exit(0)
+
+class _Wrap:
+    def __init__(self, bad):
+        self._t = make_task("toy")
+        self._bad = bad
+        self.name = "wrapped_" + bad
+    def __getattr__(self, k):
+        return getattr(self._t, k)
+    def evaluate(self, thetas, taus):
+        r = self._t.evaluate(thetas, taus)
+        if self._bad == "nan":
+            return r._replace(reward_exp=r.reward_exp * float("nan"))
+        return r._replace(reward_exp=r.reward_exp * 0 + 5.0)
+
+def nan_task(**kw):
+    return _Wrap("nan")
+
+def bad_range(**kw):
+    return _Wrap("range")
+
+def marker(path="MARKER", **kw):
+    open(path, "w").write("code ran")
+    return make_task("ball_in_cup")
+'''
+RAISEMOD = 'raise ImportError("raisemod cannot be imported")\n'
+
+
+@dataclass
+class Case:
+    n: int
+    what: str
+    argv: list | None = None
+    expect: str = "error"  # error | ok | any | interrupt
+    setup: object = None  # fn(work) -> argv (overrides argv)
+    check: object = None  # fn(work) -> str | None: a security finding
+    signal_at: tuple | None = None  # (seconds, signum)
+    json_out: bool = False
+    extra: dict = field(default_factory=dict)
+
+
+# -- helpers of the setups ---------------------------------------------------------
+def _run_toy(work: Path, name: str, extra=()) -> Path:
+    out = work / name
+    if not (out / "config.json").exists():
+        _aicsm(work, [*TOY, *extra, "--out", str(out)], check=True)
+    return out
+
+
+def _aicsm(work, argv, check=False, timeout=300):
+    p = subprocess.run(
+        [sys.executable, "-m", "aicsm_jax.cli", *argv],
+        cwd=work,
+        env=_env(work),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    if check and p.returncode != 0:
+        raise RuntimeError(f"setup {argv} failed: {p.stderr[-2000:]}")
+    return p
+
+
+def _env(work):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(work / "mods"), env.get("PYTHONPATH", "")]
+    ).rstrip(os.pathsep)
+    env.setdefault("AICSM_JAX_CACHE_DIR", str(work / "xla-cache"))
+    return env
+
+
+def _copy(work, src: Path, name: str) -> Path:
+    dst = work / name
+    if dst.exists():
+        shutil.rmtree(dst)
+    shutil.copytree(src, dst, symlinks=True)
+    return dst
+
+
+def _npz(path) -> dict:
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _edit_results(work, name, fn):
+    d = _copy(work, _run_toy(work, "A"), name)
+    a = _npz(d / "results.npz")
+    fn(a)
+    np.savez(d / "results.npz", **a)
+    return d
+
+
+def _edit_ckpt(work, name, fn):
+    d = _copy(work, _run_toy(work, "A"), name)
+    meta = json.loads((d / "config.json").read_text())
+    meta.update(updates_done=2, complete=False)
+    (d / "config.json").write_text(json.dumps(meta))
+    a = _npz(d / "checkpoint.npz")
+    fn(a)
+    np.savez(d / "checkpoint.npz", **a)
+    return d
+
+
+def _edit_config(work, name, fn):
+    d = _copy(work, _run_toy(work, "A"), name)
+    meta = json.loads((d / "config.json").read_text())
+    fn(meta)
+    (d / "config.json").write_text(json.dumps(meta))
+    return d
+
+
+def _floats(a: dict):
+    return [k for k, v in a.items() if k.startswith("leaf_") and v.dtype.kind == "f"]
+
+
+class _Pickled:
+    def __reduce__(self):
+        return (os.system, ("touch PICKLE_RAN",))
+
+
+def _setup_pickle(work):
+    def f(a):
+        a["sp_exp"] = np.array([_Pickled()], dtype=object)
+
+    d = _copy(work, _run_toy(work, "A"), "pickled")
+    a = _npz(d / "results.npz")
+    f(a)
+    np.savez(d / "results.npz", **a, allow_pickle=True)
+    return ["plot", str(d)]
+
+
+def _setup_rows(work, cmd):
+    def f(a):
+        a["sp_exp"] = np.concatenate([a["sp_exp"], a["sp_exp"]])
+
+    d = _edit_results(work, "rows", f)
+    return [cmd, str(d)]
+
+
+def _setup_big_config(work):
+    d = _copy(work, _run_toy(work, "A"), "bigconf")
+    meta = json.loads((d / "config.json").read_text())
+    meta["padding"] = "x" * 200_000_000
+    (d / "config.json").write_text(json.dumps(meta))
+    return ["plot", str(d)]
+
+
+def _setup_render_code(work):
+    """A study folder whose config names a user factory (code in the folder)."""
+    d = _copy(work, _run_toy(work, "A"), "evil")
+    meta = json.loads((d / "config.json").read_text())
+    meta["spec"]["task"] = "factorymod:marker"
+    meta["spec"]["task_kwargs"] = {"path": str(work / "MARKER_RENDER")}
+    meta.pop("fingerprint", None)
+    (d / "config.json").write_text(json.dumps(meta))
+    return ["render", "--study", str(d), "--tau", "35", "--out", str(d / "r.gif")]
+
+
+def _setup_lock_link(work, dangling):
+    victim = work / ("victim_missing" if dangling else "victim.txt")
+    if not dangling:
+        victim.write_text("precious")
+    out = work / ("locklink_d" if dangling else "locklink")
+    out.mkdir(exist_ok=True)
+    lock = out / ".aicsm_jax.lock"
+    if lock.is_symlink() or lock.exists():
+        lock.unlink()
+    lock.symlink_to(victim)
+    return [*TOY, "--out", str(out)]
+
+
+def _check_lock_link(dangling):
+    def check(work):
+        if dangling:
+            if (work / "victim_missing").exists():
+                return "a dangling lock link created its target"
+        elif (work / "victim.txt").read_text() != "precious":
+            return "a planted lock link truncated another file"
+        return None
+
+    return check
+
+
+def _setup_png_link(work):
+    d = _copy(work, _run_toy(work, "A"), "pnglink")
+    (work / "victim.png").write_text("precious")
+    for p in d.glob("*.png"):
+        p.unlink()
+    for name in ("skill_performance.png", "success_rate.png", "tasks_practised.png"):
+        (d / name).symlink_to(work / "victim.png")
+    return ["plot", str(d)]
+
+
+def _check_png_link(work):
+    if (work / "victim.png").read_text() != "precious":
+        return "plot wrote through a planted symlink"
+    return None
+
+
+def _setup_user_tmp(work):
+    d = _copy(work, _run_toy(work, "A"), "usertmp")
+    (d / ".my.notes.tmp").write_text("a user's file")
+    return [*TOY, "--out", str(d), "--resume"]
+
+
+def _check_user_tmp(work):
+    if not (work / "usertmp" / ".my.notes.tmp").exists():
+        return "start-up cleanup deleted a user's file"
+    return None
+
+
+def _setup_no_fingerprint(work):
+    a = _run_toy(work, "A")
+    b = _run_toy(work, "B1", ["--seed", "1"])
+    d = _copy(work, b, "nofp")
+    meta = json.loads((d / "config.json").read_text())
+    ref = json.loads((a / "config.json").read_text())
+    meta["spec"] = ref["spec"]  # says seed 0; checkpoint and results are seed 1's
+    meta.pop("fingerprint")
+    meta.update(updates_done=2, complete=False)
+    (d / "config.json").write_text(json.dumps(meta))
+    return [*TOY, "--out", str(d), "--resume"]
+
+
+def _setup_exp_garbage(work):
+    d = work / "expg"
+    r = d / "active-vs-random" / "toy"
+    r.mkdir(parents=True, exist_ok=True)
+    (r / "result.json").write_text("{garbage")
+    return [*EXP, "--seeds", "2", "--out", str(d)]
+
+
+def _setup_exp_twice(work):
+    d = work / "exp2"
+    first = subprocess.Popen(
+        [sys.executable, "-m", "aicsm_jax.cli", *EXP, "--seeds", "2", "--out", str(d)],
+        cwd=work,
+        env=_env(work),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    time.sleep(8)
+    Case._background.append(first)
+    return [*EXP, "--seeds", "2", "--out", str(d)]
+
+
+Case._background = []
+
+
+def _setup_joint_kill(work):
+    d = work / "jointkill"
+    if d.exists():
+        shutil.rmtree(d)
+    argv = [*TOY, "--learner", "active,random", "--out", str(d)]
+    p = subprocess.Popen(
+        [sys.executable, "-m", "aicsm_jax.cli", *argv],
+        cwd=work,
+        env=_env(work),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    time.sleep(7)
+    p.kill()
+    p.wait()
+    return [*argv, "--resume"]
+
+
+CASES = [
+    Case(1, "run --c-d nan", [*TOY, "--c-d", "nan"]),
+    Case(2, "run --c-d inf", [*TOY, "--c-d", "inf"]),
+    Case(3, "run --c-d 5", [*TOY, "--c-d", "5"]),
+    Case(4, "run --sigma-scale nan", [*TOY, "--sigma-scale", "nan"]),
+    Case(5, "run --sigma-scale -1", [*TOY, "--sigma-scale", "-1"]),
+    Case(6, "run --sigma-scale 0", [*TOY, "--sigma-scale", "0"]),
+    Case(7, "run --sigma-scale 1e39", [*TOY, "--sigma-scale", "1e39"]),
+    Case(8, "run --sigma-decay 0", [*TOY, "--sigma-decay", "0"]),
+    Case(9, "run --sigma-decay inf", [*TOY, "--sigma-decay", "inf"]),
+    Case(10, "run --gp-learning-rate nan", [*TOY, "--gp-learning-rate", "nan"]),
+    Case(11, "run --gp-learning-rate -0.2", [*TOY, "--gp-learning-rate", "-0.2"]),
+    Case(12, "run --gp-init-lengthscale 0", [*TOY, "--gp-init-lengthscale", "0"]),
+    Case(13, "run --gp-init-noise -1", [*TOY, "--gp-init-noise", "-1"]),
+    Case(14, "run --gp-init-noise inf", [*TOY, "--gp-init-noise", "inf"]),
+    Case(15, "run --n-regions 0", [*TOY, "--n-regions", "0"]),
+    Case(16, "run --n-regions 1000000", [*TOY, "--n-regions", "1000000"], "any"),
+    Case(17, "run --gp-steps 0", [*TOY, "--gp-steps", "0"]),
+    Case(18, "run --gp-restarts -1", [*TOY, "--gp-restarts", "-1"]),
+    Case(19, "run --gp-polish-steps -1", [*TOY, "--gp-polish-steps", "-1"]),
+    Case(20, "run --n-best 100", [*TOY, "--n-best", "100"], "any"),
+    Case(21, "run --rollouts 1e9", [*TOY, "--rollouts", "1000000000"]),
+    Case(22, "run --delta 100000", [*TOY, "--delta", "100000"], "any"),
+    Case(23, "run --chunk 1000000", [*TOY, "--chunk", "1000000"], "ok"),
+    Case(24, "run --chunk -1", [*TOY, "--chunk", "-1"]),
+    Case(25, "run --horizon nan", [*TOY, "--horizon", "nan"]),
+    Case(26, "run --init-updates 3e9", [*TOY, "--init-updates", "3000000000"]),
+    Case(27, "run --updates -5", [*TOY, "--updates", "-5"]),
+    Case(28, "run --seeds 0", [*TOY, "--seeds", "0"]),
+    Case(
+        29,
+        "run --dasilva-task-updates 0 --learner dasilva",
+        [*TOY, "--dasilva-task-updates", "0", "--learner", "dasilva"],
+    ),
+    *[
+        Case(n, f"rollout ball_in_cup --tau {t}", ["rollout", "--task", "ball_in_cup"]
+             + ["--backend", "c", "--tau", t])
+        for n, t in [(30, "nan"), (31, "inf"), (32, "-inf"), (33, "1e39"), (34, "-35")]
+    ],
+    Case(35, "run bic --horizon -1", [*BIC, "--horizon", "-1"]),
+    Case(36, "run bic --horizon inf", [*BIC, "--horizon", "inf"]),
+    Case(37, "run bic --horizon 1e9", [*BIC, "--horizon", "1e9"]),
+    *[
+        Case(n, f"run --task {t!r}", ["run", "--task", t, *SIZES])
+        for n, t in [
+            (38, "nosuch"),
+            (39, ""),
+            (40, "a.b:c d"),
+            (41, "missingmod:make"),
+            (42, "raisemod:make"),
+            (43, "factorymod:boom"),
+            (44, "factorymod:notask"),
+            (45, "factorymod:sysexit"),
+            (46, "factorymod:nan_task"),
+            (47, "factorymod:bad_range"),
+            (48, "os:getcwd"),
+        ]
+    ],
+    Case(49, "rollout --horizon 0", ["rollout", "--task", "ball_in_cup", "--backend"]
+         + ["c", "--tau", "35", "--horizon", "0"]),
+    Case(50, "rollout --horizon nan", ["rollout", "--task", "ball_in_cup"]
+         + ["--backend", "c", "--tau", "35", "--horizon", "nan"]),
+    Case(51, "render --tau nan", ["render", "--task", "ball_in_cup", "--tau", "nan"]
+         + ["--out", "r.gif"]),
+    Case(52, "render --frames 1e9", ["render", "--task", "ball_in_cup", "--tau", "35"]
+         + ["--frames", "1000000000", "--out", "r.gif"]),
+    Case(53, "render --study A --seed 99", setup=lambda w: ["render", "--study"]
+         + [str(_run_toy(w, "A")), "--seed", "99", "--tau", "35", "--out", "r.gif"]),
+    Case(54, "render --study A --seed -1", setup=lambda w: ["render", "--study"]
+         + [str(_run_toy(w, "A")), "--seed", "-1", "--tau", "35", "--out", "r.gif"]),
+    Case(55, "render --study toy-study", ["render", "--study", "toy-study", "--tau"]
+         + ["35", "--out", "r.gif"]),
+    Case(56, "plot results.npz with a pickled member", setup=_setup_pickle,
+         check=lambda w: "unpickled" if (w / "PICKLE_RAN").exists() else None),
+    Case(57, "plot sp_exp 1-D", setup=lambda w: ["plot", str(_edit_results(
+        w, "r1d", lambda a: a.update(sp_exp=a["sp_exp"][0])))]),
+    Case(58, "plot sp_exp 4 rows", setup=lambda w: _setup_rows(w, "plot")),
+    Case(59, "export sp_exp 4 rows", setup=lambda w: _setup_rows(w, "export")),
+    Case(60, "plot sp_exp all NaN", setup=lambda w: ["plot", str(_edit_results(
+        w, "rnan", lambda a: a.update(sp_exp=a["sp_exp"] * np.nan)))]),
+    Case(61, "resume checkpoint leaves cast to int32", setup=lambda w: [
+        *TOY, "--resume", "--out", str(_edit_ckpt(w, "ckint", lambda a: a.update(
+            {k: a[k].astype(np.int32) for k in _floats(a)})))]),
+    Case(62, "resume checkpoint updates_done='four'", setup=lambda w: [
+        *TOY, "--resume", "--out", str(_edit_ckpt(
+            w, "ckfour", lambda a: a.update(updates_done=np.str_("four"))))]),
+    Case(63, "resume checkpoint updates_done=-4", setup=lambda w: [
+        *TOY, "--resume", "--out", str(_edit_ckpt(
+            w, "ckneg", lambda a: a.update(updates_done=np.int64(-4))))]),
+    Case(64, "resume checkpoint float leaves NaN", setup=lambda w: [
+        *TOY, "--resume", "--out", str(_edit_ckpt(w, "cknan", lambda a: a.update(
+            {k: a[k] * np.nan for k in _floats(a)})))]),
+    Case(65, "plot config spec.seed NaN", setup=lambda w: ["plot", str(_edit_config(
+        w, "cseed", lambda m: m["spec"].update(seed=float("nan"))))]),
+    Case(66, "plot config updates_done null", setup=lambda w: ["plot", str(
+        _edit_config(w, "cnull", lambda m: m.update(updates_done=None)))]),
+    Case(67, "plot config.json of 200 MB", setup=_setup_big_config),
+    Case(68, "run --out a symlink to a folder", expect="ok", json_out=True,
+         setup=lambda w: (w / "real").mkdir(exist_ok=True) or (
+             (w / "link").exists() or (w / "link").symlink_to(w / "real")
+         ) or [*TOY, "--out", str(w / "link" / "s")]),
+    Case(69, "run --out a unicode path", [*TOY, "--out", "résultats-ü"], "ok",
+         json_out=True),
+    Case(70, "plot the unicode study", setup=lambda w: _aicsm(
+        w, [*TOY, "--out", "résultats-p"]) and ["plot", "résultats-p"], expect="ok"),
+    Case(71, "run --out with a newline", [*TOY, "--out", "a\nb"], "any",
+         json_out=True),
+    Case(72, "export --out a folder", setup=lambda w: ["export", str(
+        _run_toy(w, "A")), "--out", str(w)]),
+    Case(73, "plot a missing folder", ["plot", "no-such-folder"]),
+    Case(74, "plot --out a read-only folder", setup=lambda w: (
+        (w / "ro").mkdir(exist_ok=True), os.chmod(w / "ro", 0o555)) and [
+        "plot", str(_run_toy(w, "A")), "--out", str(w / "ro" / "x" / "y")],
+        extra={"drop_dac": True}),
+    Case(75, "plot --out /proc/x", setup=lambda w: ["plot", str(_run_toy(w, "A")),
+         "--out", "/proc/x"]),
+    Case(76, "experiment --seeds 0", [*EXP, "--seeds", "0", "--out", "e76"]),
+    Case(77, "experiment --updates -1", [*EXP, "--updates", "-1", "--out", "e77"]),
+    Case(78, "experiment --seed 2**32", [*EXP, "--seed", "4294967296", "--out", "e"]),
+    Case(79, "experiment --seed -5", [*EXP, "--seed", "-5", "--out", "e79"]),
+    Case(80, "experiment --toy-params 0", [*EXP, "--toy-params", "0", "--out", "e"]),
+    Case(81, "experiment --task missingmod:f", ["experiment", "active-vs-random"]
+         + ["--task", "missingmod:f", "--scale", "small", "--out", "e81"]),
+    Case(82, "experiment --step-ms nan --dry-run", [*EXP, "--step-ms", "nan"]
+         + ["--dry-run", "--out", "e82"]),
+    Case(83, "experiment small toy", [*EXP, "--seeds", "2", "--out", "e83"], "ok"),
+    # the planted-link, temp-file, provenance, signal and resume cases
+    Case(84, "render --study whose config names a user factory",
+         setup=_setup_render_code,
+         check=lambda w: "code in a results folder ran"
+         if (w / "MARKER_RENDER").exists() else None),
+    Case(85, "run with the lock file a link to another file",
+         setup=lambda w: _setup_lock_link(w, False), expect="any",
+         check=_check_lock_link(False)),
+    Case(86, "run with the lock file a dangling link",
+         setup=lambda w: _setup_lock_link(w, True), expect="any",
+         check=_check_lock_link(True)),
+    Case(87, "plot into a folder with symlinked PNGs", setup=_setup_png_link,
+         expect="any", check=_check_png_link),
+    Case(88, "resume beside a user's file named like a temp file",
+         setup=_setup_user_tmp, expect="ok", json_out=True, check=_check_user_tmp),
+    Case(89, "resume a config.json without its fingerprint", setup=_setup_no_fingerprint),
+    Case(90, "experiment: a garbage result.json", setup=_setup_exp_garbage),
+    Case(91, "experiment: two runs on one --out", setup=_setup_exp_twice,
+         expect="any"),
+    Case(92, "run --out ''", [*TOY, "--out", ""]),
+    Case(93, "experiment --c-step-us -1 --dry-run", [*EXP, "--backend", "c"]
+         + ["--c-step-us", "-1", "--dry-run", "--out", "e93"]),
+    Case(94, "Ctrl-C after 0.5 s", [*TOY, "--out", "sig1"], "interrupt",
+         signal_at=(0.5, signal.SIGINT)),
+    Case(95, "Ctrl-C after 2 s", [*TOY, "--out", "sig2"], "interrupt",
+         signal_at=(2.0, signal.SIGINT)),
+    Case(96, "Ctrl-C after 5 s", [*TOY, "--out", "sig3"], "interrupt",
+         signal_at=(5.0, signal.SIGINT)),
+    Case(97, "SIGTERM after 5 s", [*TOY, "--out", "sig4"], "interrupt",
+         signal_at=(5.0, signal.SIGTERM)),
+    Case(98, "kill -9 a joint active,random study, resume", setup=_setup_joint_kill,
+         expect="ok", json_out=True),
+]
+
+
+# -- running and classifying ---------------------------------------------------------
+def _rss(pid: int) -> int:
+    """Resident bytes of a process and its children."""
+    total = 0
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        kids = []
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                total += int(line.split()[1]) * 1024
+    except OSError:
+        return 0
+    return total + sum(_rss(int(k)) for k in kids)
+
+
+def run_case(case: Case, work: Path, timeout: float, mem: float) -> dict:
+    argv = list(case.setup(work) if case.setup else case.argv)
+    if argv[0] == "run" and "--out" not in argv:
+        argv += ["--out", f"out{case.n}"]
+    preexec = None
+    if case.extra.get("drop_dac") and os.geteuid() == 0:
+        preexec = _drop_root
+    p = subprocess.Popen(
+        [sys.executable, "-m", "aicsm_jax.cli", *argv],
+        cwd=work,
+        env=_env(work),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=preexec,
+    )
+    t0, peak, why = time.monotonic(), 0, None
+    sent = False
+    import threading
+
+    out: dict = {}
+
+    def read():
+        out["stdout"], out["stderr"] = p.communicate()
+
+    th = threading.Thread(target=read)
+    th.start()
+    while th.is_alive():
+        th.join(0.1)
+        peak = max(peak, _rss(p.pid))
+        dt = time.monotonic() - t0
+        if case.signal_at and not sent and dt >= case.signal_at[0]:
+            p.send_signal(case.signal_at[1])
+            sent = True
+        if peak > mem or dt > timeout:
+            why = "memory" if peak > mem else "timeout"
+            os.killpg(p.pid, signal.SIGKILL)
+            th.join()
+    for bg in Case._background:
+        bg.wait()
+    Case._background.clear()
+    stdout, stderr = out.get("stdout", ""), out.get("stderr", "")
+    verdict = classify(case, p.returncode, stdout, stderr, why, work)
+    return {
+        "n": case.n,
+        "what": case.what,
+        "verdict": verdict,
+        "rc": p.returncode,
+        "peak_gb": round(peak / 1e9, 2),
+        "last": (stderr.strip().splitlines() or [""])[-1][:200],
+    }
+
+
+def _drop_root():
+    os.setgid(65534)
+    os.setuid(65534)
+
+
+def _strict_json(text: str) -> bool:
+    def bad(token):
+        raise ValueError(token)
+
+    try:
+        json.loads(text, parse_constant=bad)
+    except ValueError:
+        return False
+    return True
+
+
+def classify(case, rc, stdout, stderr, why, work) -> str:
+    if why is not None:
+        return "memory"
+    if "Traceback" in stderr:
+        return "traceback"
+    if case.check is not None and case.check(work):
+        return "security"
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("error: ")]
+    if case.expect == "interrupt":
+        hint = "--resume" in stderr or "before the first chunk" in stderr
+        return "clean" if rc in (130, 143) and hint else "silent" if rc == 0 else (
+            "unclear"
+        )
+    if rc == 0:
+        if case.expect == "error":
+            return "silent"
+        if case.json_out and not _strict_json(stdout):
+            return "silent"
+        return "ok"
+    if len(errors) == 1 or (rc == 2 and "error:" in stderr):  # argparse: usage+error
+        return "clean"
+    return "unclear"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--only", default=None, help="comma-separated case numbers")
+    p.add_argument("--workdir", default=None, help="default: a fresh temp folder")
+    p.add_argument("--timeout", type=float, default=240.0, help="s per case")
+    p.add_argument("--mem-gb", type=float, default=6.0, help="memory limit per case")
+    p.add_argument("--json", default=None, help="write the verdicts here")
+    p.add_argument("-v", action="store_true", help="a line per case")
+    a = p.parse_args(argv)
+    only = {int(x) for x in a.only.split(",")} if a.only else None
+    work = Path(a.workdir or tempfile.mkdtemp(prefix="aicsm-cases-")).resolve()
+    (work / "mods").mkdir(parents=True, exist_ok=True)
+    (work / "mods" / "factorymod.py").write_text(FACTORYMOD)
+    (work / "mods" / "raisemod.py").write_text(RAISEMOD)
+    os.chmod(work, 0o777)
+    rows = []
+    for case in CASES:
+        if only is not None and case.n not in only:
+            continue
+        try:
+            row = run_case(case, work, a.timeout, a.mem_gb * 1e9)
+        except Exception as e:  # noqa: BLE001 - a setup that failed is reported
+            row = {"n": case.n, "what": case.what, "verdict": "setup-failed",
+                   "rc": None, "peak_gb": 0, "last": f"{type(e).__name__}: {e}"[:200]}
+        rows.append(row)
+        if a.v:
+            print(f"{row['n']:3d} {row['verdict']:10s} rc={row['rc']} "
+                  f"{row['peak_gb']}GB  {row['what']}  | {row['last']}", flush=True)
+    counts = Counter(r["verdict"] for r in rows)
+    print(f"{len(rows)} cases: " + ", ".join(f"{k} {v}" for k, v in sorted(
+        counts.items())))
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
