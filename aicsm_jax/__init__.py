@@ -18,21 +18,51 @@ The public API:
 
 __version__ = "0.1.0"
 
-from aicsm_jax import (
-    acquisition,
-    csm,
-    dmp,
-    export,
-    gp,
-    learning_rate,
-    policy_search,
-    power,
+# The names below are imported when first used (PEP 562), so that importing
+# the package, or starting the console script, does not import JAX at once: a
+# Ctrl-C while it starts reaches the command line's handler.
+_MODULES = (
+    "acquisition",
+    "csm",
+    "dmp",
+    "export",
+    "gp",
+    "learning_rate",
+    "policy_search",
+    "power",
 )
-from aicsm_jax._cache import enable_compilation_cache
-from aicsm_jax.analysis import updates_to_success
-from aicsm_jax.learners import History, Learner, LearnerConfig, make_run
-from aicsm_jax.study import StudySpec, load_results, run_study
-from aicsm_jax.tasks import Task, check_task, load_task, make_task
+_NAMES = {
+    "enable_compilation_cache": "aicsm_jax._cache",
+    "updates_to_success": "aicsm_jax.analysis",
+    "History": "aicsm_jax.learners",
+    "Learner": "aicsm_jax.learners",
+    "LearnerConfig": "aicsm_jax.learners",
+    "make_run": "aicsm_jax.learners",
+    "StudySpec": "aicsm_jax.study",
+    "load_results": "aicsm_jax.study",
+    "run_study": "aicsm_jax.study",
+    "Task": "aicsm_jax.tasks",
+    "check_task": "aicsm_jax.tasks",
+    "load_task": "aicsm_jax.tasks",
+    "make_task": "aicsm_jax.tasks",
+}
+
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in _MODULES:
+        return importlib.import_module(f"aicsm_jax.{name}")
+    if name in _NAMES:
+        value = getattr(importlib.import_module(_NAMES[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'aicsm_jax' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_MODULES, *_NAMES])
+
 
 __all__ = [
     "History",

@@ -15,9 +15,8 @@ import sys
 import typing
 from pathlib import Path
 
-import numpy as np
-
-from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
+if typing.TYPE_CHECKING:
+    import numpy as np
 
 TASKS = ["ball_in_cup", "basketball", "basketball2d", "toy"]  # tasks.TASK_NAMES
 TASK_HELP = (
@@ -43,19 +42,112 @@ _LEGACY_FLAGS = {
     "csm_kernel": "--kernel",
     "csm_selection": "--selection",
 }
-# Fields whose command-line default is derived from another setting.
-_DERIVED_DEFAULTS = {
-    "n_best": (
-        f"min(n_rollouts, {DEFAULT_N_BEST})",
-        lambda a: default_n_best(a.n_rollouts),
-    )
-}
+
+
+def _derived_defaults() -> dict:
+    """Fields whose command-line default is derived from another setting.
+
+    (A function: the parser imports JAX, the module does not, so a Ctrl-C
+    while it starts is handled by ``main``.)
+    """
+    from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
+
+    return {
+        "n_best": (
+            f"min(n_rollouts, {DEFAULT_N_BEST})",
+            lambda a: default_n_best(a.n_rollouts),
+        )
+    }
 
 
 def _fail(msg: str) -> typing.NoReturn:
     """Exits with status 1 and ``error: msg`` on stderr (a SystemExit carrying
     the message, so callers of ``main`` can read it)."""
     raise SystemExit(f"error: {msg}")
+
+
+def _check_out(out: str | None, flag: str = "--out") -> None:
+    """Refuses an empty ``--out`` (it would write into the current folder)."""
+    if out is not None and not str(out).strip():
+        _fail(f"{flag} must name a folder or file, got {out!r}")
+
+
+def _os_error(e: OSError) -> str:
+    from aicsm_jax.io import os_error_text
+
+    return os_error_text(e)
+
+
+def _finite(x: float) -> float | None:
+    """A summary's number: None (JSON null) for NaN or inf."""
+    import numpy as np
+
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _number_flags(args, flags: dict) -> None:
+    """Refuses a numeric flag outside its range or not finite (one line).
+
+    Args:
+      flags: attribute -> (flag, low, low open?); None values are skipped.
+    """
+    import numpy as np
+
+    for name, (flag, lo, open_lo) in flags.items():
+        v = getattr(args, name, None)
+        if v is None:
+            continue
+        if not np.isfinite(v):
+            _fail(f"{flag} must be a finite number, got {v}")
+        if lo is not None and (v <= lo if open_lo else v < lo):
+            _fail(f"{flag} must be {'>' if open_lo else '>='} {lo}, got {v}")
+
+
+# Signals that stop a command: a first Ctrl-C or SIGTERM raises
+# KeyboardInterrupt where the program is; the signal is remembered, so that an
+# interrupt something swallowed still ends the command with 128 + its number.
+_SIGNALLED: list[int] = []
+# While the parser is built (JAX's and MuJoCo's extensions are imported), a
+# signal is only remembered: interrupting an extension's start can crash the
+# interpreter. It takes effect once they are in.
+_DEFERRED = [False]
+
+
+def _on_signal(signum, frame):
+    _SIGNALLED.append(signum)
+    if not _DEFERRED[0]:
+        raise KeyboardInterrupt
+
+
+def _unraisable(hook_args) -> None:
+    """An interrupt raised where Python ignores exceptions (a gc callback, a
+    ``__del__``) is sent again a moment later, so that it stops the command."""
+    if isinstance(hook_args.exc_value, KeyboardInterrupt) and _SIGNALLED:
+        import os
+        import threading
+
+        threading.Timer(0.05, os.kill, (os.getpid(), _SIGNALLED[0])).start()
+        return
+    sys.__unraisablehook__(hook_args)
+
+
+def _catch_signals() -> None:
+    import signal
+
+    _SIGNALLED.clear()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, _on_signal)
+        except ValueError:  # not the main thread: leave the handlers as they are
+            return
+    sys.unraisablehook = _unraisable
+
+
+def _interrupt_status() -> int:
+    import signal
+
+    return 128 + (_SIGNALLED[0] if _SIGNALLED else signal.SIGINT)
 
 
 def _version() -> str:
@@ -191,10 +283,11 @@ def _learner_config(args):
     from aicsm_jax.learners import LearnerConfig
 
     kw = {}
+    derived = _derived_defaults()
     for f in dataclasses.fields(LearnerConfig):
         v = getattr(args, f.name)
-        if f.name in _DERIVED_DEFAULTS and v is None:
-            v = _DERIVED_DEFAULTS[f.name][1](args)
+        if f.name in derived and v is None:
+            v = derived[f.name][1](args)
         if f.name == "learner":  # --learner active,random: a joint study
             v = v[0]
         kw[f.name] = v
@@ -225,6 +318,8 @@ def _make_task(name, kwargs: dict):
 
 def _load_policy(task, spec: str) -> np.ndarray:
     """A policy from 'demo' or a .npy file of shape (n_params,), real numbers."""
+    import numpy as np
+
     if spec == "demo":
         return np.asarray(task.demo_theta(), np.float32)
     path = Path(spec)
@@ -267,10 +362,14 @@ def compile_cache(path: str | None = None) -> None:
 
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
+    import numpy as np
+
     from aicsm_jax.analysis import updates_to_success
     from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
     from aicsm_jax.tasks import TaskError
 
+    _check_out(args.out)
+    _number_flags(args, {"horizon": ("--horizon", 0.0, True)})
     try:
         cfg = _learner_config(args)
         spec = StudySpec(
@@ -296,10 +395,10 @@ def cmd_run(args) -> int:
             force=args.force,
             progress=None if args.quiet else "bar",
         )
-    except (ResultsError, FileExistsError, ValueError, TaskError) as e:
+    except (ResultsError, ValueError, TaskError, MemoryError) as e:
         _fail(str(e))
     except OSError as e:
-        _fail(f"cannot write the study into --out {args.out}: {e}")
+        _fail(f"cannot write the study into --out {args.out}: {_os_error(e)}")
     except KeyboardInterrupt:
         if spec.learners:
             _interrupted(*(Path(args.out) / k for k in spec.parts()))
@@ -311,10 +410,10 @@ def cmd_run(args) -> int:
         return {
             "out": str(out),
             "fingerprint": fingerprint(spec),
-            "final_sp_exp_mean": float(hist["sp_exp"][:, -1].mean()),
-            "final_success_rate_mean": float(hist["success_rate"][:, -1].mean()),
+            "final_sp_exp_mean": _finite(hist["sp_exp"][:, -1].mean()),
+            "final_success_rate_mean": _finite(hist["success_rate"][:, -1].mean()),
             "seeds_all_success": int(ok.sum()),
-            "median_updates_to_all_success": float(np.median(first[ok]))
+            "median_updates_to_all_success": _finite(np.median(first[ok]))
             if ok.any()
             else None,
         }
@@ -326,40 +425,49 @@ def cmd_run(args) -> int:
         }
     else:
         msg = summary(hist, args.out, spec)
-    print(json.dumps(msg, indent=2))
+    print(json.dumps(msg, indent=2, allow_nan=False))
     return 0
 
 
 def _interrupted(*outs) -> typing.NoReturn:
     from aicsm_jax.study import ResultsError, load_config
 
+    import signal
+
+    how = "stopped by SIGTERM" if _SIGNALLED[:1] == [signal.SIGTERM] else "interrupted"
     for out in outs:
         try:
             meta = load_config(out)
             done = f"{meta['updates_done']} of {meta['spec']['learner']['n_updates']}"
             print(
-                f"interrupted: {out} keeps its finished chunks ({done} policy "
+                f"{how}: {out} keeps its finished chunks ({done} policy "
                 "updates); continue with the same command and --resume",
                 file=sys.stderr,
             )
         except ResultsError:
             print(
-                f"interrupted before the first chunk was saved in {out}",
+                f"{how} before the first chunk was saved in {out}; start it again "
+                "with the same command (add --force if --out holds files)",
                 file=sys.stderr,
             )
-    raise SystemExit(130)
+    raise SystemExit(_interrupt_status())
 
 
 def cmd_plot(args) -> int:
     from aicsm_jax.plots import plot_studies
     from aicsm_jax.study import ResultsError, load_results
 
+    _check_out(args.out)
     try:
         results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
     except ResultsError as e:
         _fail(str(e))
     out = args.out or args.dirs[0]
-    for p in plot_studies(results, out, metric=args.metric):
+    try:
+        paths = plot_studies(results, out, metric=args.metric)
+    except OSError as e:
+        _fail(f"cannot write the figures into {out}: {_os_error(e)}")
+    for p in paths:
         print(p)
     return 0
 
@@ -368,6 +476,7 @@ def cmd_export(args) -> int:
     from aicsm_jax import export
     from aicsm_jax.study import ResultsError, load_results
 
+    _check_out(args.out)
     try:
         results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
     except ResultsError as e:
@@ -399,14 +508,17 @@ def cmd_export(args) -> int:
     try:
         write_text(args.out, text)
     except OSError as e:
-        _fail(f"cannot write --out {args.out}: {e}")
+        _fail(f"cannot write --out {args.out}: {_os_error(e)}")
     print(args.out)
     return 0
 
 
 def cmd_rollout(args) -> int:
+    import numpy as np
+
     from aicsm_jax.tasks import protocol
 
+    _number_flags(args, {"horizon": ("--horizon", 0.0, True)})
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
@@ -415,15 +527,25 @@ def cmd_rollout(args) -> int:
         _fail(str(e))
     out = {k: np.asarray(getattr(res, k))[0].item() for k in protocol.RESULT_FIELDS}
     out.update(task=args.task, tau=args.tau, policy=args.policy)
-    print(json.dumps(out, indent=2))
+    from aicsm_jax.io import dumps
+
+    print(dumps(out, indent=2))
     return 0
 
 
 def cmd_render(args) -> int:
+    import numpy as np
+
     if args.frames < 1:
         _fail(f"--frames must be >= 1, got {args.frames}")
+    _check_out(args.out)
+    _number_flags(
+        args, {"horizon": ("--horizon", 0.0, True), "tau": ("--tau", None, False)}
+    )
     if (args.study is None) == (args.task is None):
         _fail("give --task (with --policy) or --study (with --seed)")
+    if args.allow_code and args.study is None:
+        _fail("--allow-code goes with --study (a --task is named by you already)")
     if args.study is not None:
         task, theta = _study_policy(args)
     else:
@@ -439,10 +561,10 @@ def cmd_render(args) -> int:
         paths = render.render_task(
             task, theta, args.tau, args.out, n_frames=args.frames
         )
-    except (ValueError, RuntimeError, protocol.TaskError) as e:
+    except (ValueError, RuntimeError, protocol.TaskError, MemoryError) as e:
         _fail(str(e))
     except OSError as e:
-        _fail(f"cannot write --out {args.out}: {e}")
+        _fail(f"cannot write --out {args.out}: {_os_error(e)}")
     for p in paths:
         print(p)
     return 0
@@ -474,7 +596,17 @@ def _study_policy(args):
     kw = {k: v for k, v in spec.task_kwargs.items() if k != "backend"}
     if args.horizon is not None:
         kw["horizon"] = args.horizon
-    task = _make_task(spec.task, kw)
+    from aicsm_jax.tasks import protocol
+
+    try:
+        task = protocol.load_recorded_task(
+            spec.task,
+            kw,
+            allow_code=args.allow_code,
+            where=f"{args.study}/config.json",
+        )
+    except (ValueError, TypeError) as e:
+        _fail(str(e))
     try:
         theta = export.csm_policy(res, args.seed, args.tau, task=task)
     except ValueError as e:
@@ -553,7 +685,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     add_dataclass_flags(
-        r, LearnerConfig, _LEGACY_FLAGS, _DERIVED_DEFAULTS, several=("learner",)
+        r, LearnerConfig, _LEGACY_FLAGS, _derived_defaults(), several=("learner",)
     )
     r.set_defaults(fn=cmd_run)
 
@@ -601,6 +733,12 @@ def build_parser() -> argparse.ArgumentParser:
     re_.add_argument("--horizon", type=float, default=None)
     re_.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
+    re_.add_argument(
+        "--allow-code",
+        action="store_true",
+        help="with --study: import and call the user task 'module:factory' its "
+        "config.json names (a results folder never runs code otherwise)",
+    )
     re_.set_defaults(fn=cmd_render)
 
     from aicsm_jax.experiments import cli as experiments_cli
@@ -610,12 +748,45 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    _catch_signals()
+    args = None
     try:
-        return args.fn(args)
-    except KeyboardInterrupt:
+        _DEFERRED[0] = True
+        try:
+            parser = build_parser()
+        finally:
+            _DEFERRED[0] = False
+        if _SIGNALLED:
+            raise KeyboardInterrupt
+        args = parser.parse_args(argv)
+        rc = args.fn(args)
+    except (KeyboardInterrupt, Exception):
+        # After a signal, whatever comes up is its consequence (an extension
+        # being imported turns it into an ImportError): not a traceback.
+        if not _SIGNALLED:
+            raise
+        print(
+            "interrupted" + ("; nothing was written" if args is None else ""),
+            file=sys.stderr,
+        )
+        return _interrupt_status()
+    finally:
+        if _SIGNALLED:  # stopping: a second Ctrl-C must not print a traceback
+            _ignore_signals()
+    if _SIGNALLED:  # an interrupt that something caught: never a silent rc 0
         print("interrupted", file=sys.stderr)
-        return 130
+        return _interrupt_status()
+    return rc
+
+
+def _ignore_signals() -> None:
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(sig, signal.SIG_IGN)
+        except ValueError:
+            return
 
 
 if __name__ == "__main__":  # pragma: no cover

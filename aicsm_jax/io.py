@@ -5,6 +5,7 @@ One writer for the whole package: studies, experiments, reports and scripts.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import math
@@ -12,40 +13,56 @@ import os
 import re
 import stat
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
 
 
-def atomic_write(
-    path: str | os.PathLike, write: Callable[[Any], None], mode: str = "wb"
-) -> None:
-    """Writes ``path`` through ``write(file)`` into a temporary file, then renames it.
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write; renamed onto ``path`` when the
+    block ends without an error, deleted when it raises.
 
-    Args:
-      path: the file to write; its folder is created if missing.
-      write: called with the open temporary file.
-      mode: ``"wb"`` or ``"w"``.
+    The rename replaces whatever ``path`` is, a symbolic link included: a write
+    never goes through a planted link. For writers that need a file name
+    (video encoders); ``atomic_write`` for those that take a file.
     """
     path = Path(path)
     make_folder(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
+        yield Path(tmp)
         # mkstemp makes 0600 files; results are meant to be shared like any file.
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
+        if os.path.lexists(tmp):
             os.unlink(tmp)
         raise
+
+
+def atomic_write(
+    path: str | os.PathLike, write: Callable[[Any], None], mode: str = "wb"
+) -> None:
+    """Writes ``path`` through ``write(file)`` into a temporary file, then renames it
+    (``atomic_path``: a link at ``path`` is replaced, never followed).
+
+    Args:
+      path: the file to write; its folder is created if missing.
+      write: called with the open temporary file.
+      mode: ``"wb"`` or ``"w"``.
+    """
+    with atomic_path(path) as tmp:
+        nofollow = lambda p, flags: os.open(p, flags | os.O_NOFOLLOW)  # noqa: E731
+        with open(tmp, mode, opener=nofollow) as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def finite_json(obj: Any) -> Any:

@@ -83,24 +83,62 @@ def device_info() -> dict:
     }
 
 
+# Bytes per world and control step a rollout holds at least (a planned pose and
+# velocity of two joints, float32): the lower bound of its trajectory.
+STEP_BYTES = 16
+
+
+def rollout_bytes(task, n_worlds: int) -> int:
+    """A lower bound of the memory of ``n_worlds`` rollouts of ``task`` at once,
+    from its control steps (``n_control``; 0 for a task without them)."""
+    steps = int(getattr(task, "n_control", 0) or 0)
+    return n_worlds * (steps * STEP_BYTES + task.n_params * 4)
+
+
 def estimate_bytes(learner, n_seeds: int, concurrent: int) -> dict:
     """A lower bound of the memory a study needs, from its shapes (nothing runs).
 
     Counts the carried state (twice: the old and the new of a chunk), the
     histories (three times: on the device, gathered, and written), and, per
-    seed run at once, the CSM fit's capacity x capacity matrices (about six).
+    seed run at once, the CSM fit's capacity x capacity matrices (about six)
+    and one update's rollouts (``rollout_bytes``, the larger of the policy
+    search's and the evaluation's batch).
 
     Returns:
-      dict of bytes: ``state``, ``history``, ``temporaries``, ``total``.
+      dict of bytes: ``state``, ``history``, ``temporaries``, ``rollouts``,
+      ``total``.
     """
     one = jax.eval_shape(learner.init, jax.ShapeDtypeStruct((2,), jnp.uint32))
     state = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(one))
     K, U, C = learner.n_tasks, learner.cfg.n_updates, learner.capacity
     hist = U * (6 + 3 * K) * 4
+    worlds = max(learner.cfg.n_rollouts, K)
     out = {
         "state": 2 * n_seeds * state,
         "history": 3 * n_seeds * hist,
         "temporaries": concurrent * 6 * C * C * 4,
+        "rollouts": concurrent * rollout_bytes(learner.task, worlds),
     }
     out["total"] = sum(out.values())
     return out
+
+
+def gb(n: float) -> str:
+    """Bytes in GB, for messages."""
+    return f"{n / 1e9:.3g} GB" if n >= 1e7 else "< 0.01 GB"
+
+
+def check_fits(nbytes: float, what: str, fix: str) -> None:
+    """Raises MemoryError (one sentence) where ``nbytes`` exceed what this
+    machine has (``available_bytes``), before anything is allocated.
+
+    Args:
+      what: what needs the memory, e.g. ``"--frames 1000000000"``.
+      fix: what to do, e.g. ``"use fewer --frames"``.
+    """
+    have = available_bytes()
+    if have is not None and nbytes > have:
+        raise MemoryError(
+            f"{what} needs at least {gb(nbytes)} but {gb(have)} are available on "
+            f"{jax.default_backend()}: {fix}"
+        )

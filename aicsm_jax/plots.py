@@ -83,10 +83,13 @@ def save(
     fig, out: Path, name: str, formats: Sequence[str], dpi: int = 150
 ) -> list[Path]:
     """Writes ``fig`` as ``out/name.<fmt>`` for each format; returns the paths."""
+    from aicsm_jax.io import atomic_write
+
     paths = []
     for fmt in formats:
         paths.append(out / f"{name}.{fmt}")
-        fig.savefig(paths[-1], dpi=dpi)
+        # beside, then renamed: never through a link planted at the name
+        atomic_write(paths[-1], lambda f, fmt=fmt: fig.savefig(f, format=fmt, dpi=dpi))
     return paths
 
 

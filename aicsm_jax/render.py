@@ -27,6 +27,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from aicsm_jax.io import atomic_path, atomic_write
+from aicsm_jax.machine import check_fits, rollout_bytes
+
 _BACKENDS = ("egl", "osmesa")
 
 
@@ -131,14 +134,17 @@ def write_gif(frames: np.ndarray, path: str | Path, fps: float) -> Path:
 
     frames = _check_frames(frames, fps)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in frames]
-    images[0].save(
+    atomic_write(
         path,
-        save_all=True,
-        append_images=images[1:],
-        duration=round(1000.0 / fps),
-        loop=0,
+        lambda f: images[0].save(
+            f,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=round(1000.0 / fps),
+            loop=0,
+        ),
     )
     return path
 
@@ -164,15 +170,14 @@ def write_mp4(frames: np.ndarray, path: str | Path, fps: float) -> Path:
     h, w = frames.shape[1:3]
     frames = np.pad(frames, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), atomic_path(path) as tmp:
         # imageio starts ffmpeg with subprocess (fork, then exec at once), which
         # JAX's at-fork hook warns about; nothing runs in the child before exec.
         warnings.filterwarnings(
             "ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning
         )
         with imageio.get_writer(
-            path,
+            tmp,
             format="FFMPEG",
             mode="I",
             fps=fps,
@@ -271,9 +276,11 @@ def write_filmstrip(
 
     fig = filmstrip_figure(frames, times, title=title, n_cols=n_cols)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    try:
+        atomic_write(path, lambda f: fig.savefig(f, format=fmt, dpi=150))
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -370,13 +377,29 @@ def render_task(
     if n_frames < 1:
         raise ValueError(f"n_frames must be >= 1, got {n_frames}")
     model = task.c_model(tau) if hasattr(task, "c_model") else task.mj_model
-    qpos = task.qpos_trajectory(theta, tau)
     dt = float(getattr(task, "qpos_dt", 0.01))
+    width = min(width, model.vis.global_.offwidth)
+    height = min(height, model.vis.global_.offheight)
+    # Bounded before anything is simulated or drawn: the poses, the animation's
+    # frames (one in ``step``) and the filmstrip's.
+    step = max(1, round(1.0 / (fps * dt)))
+    image = width * height * 3
+    poses = int(getattr(task, "n_control", 0) or 0)
+    check_fits(
+        rollout_bytes(task, 1)
+        + (poses // step + min(n_frames, poses or n_frames)) * image,
+        f"rendering {poses} poses and {n_frames} filmstrip frames",
+        "use fewer frames (--frames) or a shorter --horizon",
+    )
+    qpos = task.qpos_trajectory(theta, tau)
+    if n_frames > len(qpos):
+        raise ValueError(
+            f"n_frames (--frames) must be at most the rollout's {len(qpos)} poses, "
+            f"got {n_frames}"
+        )
     camera = getattr(task, "render_camera", None)
     if camera is None and model.ncam > 0:
         camera = 0  # the world file's camera (both scenes have a "side" view)
-    width = min(width, model.vis.global_.offwidth)
-    height = min(height, model.vis.global_.offheight)
     title = f"{task.name}, \u03c4 = {tau:g} {getattr(task, 'units', '')}".rstrip()
     if hasattr(task, "rollout_c"):
         r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))

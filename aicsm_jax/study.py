@@ -53,6 +53,7 @@ from aicsm_jax.machine import (
     available_bytes,
     device_info,
     estimate_bytes,
+    gb,
     peak_device_bytes,
     versions,
 )
@@ -467,9 +468,7 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
             st.state = _arrays_to_tree(template(), arrays)
         except KeyError as e:
             raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
-        res = load_results(
-            out, allow_incomplete=True, _min_updates=st.done, _meta=old
-        )
+        res = load_results(out, allow_incomplete=True, _min_updates=st.done, _meta=old)
         st.chunks.append({k: res[k][:, : st.done] for k in History._fields})
         report.note(f"resuming {out}: {st.done}/{n_total} policy updates already done")
     elif old["updates_done"] > 0 and not force:
@@ -500,7 +499,7 @@ def _check_chunk(task, hist, done: int) -> None:  # done: before the chunk
             s, j, k = (int(x[0]) for x in np.nonzero(bad))
             tau = np.asarray(task.tau_values)[k]
             raise protocol.TaskValueError(
-                f"{protocol.task_label(task)!r} returned {f} {v[s, j, k]!r} at tau "
+                f"{protocol.task_label(task)!r} returned {f} {float(v[s, j, k])} at tau "
                 f"{tau} (seed {s}, update {done + j + 1}); a task's "
                 f"{f} must be finite and in [{lo:g}, {hi:g}]: the study stops "
                 "(its finished chunks are kept)"
@@ -645,20 +644,18 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
     return {k: _histories(st.chunks) for k, st in studies.items()}
 
 
-def _gb(n: float) -> str:
-    return f"{n / 1e9:.3g} GB" if n >= 1e7 else "< 0.01 GB"
-
-
 def _check_memory(learner: Learner, spec: StudySpec, runner: _Runner) -> None:
     est = estimate_bytes(learner, runner.n_padded, runner.concurrent)
     have = available_bytes()
     if have is not None and est["total"] > have:
-        parts = ", ".join(f"{k} {_gb(v)}" for k, v in est.items() if k != "total")
+        parts = ", ".join(f"{k} {gb(v)}" for k, v in est.items() if k != "total")
         raise ResultsError(
-            f"this study needs at least {_gb(est['total'])} ({parts}) but "
-            f"{_gb(have)} are available on {jax.default_backend()}: use fewer "
-            f"seeds (--seeds, now {spec.n_seeds}) or updates (--updates, now "
-            f"{spec.learner.n_updates}); the CSM database grows with the updates"
+            f"this study needs at least {gb(est['total'])} ({parts}) but "
+            f"{gb(have)} are available on {jax.default_backend()}: use fewer "
+            f"seeds (--seeds, now {spec.n_seeds}), updates (--updates, now "
+            f"{spec.learner.n_updates}), rollouts (--rollouts, now "
+            f"{spec.learner.n_rollouts}) or a shorter --horizon; the CSM database "
+            "grows with the updates"
         )
 
 
@@ -769,6 +766,7 @@ def no_fingerprint(out_dir, resume: bool = False) -> str:
 
 def spec_diff(old: dict, new: dict) -> str:
     """The fields two spec JSONs differ in, as ``a.b: old -> new`` (a few)."""
+
     def flat(d, pre=""):
         if not isinstance(d, dict):
             return {pre: d}

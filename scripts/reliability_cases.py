@@ -43,7 +43,7 @@ TOY = ["run", "--task", "toy", *SIZES]
 BIC = ["run", "--task", "ball_in_cup", "--backend", "c", *SIZES]
 EXP = ["experiment", "active-vs-random", "--task", "toy", "--scale", "small"]
 
-FACTORYMOD = '''
+FACTORYMOD = """
 import sys
 import numpy as np
 from aicsm_jax.tasks import make_task
@@ -79,7 +79,7 @@ def bad_range(**kw):
 def marker(path="MARKER", **kw):
     open(path, "w").write("code ran")
     return make_task("ball_in_cup")
-'''
+"""
 RAISEMOD = 'raise ImportError("raisemod cannot be imported")\n'
 
 
@@ -358,8 +358,11 @@ CASES = [
         [*TOY, "--dasilva-task-updates", "0", "--learner", "dasilva"],
     ),
     *[
-        Case(n, f"rollout ball_in_cup --tau {t}", ["rollout", "--task", "ball_in_cup"]
-             + ["--backend", "c", "--tau", t])
+        Case(
+            n,
+            f"rollout ball_in_cup --tau {t}",
+            ["rollout", "--task", "ball_in_cup"] + ["--backend", "c", "--tau", t],
+        )
         for n, t in [(30, "nan"), (31, "inf"), (32, "-inf"), (33, "1e39"), (34, "-35")]
     ],
     Case(35, "run bic --horizon -1", [*BIC, "--horizon", "-1"]),
@@ -381,106 +384,292 @@ CASES = [
             (48, "os:getcwd"),
         ]
     ],
-    Case(49, "rollout --horizon 0", ["rollout", "--task", "ball_in_cup", "--backend"]
-         + ["c", "--tau", "35", "--horizon", "0"]),
-    Case(50, "rollout --horizon nan", ["rollout", "--task", "ball_in_cup"]
-         + ["--backend", "c", "--tau", "35", "--horizon", "nan"]),
-    Case(51, "render --tau nan", ["render", "--task", "ball_in_cup", "--tau", "nan"]
-         + ["--out", "r.gif"]),
-    Case(52, "render --frames 1e9", ["render", "--task", "ball_in_cup", "--tau", "35"]
-         + ["--frames", "1000000000", "--out", "r.gif"]),
-    Case(53, "render --study A --seed 99", setup=lambda w: ["render", "--study"]
-         + [str(_run_toy(w, "A")), "--seed", "99", "--tau", "35", "--out", "r.gif"]),
-    Case(54, "render --study A --seed -1", setup=lambda w: ["render", "--study"]
-         + [str(_run_toy(w, "A")), "--seed", "-1", "--tau", "35", "--out", "r.gif"]),
-    Case(55, "render --study toy-study", ["render", "--study", "toy-study", "--tau"]
-         + ["35", "--out", "r.gif"]),
-    Case(56, "plot results.npz with a pickled member", setup=_setup_pickle,
-         check=lambda w: "unpickled" if (w / "PICKLE_RAN").exists() else None),
-    Case(57, "plot sp_exp 1-D", setup=lambda w: ["plot", str(_edit_results(
-        w, "r1d", lambda a: a.update(sp_exp=a["sp_exp"][0])))]),
+    Case(
+        49,
+        "rollout --horizon 0",
+        ["rollout", "--task", "ball_in_cup", "--backend"]
+        + ["c", "--tau", "35", "--horizon", "0"],
+    ),
+    Case(
+        50,
+        "rollout --horizon nan",
+        ["rollout", "--task", "ball_in_cup"]
+        + ["--backend", "c", "--tau", "35", "--horizon", "nan"],
+    ),
+    Case(
+        51,
+        "render --tau nan",
+        ["render", "--task", "ball_in_cup", "--tau", "nan"] + ["--out", "r.gif"],
+    ),
+    Case(
+        52,
+        "render --frames 1e9",
+        ["render", "--task", "ball_in_cup", "--tau", "35"]
+        + ["--frames", "1000000000", "--out", "r.gif"],
+    ),
+    Case(
+        53,
+        "render --study A --seed 99",
+        setup=lambda w: ["render", "--study"]
+        + [str(_run_toy(w, "A")), "--seed", "99", "--tau", "35", "--out", "r.gif"],
+    ),
+    Case(
+        54,
+        "render --study A --seed -1",
+        setup=lambda w: ["render", "--study"]
+        + [str(_run_toy(w, "A")), "--seed", "-1", "--tau", "35", "--out", "r.gif"],
+    ),
+    Case(
+        55,
+        "render --study toy-study",
+        ["render", "--study", "toy-study", "--tau"] + ["35", "--out", "r.gif"],
+    ),
+    Case(
+        56,
+        "plot results.npz with a pickled member",
+        setup=_setup_pickle,
+        check=lambda w: "unpickled" if (w / "PICKLE_RAN").exists() else None,
+    ),
+    Case(
+        57,
+        "plot sp_exp 1-D",
+        setup=lambda w: [
+            "plot",
+            str(_edit_results(w, "r1d", lambda a: a.update(sp_exp=a["sp_exp"][0]))),
+        ],
+    ),
     Case(58, "plot sp_exp 4 rows", setup=lambda w: _setup_rows(w, "plot")),
     Case(59, "export sp_exp 4 rows", setup=lambda w: _setup_rows(w, "export")),
-    Case(60, "plot sp_exp all NaN", setup=lambda w: ["plot", str(_edit_results(
-        w, "rnan", lambda a: a.update(sp_exp=a["sp_exp"] * np.nan)))]),
-    Case(61, "resume checkpoint leaves cast to int32", setup=lambda w: [
-        *TOY, "--resume", "--out", str(_edit_ckpt(w, "ckint", lambda a: a.update(
-            {k: a[k].astype(np.int32) for k in _floats(a)})))]),
-    Case(62, "resume checkpoint updates_done='four'", setup=lambda w: [
-        *TOY, "--resume", "--out", str(_edit_ckpt(
-            w, "ckfour", lambda a: a.update(updates_done=np.str_("four"))))]),
-    Case(63, "resume checkpoint updates_done=-4", setup=lambda w: [
-        *TOY, "--resume", "--out", str(_edit_ckpt(
-            w, "ckneg", lambda a: a.update(updates_done=np.int64(-4))))]),
-    Case(64, "resume checkpoint float leaves NaN", setup=lambda w: [
-        *TOY, "--resume", "--out", str(_edit_ckpt(w, "cknan", lambda a: a.update(
-            {k: a[k] * np.nan for k in _floats(a)})))]),
-    Case(65, "plot config spec.seed NaN", setup=lambda w: ["plot", str(_edit_config(
-        w, "cseed", lambda m: m["spec"].update(seed=float("nan"))))]),
-    Case(66, "plot config updates_done null", setup=lambda w: ["plot", str(
-        _edit_config(w, "cnull", lambda m: m.update(updates_done=None)))]),
+    Case(
+        60,
+        "plot sp_exp all NaN",
+        setup=lambda w: [
+            "plot",
+            str(
+                _edit_results(
+                    w, "rnan", lambda a: a.update(sp_exp=a["sp_exp"] * np.nan)
+                )
+            ),
+        ],
+    ),
+    Case(
+        61,
+        "resume checkpoint leaves cast to int32",
+        setup=lambda w: [
+            *TOY,
+            "--resume",
+            "--out",
+            str(
+                _edit_ckpt(
+                    w,
+                    "ckint",
+                    lambda a: a.update({k: a[k].astype(np.int32) for k in _floats(a)}),
+                )
+            ),
+        ],
+    ),
+    Case(
+        62,
+        "resume checkpoint updates_done='four'",
+        setup=lambda w: [
+            *TOY,
+            "--resume",
+            "--out",
+            str(
+                _edit_ckpt(
+                    w, "ckfour", lambda a: a.update(updates_done=np.str_("four"))
+                )
+            ),
+        ],
+    ),
+    Case(
+        63,
+        "resume checkpoint updates_done=-4",
+        setup=lambda w: [
+            *TOY,
+            "--resume",
+            "--out",
+            str(_edit_ckpt(w, "ckneg", lambda a: a.update(updates_done=np.int64(-4)))),
+        ],
+    ),
+    Case(
+        64,
+        "resume checkpoint float leaves NaN",
+        setup=lambda w: [
+            *TOY,
+            "--resume",
+            "--out",
+            str(
+                _edit_ckpt(
+                    w,
+                    "cknan",
+                    lambda a: a.update({k: a[k] * np.nan for k in _floats(a)}),
+                )
+            ),
+        ],
+    ),
+    Case(
+        65,
+        "plot config spec.seed NaN",
+        setup=lambda w: [
+            "plot",
+            str(
+                _edit_config(w, "cseed", lambda m: m["spec"].update(seed=float("nan")))
+            ),
+        ],
+    ),
+    Case(
+        66,
+        "plot config updates_done null",
+        setup=lambda w: [
+            "plot",
+            str(_edit_config(w, "cnull", lambda m: m.update(updates_done=None))),
+        ],
+    ),
     Case(67, "plot config.json of 200 MB", setup=_setup_big_config),
-    Case(68, "run --out a symlink to a folder", expect="ok", json_out=True,
-         setup=lambda w: (w / "real").mkdir(exist_ok=True) or (
-             (w / "link").exists() or (w / "link").symlink_to(w / "real")
-         ) or [*TOY, "--out", str(w / "link" / "s")]),
-    Case(69, "run --out a unicode path", [*TOY, "--out", "résultats-ü"], "ok",
-         json_out=True),
-    Case(70, "plot the unicode study", setup=lambda w: _aicsm(
-        w, [*TOY, "--out", "résultats-p"]) and ["plot", "résultats-p"], expect="ok"),
-    Case(71, "run --out with a newline", [*TOY, "--out", "a\nb"], "any",
-         json_out=True),
-    Case(72, "export --out a folder", setup=lambda w: ["export", str(
-        _run_toy(w, "A")), "--out", str(w)]),
+    Case(
+        68,
+        "run --out a symlink to a folder",
+        expect="ok",
+        json_out=True,
+        setup=lambda w: (w / "real").mkdir(exist_ok=True)
+        or ((w / "link").exists() or (w / "link").symlink_to(w / "real"))
+        or [*TOY, "--out", str(w / "link" / "s")],
+    ),
+    Case(
+        69,
+        "run --out a unicode path",
+        [*TOY, "--out", "résultats-ü"],
+        "ok",
+        json_out=True,
+    ),
+    Case(
+        70,
+        "plot the unicode study",
+        setup=lambda w: _aicsm(w, [*TOY, "--out", "résultats-p"])
+        and ["plot", "résultats-p"],
+        expect="ok",
+    ),
+    Case(71, "run --out with a newline", [*TOY, "--out", "a\nb"], "any", json_out=True),
+    Case(
+        72,
+        "export --out a folder",
+        setup=lambda w: ["export", str(_run_toy(w, "A")), "--out", str(w)],
+    ),
     Case(73, "plot a missing folder", ["plot", "no-such-folder"]),
-    Case(74, "plot --out a read-only folder", setup=lambda w: (
-        (w / "ro").mkdir(exist_ok=True), os.chmod(w / "ro", 0o555)) and [
-        "plot", str(_run_toy(w, "A")), "--out", str(w / "ro" / "x" / "y")],
-        extra={"drop_dac": True}),
-    Case(75, "plot --out /proc/x", setup=lambda w: ["plot", str(_run_toy(w, "A")),
-         "--out", "/proc/x"]),
+    Case(
+        74,
+        "plot --out a read-only folder",
+        setup=lambda w: ((w / "ro").mkdir(exist_ok=True), os.chmod(w / "ro", 0o555))
+        and ["plot", str(_run_toy(w, "A")), "--out", str(w / "ro" / "x" / "y")],
+        extra={"drop_dac": True},
+    ),
+    Case(
+        75,
+        "plot --out /proc/x",
+        setup=lambda w: ["plot", str(_run_toy(w, "A")), "--out", "/proc/x"],
+    ),
     Case(76, "experiment --seeds 0", [*EXP, "--seeds", "0", "--out", "e76"]),
     Case(77, "experiment --updates -1", [*EXP, "--updates", "-1", "--out", "e77"]),
     Case(78, "experiment --seed 2**32", [*EXP, "--seed", "4294967296", "--out", "e"]),
     Case(79, "experiment --seed -5", [*EXP, "--seed", "-5", "--out", "e79"]),
     Case(80, "experiment --toy-params 0", [*EXP, "--toy-params", "0", "--out", "e"]),
-    Case(81, "experiment --task missingmod:f", ["experiment", "active-vs-random"]
-         + ["--task", "missingmod:f", "--scale", "small", "--out", "e81"]),
-    Case(82, "experiment --step-ms nan --dry-run", [*EXP, "--step-ms", "nan"]
-         + ["--dry-run", "--out", "e82"]),
+    Case(
+        81,
+        "experiment --task missingmod:f",
+        ["experiment", "active-vs-random"]
+        + ["--task", "missingmod:f", "--scale", "small", "--out", "e81"],
+    ),
+    Case(
+        82,
+        "experiment --step-ms nan --dry-run",
+        [*EXP, "--step-ms", "nan"] + ["--dry-run", "--out", "e82"],
+    ),
     Case(83, "experiment small toy", [*EXP, "--seeds", "2", "--out", "e83"], "ok"),
     # the planted-link, temp-file, provenance, signal and resume cases
-    Case(84, "render --study whose config names a user factory",
-         setup=_setup_render_code,
-         check=lambda w: "code in a results folder ran"
-         if (w / "MARKER_RENDER").exists() else None),
-    Case(85, "run with the lock file a link to another file",
-         setup=lambda w: _setup_lock_link(w, False), expect="any",
-         check=_check_lock_link(False)),
-    Case(86, "run with the lock file a dangling link",
-         setup=lambda w: _setup_lock_link(w, True), expect="any",
-         check=_check_lock_link(True)),
-    Case(87, "plot into a folder with symlinked PNGs", setup=_setup_png_link,
-         expect="any", check=_check_png_link),
-    Case(88, "resume beside a user's file named like a temp file",
-         setup=_setup_user_tmp, expect="ok", json_out=True, check=_check_user_tmp),
-    Case(89, "resume a config.json without its fingerprint", setup=_setup_no_fingerprint),
+    Case(
+        84,
+        "render --study whose config names a user factory",
+        setup=_setup_render_code,
+        check=lambda w: "code in a results folder ran"
+        if (w / "MARKER_RENDER").exists()
+        else None,
+    ),
+    Case(
+        85,
+        "run with the lock file a link to another file",
+        setup=lambda w: _setup_lock_link(w, False),
+        expect="any",
+        check=_check_lock_link(False),
+    ),
+    Case(
+        86,
+        "run with the lock file a dangling link",
+        setup=lambda w: _setup_lock_link(w, True),
+        expect="any",
+        check=_check_lock_link(True),
+    ),
+    Case(
+        87,
+        "plot into a folder with symlinked PNGs",
+        setup=_setup_png_link,
+        expect="any",
+        check=_check_png_link,
+    ),
+    Case(
+        88,
+        "resume beside a user's file named like a temp file",
+        setup=_setup_user_tmp,
+        expect="ok",
+        json_out=True,
+        check=_check_user_tmp,
+    ),
+    Case(
+        89, "resume a config.json without its fingerprint", setup=_setup_no_fingerprint
+    ),
     Case(90, "experiment: a garbage result.json", setup=_setup_exp_garbage),
-    Case(91, "experiment: two runs on one --out", setup=_setup_exp_twice,
-         expect="any"),
+    Case(91, "experiment: two runs on one --out", setup=_setup_exp_twice, expect="any"),
     Case(92, "run --out ''", [*TOY, "--out", ""]),
-    Case(93, "experiment --c-step-us -1 --dry-run", [*EXP, "--backend", "c"]
-         + ["--c-step-us", "-1", "--dry-run", "--out", "e93"]),
-    Case(94, "Ctrl-C after 0.5 s", [*TOY, "--out", "sig1"], "interrupt",
-         signal_at=(0.5, signal.SIGINT)),
-    Case(95, "Ctrl-C after 2 s", [*TOY, "--out", "sig2"], "interrupt",
-         signal_at=(2.0, signal.SIGINT)),
-    Case(96, "Ctrl-C after 5 s", [*TOY, "--out", "sig3"], "interrupt",
-         signal_at=(5.0, signal.SIGINT)),
-    Case(97, "SIGTERM after 5 s", [*TOY, "--out", "sig4"], "interrupt",
-         signal_at=(5.0, signal.SIGTERM)),
-    Case(98, "kill -9 a joint active,random study, resume", setup=_setup_joint_kill,
-         expect="ok", json_out=True),
+    Case(
+        93,
+        "experiment --c-step-us -1 --dry-run",
+        [*EXP, "--backend", "c"] + ["--c-step-us", "-1", "--dry-run", "--out", "e93"],
+    ),
+    Case(
+        94,
+        "Ctrl-C after 0.5 s",
+        [*TOY, "--out", "sig1"],
+        "interrupt",
+        signal_at=(0.5, signal.SIGINT),
+    ),
+    Case(
+        95,
+        "Ctrl-C after 2 s",
+        [*TOY, "--out", "sig2"],
+        "interrupt",
+        signal_at=(2.0, signal.SIGINT),
+    ),
+    Case(
+        96,
+        "Ctrl-C after 5 s",
+        [*TOY, "--out", "sig3"],
+        "interrupt",
+        signal_at=(5.0, signal.SIGINT),
+    ),
+    Case(
+        97,
+        "SIGTERM after 5 s",
+        [*TOY, "--out", "sig4"],
+        "interrupt",
+        signal_at=(5.0, signal.SIGTERM),
+    ),
+    Case(
+        98,
+        "kill -9 a joint active,random study, resume",
+        setup=_setup_joint_kill,
+        expect="ok",
+        json_out=True,
+    ),
 ]
 
 
@@ -580,9 +769,13 @@ def classify(case, rc, stdout, stderr, why, work) -> str:
         return "security"
     errors = [ln for ln in stderr.splitlines() if ln.startswith("error: ")]
     if case.expect == "interrupt":
-        hint = "--resume" in stderr or "before the first chunk" in stderr
-        return "clean" if rc in (130, 143) and hint else "silent" if rc == 0 else (
-            "unclear"
+        hint = "interrupted" in stderr or "stopped by SIGTERM" in stderr
+        return (
+            "clean"
+            if rc in (130, 143) and hint
+            else "silent"
+            if rc == 0
+            else ("unclear")
         )
     if rc == 0:
         if case.expect == "error":
@@ -617,15 +810,26 @@ def main(argv=None) -> int:
         try:
             row = run_case(case, work, a.timeout, a.mem_gb * 1e9)
         except Exception as e:  # noqa: BLE001 - a setup that failed is reported
-            row = {"n": case.n, "what": case.what, "verdict": "setup-failed",
-                   "rc": None, "peak_gb": 0, "last": f"{type(e).__name__}: {e}"[:200]}
+            row = {
+                "n": case.n,
+                "what": case.what,
+                "verdict": "setup-failed",
+                "rc": None,
+                "peak_gb": 0,
+                "last": f"{type(e).__name__}: {e}"[:200],
+            }
         rows.append(row)
         if a.v:
-            print(f"{row['n']:3d} {row['verdict']:10s} rc={row['rc']} "
-                  f"{row['peak_gb']}GB  {row['what']}  | {row['last']}", flush=True)
+            print(
+                f"{row['n']:3d} {row['verdict']:10s} rc={row['rc']} "
+                f"{row['peak_gb']}GB  {row['what']}  | {row['last']}",
+                flush=True,
+            )
     counts = Counter(r["verdict"] for r in rows)
-    print(f"{len(rows)} cases: " + ", ".join(f"{k} {v}" for k, v in sorted(
-        counts.items())))
+    print(
+        f"{len(rows)} cases: "
+        + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+    )
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))
     return 0

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 
 from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
 from aicsm_jax.experiments.common import COMMON, get_task, task_arg
+from aicsm_jax.io import os_error_text
+from aicsm_jax.study import ResultsError
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
@@ -159,8 +162,43 @@ def add_parser(subparsers) -> None:
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
 
+def check_numbers(args: argparse.Namespace) -> None:
+    """Exits with one line for a numeric flag out of its range or not finite."""
+
+    def fail(msg: str):
+        raise SystemExit(f"error: {msg}")
+
+    if not str(args.out).strip():
+        fail(f"--out must name a folder, got {args.out!r}")
+    if args.seed is not None and not 0 <= args.seed < 2**32:
+        fail(f"--seed must lie in [0, 2**32 - 1], got {args.seed}")
+    for name in ("step_ms", "world_us", "c_step_us"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v >= 0):
+            fail(f"--{name.replace('_', '-')} must be a finite number >= 0, got {v}")
+    if args.horizon is not None and not (
+        math.isfinite(args.horizon) and args.horizon > 0
+    ):
+        fail(f"--horizon must be a finite number > 0, got {args.horizon}")
+    ints = ["toy_params", "seeds"]
+    if args.exp != "all":
+        ints += [
+            f.name
+            for f in dataclasses.fields(REGISTRY[args.exp].options)
+            if f.name not in COMMON and f.name != "variants"
+        ]
+    for name in ints:
+        v = getattr(args, name, None)
+        if isinstance(v, bool) or v is None:
+            continue
+        for x in v if isinstance(v, list) else [v]:
+            if not 1 <= x < 2**31:
+                fail(f"--{name.replace('_', '-')} must lie in [1, 2**31 - 1], got {x}")
+
+
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
+    check_numbers(args)
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
     if not args.no_compile_cache:
@@ -204,6 +242,12 @@ def main(args: argparse.Namespace) -> int:
             runner.run_shared_power(t, args)
         for name, t in plan:
             runner.run_experiment(name, t, args)
-    except TaskError as e:  # a user task that cannot be loaded or is no task
+    except (TaskError, ResultsError, ValueError, MemoryError) as e:
+        # a user task that cannot be loaded, a study refused (busy, another
+        # study's files), settings that cannot run
         raise SystemExit(f"error: {e}") from None
+    except OSError as e:
+        raise SystemExit(
+            f"error: cannot write into --out {args.out}: {os_error_text(e)}"
+        ) from None
     return 0

@@ -99,7 +99,12 @@ def calibrate_c_step_us(paths) -> float | None:
     """
     per_step = []
     for p in paths:
-        r = json.loads(Path(p).read_text())
+        try:
+            r = json.loads(Path(p).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue  # an unreadable record says nothing of the time
+        if not isinstance(r, dict):
+            continue
         steps = r.get("physics_steps_per_rollout", 0) * r.get("rollouts", 0)
         if r.get("config", {}).get("backend") != "c" or not steps:
             continue
@@ -262,7 +267,18 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
 # ------------------------------------------------------------------ the run
 def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
     """A finished result this run re-analyses, None to run; exits if refused."""
-    old = json.loads(path.read_text())
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise SystemExit(
+            f"error: {path} is unreadable or truncated ({e}); pass --force to "
+            "compute it again, or another --out"
+        ) from None
+    if not isinstance(old, dict) or not isinstance(old.get("config", {}), dict):
+        raise SystemExit(
+            f"error: {path} is not an experiment's result; pass --force to compute "
+            "it again, or another --out"
+        )
     new_cfg = jsonable(config)
     changed = {
         k

@@ -339,8 +339,7 @@ def from_factory(name: str, **kwargs):
         ) from e
     except (Exception, SystemExit) as e:  # the user's module failed as it ran
         raise TaskValueError(
-            f"task {name!r}: importing module {mod_name!r} failed: "
-            f"{_what(e)}"
+            f"task {name!r}: importing module {mod_name!r} failed: {_what(e)}"
         ) from e
     obj = mod
     for part in attr.split("."):
@@ -411,7 +410,7 @@ def check_outputs(task, result, taus, where: str = "evaluate") -> None:
             i = int(np.argmax(bad))
             rng = f" in [{lo:g}, {hi:g}]" if f in REWARD_RANGES else ""
             raise TaskValueError(
-                f"{_label(task)}: {where}.{f} is {v[i]!r} at tau {taus[i]}; it "
+                f"{_label(task)}: {where}.{f} is {float(v[i])} at tau {taus[i]}; it "
                 f"must be finite{rng} (aicsm_jax.tasks.protocol)"
             )
 
