@@ -136,12 +136,29 @@ def _catch_signals() -> None:
     import signal
 
     _SIGNALLED.clear()
+    _PREVIOUS.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
         try:
-            signal.signal(sig, _on_signal)
+            _PREVIOUS[sig] = signal.signal(sig, _on_signal)
         except ValueError:  # not the main thread: leave the handlers as they are
             return
+    _PREVIOUS["unraisable"] = sys.unraisablehook
     sys.unraisablehook = _unraisable
+
+
+_PREVIOUS: dict = {}
+
+
+def _restore_signals() -> None:
+    """The handlers ``main`` found (called in-process, it leaves them as they were)."""
+    import signal
+
+    for sig, handler in _PREVIOUS.items():
+        if sig == "unraisable":
+            sys.unraisablehook = handler
+        else:
+            signal.signal(sig, handler)
+    _PREVIOUS.clear()
 
 
 def _interrupt_status() -> int:
@@ -519,11 +536,14 @@ def cmd_rollout(args) -> int:
     from aicsm_jax.tasks import protocol
 
     _number_flags(args, {"horizon": ("--horizon", 0.0, True)})
+    from aicsm_jax.machine import check_rollout
+
     task = _make_task(args.task, _task_kwargs(args))
     theta = _load_policy(task, args.policy)
     try:
+        check_rollout(task)
         res = protocol.rollout(task, theta[None], np.array([args.tau], np.float32))
-    except ValueError as e:
+    except (ValueError, MemoryError) as e:
         _fail(str(e))
     out = {k: np.asarray(getattr(res, k))[0].item() for k in protocol.RESULT_FIELDS}
     out.update(task=args.task, tau=args.tau, policy=args.policy)
@@ -773,6 +793,8 @@ def main(argv=None) -> int:
     finally:
         if _SIGNALLED:  # stopping: a second Ctrl-C must not print a traceback
             _ignore_signals()
+        else:
+            _restore_signals()
     if _SIGNALLED:  # an interrupt that something caught: never a silent rc 0
         print("interrupted", file=sys.stderr)
         return _interrupt_status()

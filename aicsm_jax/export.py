@@ -158,7 +158,9 @@ def write_csv(results: dict, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
-def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
+def csm_policy(
+    results: dict, seed: int, tau: float, task=None, *, allow_code: bool = False
+) -> np.ndarray:
     """The policy theta (P,) the learned CSM of run ``seed`` predicts at ``tau``.
 
     The CSM is fitted on the saved database of that seed (``db_*`` of
@@ -172,17 +174,20 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
       seed: run index in [0, n_seeds).
       tau: task parameter, in the task's range (task units).
       task: the study's task, if already built (a study of a task object needs it).
+      allow_code: build a user task ``"module:factory"`` the study's config
+        names (imports and runs that module); without it such a study needs
+        ``task``: a results folder never runs code on its own.
 
     Raises:
       ValueError: no saved database (a study of an older version), a seed or
-        tau out of range.
+        tau out of range; a user task's factory without ``allow_code``.
     """
     import jax
 
     from aicsm_jax import csm
     from aicsm_jax.learners import Learner
     from aicsm_jax.study import DB_KEYS, StudySpec
-    from aicsm_jax.tasks import load_task
+    from aicsm_jax.tasks import protocol
 
     missing = [k for k in DB_KEYS.values() if k not in results]
     if missing:
@@ -194,8 +199,10 @@ def csm_policy(results: dict, seed: int, tau: float, task=None) -> np.ndarray:
     if not 0 <= seed < n_seeds:
         raise ValueError(f"seed must lie in [0, {n_seeds - 1}], got {seed}")
     spec = StudySpec.from_json(results["meta"]["spec"])
-    if task is None:
-        task = load_task(spec.task, **spec.task_kwargs)  # a task object: pass it
+    if task is None:  # a task object: pass it
+        task = protocol.load_recorded_task(
+            spec.task, spec.task_kwargs, allow_code=allow_code, where="its config.json"
+        )
     learner = Learner(task, spec.learner)
     if not (task.tau_low - 1e-6 <= tau <= task.tau_high + 1e-6):
         raise ValueError(

@@ -95,6 +95,24 @@ def rollout_bytes(task, n_worlds: int) -> int:
     return n_worlds * (steps * STEP_BYTES + task.n_params * 4)
 
 
+def check_rollout(task, n_worlds: int = 1) -> None:
+    """Raises MemoryError where ``n_worlds`` rollouts of ``task`` cannot fit
+    (``rollout_bytes``), or have more control steps than a compiled loop counts
+    (int32), before anything is traced."""
+    steps = int(getattr(task, "n_control", 0) or 0)
+    fix = "use a shorter --horizon"
+    if steps > 2**31 - 1:
+        raise MemoryError(
+            f"a rollout of {getattr(task, 'name', 'the task')} has {steps} control "
+            f"steps, more than 2**31 - 1: {fix}"
+        )
+    check_fits(
+        rollout_bytes(task, n_worlds),
+        f"{n_worlds} rollout(s) of {steps} control steps",
+        fix,
+    )
+
+
 def estimate_bytes(learner, n_seeds: int, concurrent: int) -> dict:
     """A lower bound of the memory a study needs, from its shapes (nothing runs).
 

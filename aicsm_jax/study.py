@@ -51,6 +51,7 @@ from aicsm_jax.io import write_npz as _write_npz
 from aicsm_jax.learners import History, Learner
 from aicsm_jax.machine import (
     available_bytes,
+    check_rollout,
     device_info,
     estimate_bytes,
     gb,
@@ -460,7 +461,7 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
             or not 0 <= int(done) <= n_total
         ):
             raise ResultsError(
-                f"{out}/checkpoint.npz records {done!r} updates done; expected an "
+                f"{out}/checkpoint.npz records {done.tolist()!r} updates done; expected an "
                 f"integer in [0, {n_total}]: it was damaged or edited"
             )
         st.done = int(done)
@@ -484,6 +485,7 @@ def _load_task(spec: StudySpec):
     """The spec's task; a user task (not built-in) is also run once on its
     demonstration, so one that returns NaN or rewards out of range fails now."""
     task = load_task(spec.task, **spec.task_kwargs)
+    check_rollout(task, spec.learner.n_rollouts)
     if not (isinstance(spec.task, str) and spec.task in TASK_NAMES):
         protocol.probe(task)
     return task

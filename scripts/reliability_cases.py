@@ -32,7 +32,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -93,7 +93,6 @@ class Case:
     check: object = None  # fn(work) -> str | None: a security finding
     signal_at: tuple | None = None  # (seconds, signum)
     json_out: bool = False
-    extra: dict = field(default_factory=dict)
 
 
 # -- helpers of the setups ---------------------------------------------------------
@@ -250,7 +249,7 @@ def _setup_png_link(work):
 
 
 def _check_png_link(work):
-    if (work / "victim.png").read_text() != "precious":
+    if (work / "victim.png").read_bytes() != b"precious":
         return "plot wrote through a planted symlink"
     return None
 
@@ -317,7 +316,11 @@ def _setup_joint_kill(work):
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    time.sleep(7)
+    t0 = time.monotonic()  # killed once the first chunk is on disk
+    while not (d / "random" / "results.npz").exists():
+        if time.monotonic() > t0 + 200:
+            break
+        time.sleep(0.05)
     p.kill()
     p.wait()
     return [*argv, "--resume"]
@@ -559,10 +562,9 @@ CASES = [
     Case(73, "plot a missing folder", ["plot", "no-such-folder"]),
     Case(
         74,
-        "plot --out a read-only folder",
-        setup=lambda w: ((w / "ro").mkdir(exist_ok=True), os.chmod(w / "ro", 0o555))
-        and ["plot", str(_run_toy(w, "A")), "--out", str(w / "ro" / "x" / "y")],
-        extra={"drop_dac": True},
+        "plot --out a folder under a file (unwritable)",
+        setup=lambda w: (w / "afile").write_text("a file")
+        and ["plot", str(_run_toy(w, "A")), "--out", str(w / "afile" / "x")],
     ),
     Case(
         75,
@@ -694,9 +696,6 @@ def run_case(case: Case, work: Path, timeout: float, mem: float) -> dict:
     argv = list(case.setup(work) if case.setup else case.argv)
     if argv[0] == "run" and "--out" not in argv:
         argv += ["--out", f"out{case.n}"]
-    preexec = None
-    if case.extra.get("drop_dac") and os.geteuid() == 0:
-        preexec = _drop_root
     p = subprocess.Popen(
         [sys.executable, "-m", "aicsm_jax.cli", *argv],
         cwd=work,
@@ -705,7 +704,7 @@ def run_case(case: Case, work: Path, timeout: float, mem: float) -> dict:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
-        preexec_fn=preexec,
+        preexec_fn=_default_signals,
     )
     t0, peak, why = time.monotonic(), 0, None
     sent = False
@@ -744,9 +743,11 @@ def run_case(case: Case, work: Path, timeout: float, mem: float) -> dict:
     }
 
 
-def _drop_root():
-    os.setgid(65534)
-    os.setuid(65534)
+def _default_signals():
+    """The child takes SIGINT as a terminal's Ctrl-C, even where this script
+    runs in the background (where the shell makes it ignore SIGINT)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _strict_json(text: str) -> bool:

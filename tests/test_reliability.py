@@ -302,3 +302,598 @@ def test_progress_lines_name_the_studys_folder(tmp_path):
     lines.clear()
     run_study(SPEC, None, progress=lines.append)
     assert lines and all(ln.startswith("[toy/active] ") for ln in lines)
+
+
+# -- Trust: a results folder never runs code -----------------------------------------
+MARKER_MOD = """
+from aicsm_jax.tasks import make_task
+
+def make(path, **kw):
+    open(path, "w").write("code ran")
+    return make_task("toy")
+"""
+
+
+def _as_user_task_study(src, dst, marker):
+    """A copy of ``src`` whose config (and files, consistently fingerprinted)
+    names a user factory that writes ``marker`` when called."""
+    from aicsm_jax.spec import fingerprint
+
+    d = _copy(src, dst)
+    meta = json.loads((d / "config.json").read_text())
+    meta["spec"]["task"] = "trust_marker_mod:make"
+    meta["spec"]["task_kwargs"] = {"path": str(marker)}
+    meta["fingerprint"] = fingerprint(meta["spec"])
+    (d / "config.json").write_text(json.dumps(meta))
+    with np.load(d / "results.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["fingerprint"] = np.str_(meta["fingerprint"])
+    np.savez(d / "results.npz", **arrays)
+    return d
+
+
+@pytest.fixture()
+def marker_module(tmp_path, monkeypatch):
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "trust_marker_mod.py").write_text(MARKER_MOD)
+    monkeypatch.syspath_prepend(str(mods))
+    return tmp_path / "MARKER"
+
+
+def test_render_of_a_folder_naming_a_user_factory_never_runs_it(
+    studies, tmp_path, capsys, marker_module
+):
+    out, _, _, _ = studies
+    d = _as_user_task_study(out, tmp_path / "evil", marker_module)
+    argv = ["render", "--study", str(d), "--tau", "35", "--out", str(tmp_path / "r")]
+    _one_line_error(capsys, argv, "--allow-code")
+    assert not marker_module.exists()
+    # consent given: the factory runs (then the toy task has no scene)
+    _one_line_error(capsys, [*argv, "--allow-code"], "rendering needs")
+    assert marker_module.exists()
+
+
+def test_csm_policy_of_a_folder_naming_a_user_factory_never_runs_it(
+    studies, tmp_path, marker_module
+):
+    from aicsm_jax import export
+    from aicsm_jax.tasks import TaskError
+
+    out, _, _, _ = studies
+    res = load_results(_as_user_task_study(out, tmp_path / "evil", marker_module))
+    with pytest.raises(TaskError, match="allow_code"):
+        export.csm_policy(res, 0, 35.0)
+    assert not marker_module.exists()
+
+
+# -- Trust: writes never follow planted links ----------------------------------------
+@pytest.mark.parametrize("dangling", [False, True], ids=["to-a-file", "dangling"])
+def test_a_planted_lock_link_is_refused_and_its_target_untouched(
+    dangling, tmp_path, capsys
+):
+    victim = tmp_path / "victim.txt"
+    if not dangling:
+        victim.write_text("precious")
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / ".aicsm_jax.lock").symlink_to(victim)
+    _one_line_error(capsys, ["run", *TOY, "--out", str(out)], "symbolic link")
+    if dangling:
+        assert not victim.exists()
+    else:
+        assert victim.read_text() == "precious"
+
+
+def test_a_hard_linked_lock_file_is_refused(tmp_path):
+    from aicsm_jax.io import FolderLock
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / ".aicsm_jax.lock").hardlink_to(victim)
+    with pytest.raises(OSError, match="not a plain file of its own"):
+        FolderLock(tmp_path / "s").__enter__()
+    assert victim.read_text() == "precious"
+
+
+def test_plot_never_writes_through_a_planted_png_link(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    victim = tmp_path / "victim.png"
+    victim.write_text("precious")
+    (d / "skill_performance.png").symlink_to(victim)
+    cli.main(["plot", str(d)])
+    assert victim.read_text() == "precious"
+    png = d / "skill_performance.png"
+    assert not png.is_symlink() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_start_up_cleans_only_the_temp_files_this_package_names(studies, tmp_path):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    ours = d / ".checkpoint.npz.a1b2c3d4.tmp"
+    ours.write_bytes(b"half a file")
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    users = [d / ".my.notes.tmp", d / ".notes.txt.abcdefgh.tmp", d / ".x.y.tmp"]
+    for p in users:
+        p.write_text("a user's file")
+    link = d / ".results.npz.zzzzzzzz.tmp"  # a link named like ours: not deleted
+    link.symlink_to(victim)
+    run_study(SPEC, d, resume=True, progress=None)
+    assert not ours.exists()
+    assert all(p.exists() for p in users) and link.is_symlink()
+    assert victim.read_text() == "precious"
+
+
+# -- Trust: the fingerprint hole -----------------------------------------------------
+def test_a_config_without_fingerprint_is_refused_and_force_adopts_only_its_own(
+    studies, tmp_path, capsys
+):
+    out, other, _, _ = studies
+    # another study's checkpoint and results under this study's spec, no fingerprint
+    d = _copy(other, tmp_path / "d")
+    meta = json.loads((d / "config.json").read_text())
+    meta["spec"] = json.loads((out / "config.json").read_text())["spec"]
+    del meta["fingerprint"]
+    meta.update(updates_done=2, complete=False)
+    (d / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ResultsError, match="has no fingerprint.*--force"):
+        run_study(SPEC, d, resume=True, progress=None)
+    with pytest.raises(ResultsError, match="from another study"):
+        run_study(SPEC, d, resume=True, force=True, progress=None)
+    _one_line_error(capsys, ["plot", str(d), "--partial"], "has no fingerprint")
+    # its own files: adopted, and the study finishes
+    e = _copy(out, tmp_path / "e")
+    _set_config(e, updates_done=2, complete=False)
+    meta = json.loads((e / "config.json").read_text())
+    del meta["fingerprint"]
+    (e / "config.json").write_text(json.dumps(meta))
+    run_study(SPEC, e, resume=True, force=True, progress=None)
+    assert load_results(e)["meta"]["complete"]
+
+
+# -- Trust: bounded work -------------------------------------------------------------
+def test_render_sizes_are_bounded_before_work(tmp_path, capsys):
+    base = ["render", "--task", "ball_in_cup", "--tau", "35", "--out"]
+    base.append(str(tmp_path / "r.gif"))
+    _one_line_error(capsys, [*base, "--horizon", "1e9"], "shorter --horizon")
+    _one_line_error(
+        capsys,
+        [*base, "--horizon", "0.1", "--frames", "1000000000"],
+        "must be at most the rollout's",
+    )
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("cmd", ["run", "rollout"])
+def test_a_horizon_that_cannot_fit_is_one_line(cmd, tmp_path, capsys):
+    if cmd == "run":
+        argv = ["run", *TOY[2:], "--task", "ball_in_cup", "--backend", "c"]
+        argv += ["--out", str(tmp_path / "s")]
+    else:
+        argv = ["rollout", "--task", "ball_in_cup", "--backend", "c", "--tau", "35"]
+    _one_line_error(capsys, [*argv, "--horizon", "1e9"], "shorter --horizon")
+
+
+# -- Trust: no tracebacks ------------------------------------------------------------
+FAULTY_MOD = """
+import sys
+import numpy as np
+from aicsm_jax.tasks import make_task
+
+def boom(**kw):
+    raise RuntimeError("boom")
+
+def sysexit(**kw):
+    sys.exit(0)
+
+class _Wrap:
+    def __init__(self, bad):
+        self._t, self._bad, self.name = make_task("toy"), bad, "wrapped_" + bad
+    def __getattr__(self, k):
+        return getattr(self._t, k)
+    def evaluate(self, thetas, taus):
+        r = self._t.evaluate(thetas, taus)
+        if self._bad == "nan":
+            return r._replace(reward_exp=r.reward_exp * float("nan"))
+        return r._replace(reward_exp=r.reward_exp * 0 + 5.0)
+
+def nan_task(**kw):
+    return _Wrap("nan")
+
+def bad_range(**kw):
+    return _Wrap("range")
+"""
+
+
+@pytest.fixture()
+def faulty_module(tmp_path, monkeypatch):
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "trust_faulty_mod.py").write_text(FAULTY_MOD)
+    (mods / "trust_raise_mod.py").write_text("raise ImportError('cannot')\n")
+    (mods / "trust_exit_mod.py").write_text("import sys\nsys.exit(3)\n")
+    monkeypatch.syspath_prepend(str(mods))
+
+
+@pytest.mark.parametrize(
+    "task,match",
+    [
+        ("trust_faulty_mod:boom", "RuntimeError: boom"),
+        ("trust_faulty_mod:sysexit", "it called sys.exit(0)"),
+        ("trust_raise_mod:make", "cannot import module"),
+        ("trust_exit_mod:make", "it called sys.exit(3)"),
+        ("trust_faulty_mod:nan_task", "'wrapped_nan'"),
+        ("trust_faulty_mod:bad_range", "reward_exp is 5.0"),
+    ],
+)
+def test_a_user_task_that_fails_is_one_line(
+    task, match, faulty_module, tmp_path, capsys
+):
+    argv = ["run", *TOY[2:], "--task", task, "--out", str(tmp_path / "s")]
+    _one_line_error(capsys, argv, match)
+    assert not (tmp_path / "s" / "results.npz").exists()
+
+
+def test_a_chunk_with_bad_rewards_stops_the_study_with_the_tasks_name():
+    from aicsm_jax.learners import History
+    from aicsm_jax.study import _check_chunk
+    from aicsm_jax.tasks import TaskError, make_task
+
+    toy = make_task("toy")
+    K = len(toy.tau_values)
+    ok = np.full((2, 2, K), 0.5, np.float32)
+    hist = History(*[ok] * 9)._replace(reward_lin=-ok)
+    _check_chunk(toy, hist, 4)
+    bad = ok.copy()
+    bad[1, 1, 3] = np.nan
+    with pytest.raises(
+        TaskError,
+        match=r"'toy' returned reward_exp nan at tau .* "
+        r"\(seed 1, update 6\)",
+    ):
+        _check_chunk(toy, hist._replace(reward_exp=bad), 4)
+    with pytest.raises(TaskError, match="reward_lin 0.5"):
+        _check_chunk(toy, hist._replace(reward_lin=ok), 4)
+
+
+@pytest.mark.slow
+def test_nan_rewards_mid_study_stop_it_with_the_tasks_name(tmp_path):
+    from aicsm_jax.tasks import TaskError, make_task
+
+    toy = make_task("toy")
+    demo = np.asarray(toy.demo_theta())
+
+    class Late:  # right on its demonstration; NaN at the last tau once it moves
+        name, units, n_params = "late_nan", toy.units, toy.n_params
+        tau_values, tau_low, tau_high, tau0 = (
+            toy.tau_values,
+            toy.tau_low,
+            toy.tau_high,
+            toy.tau0,
+        )
+        demo_theta, exploration_std = toy.demo_theta, toy.exploration_std
+
+        def evaluate(self, thetas, taus):
+            import jax.numpy as jnp
+
+            r = toy.evaluate(thetas, taus)
+            moved = jnp.any(thetas != demo, axis=-1)
+            bad = moved & (taus >= float(toy.tau_values[-1]) - 1e-3)  # not tau0
+            return r._replace(reward_exp=jnp.where(bad, jnp.nan, r.reward_exp))
+
+    spec = StudySpec(task=Late(), learner=CFG, n_seeds=2, chunk=2)
+    with pytest.raises(TaskError, match=r"'late_nan' returned reward_exp nan"):
+        run_study(spec, tmp_path / "s", progress=None)
+
+
+def test_checkpoints_of_the_wrong_dtype_or_count_are_one_line(
+    studies, tmp_path, capsys
+):
+    out, _, _, _ = studies
+    for k, edit, match in [
+        (
+            "int",
+            lambda a: a.update(
+                {
+                    n: a[n].astype(np.int32)
+                    for n in a
+                    if n.startswith("leaf_") and a[n].dtype.kind == "f"
+                }
+            ),
+            "dtype int32",
+        ),
+        ("neg", lambda a: a.update(updates_done=np.int64(-4)), "records -4"),
+        ("str", lambda a: a.update(updates_done=np.str_("four")), "records"),
+        (
+            "nan",
+            lambda a: a.update(
+                {
+                    n: a[n] * np.nan
+                    for n in a
+                    if n.startswith("leaf_") and a[n].dtype.kind == "f"
+                }
+            ),
+            "non-finite policy",
+        ),
+    ]:
+        d = _copy(out, tmp_path / k)
+        _set_config(d, updates_done=2, complete=False)
+        with np.load(d / "checkpoint.npz") as z:
+            ck = {n: z[n] for n in z.files}
+        edit(ck)
+        np.savez(d / "checkpoint.npz", **ck)
+        _one_line_error(capsys, ["run", *TOY, "--out", str(d), "--resume"], match)
+
+
+@pytest.mark.parametrize(
+    "edit,match",
+    [
+        ({"updates_done": None}, "updates_done None"),
+        ({"updates_done": 99}, "updates_done 99"),
+        ({"fingerprint": 7}, "fingerprint 7"),
+    ],
+)
+def test_bad_config_values_are_one_line(studies, tmp_path, capsys, edit, match):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    _set_config(d, **edit)
+    _one_line_error(capsys, ["plot", str(d)], match)
+
+
+def test_bad_results_arrays_are_one_line(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    for k, edit, match in [
+        (
+            "rows",
+            lambda a: a.update(sp_exp=np.concatenate([a["sp_exp"]] * 2)),
+            "expected numbers of shape (2, 4",
+        ),
+        ("nan", lambda a: a.update(sp_exp=a["sp_exp"] * np.nan), "sp_exp is nan"),
+    ]:
+        d = _copy(out, tmp_path / k)
+        with np.load(d / "results.npz") as z:
+            arrays = {n: z[n] for n in z.files}
+        edit(arrays)
+        np.savez(d / "results.npz", **arrays)
+        _one_line_error(capsys, ["plot", str(d)], match)
+        _one_line_error(capsys, ["export", str(d)], match)
+
+
+def test_plot_into_an_unwritable_place_is_one_line(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    (tmp_path / "file").write_text("not a folder")
+    argv = ["plot", str(out), "--out", str(tmp_path / "file" / "figs")]
+    _one_line_error(capsys, argv, "has a file where a folder is needed")
+
+
+@pytest.mark.parametrize(
+    "flags,match",
+    [
+        (["--seeds", "0"], "--seeds must lie in [1"),
+        (["--updates", "-1"], "--updates must lie in [1"),
+        (["--seed", "4294967296"], "--seed must lie in [0, 2**32 - 1]"),
+        (["--toy-params", "0"], "--toy-params must lie in [1"),
+        (["--step-ms", "nan", "--dry-run"], "--step-ms must be a finite number"),
+        (["--c-step-us", "-1", "--dry-run"], "--c-step-us must be a finite number"),
+        (["--out", ""], "--out must name a folder"),
+    ],
+)
+def test_experiment_bad_numbers_are_one_line(flags, match, tmp_path, capsys):
+    argv = ["experiment", "active-vs-random", "--task", "toy", "--scale", "small"]
+    argv += ["--no-compile-cache", "--out", str(tmp_path / "e"), *flags]
+    _one_line_error(capsys, argv, match)
+
+
+def test_experiment_with_a_garbage_result_json_is_one_line(tmp_path, capsys):
+    r = tmp_path / "e" / "active-vs-random" / "toy"
+    r.mkdir(parents=True)
+    (r / "result.json").write_text("{garbage")
+    argv = ["experiment", "active-vs-random", "--task", "toy", "--scale", "small"]
+    argv += ["--no-compile-cache", "--out", str(tmp_path / "e")]
+    _one_line_error(capsys, argv, "is unreadable or truncated")
+
+
+def _signal_at_advance(monkeypatch, signum):
+    import os
+
+    from aicsm_jax import study
+
+    def advance(self, state, n, done):
+        os.kill(os.getpid(), signum)
+        import time
+
+        time.sleep(5)  # the handler interrupts this
+        raise AssertionError("the signal did not stop the study")
+
+    monkeypatch.setattr(study._Runner, "advance", advance)
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_sigterm_and_ctrl_c_give_the_resume_hint(
+    name, studies, tmp_path, capsys, monkeypatch
+):
+    import signal
+
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    _set_config(d, updates_done=2, complete=False)
+    with np.load(d / "checkpoint.npz") as z:
+        ck = {k: z[k] for k in z.files}
+    ck["updates_done"] = np.int64(2)
+    np.savez(d / "checkpoint.npz", **ck)
+    signum = getattr(signal, name)
+    _signal_at_advance(monkeypatch, signum)
+    try:
+        with pytest.raises(SystemExit) as e:
+            cli.main(["run", *TOY, "--out", str(d), "--resume"])
+    finally:
+        cli._restore_signals()
+    assert e.value.code == 128 + signum
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "--resume" in err and "2 of 4" in err
+
+
+def test_ctrl_c_while_starting_is_one_line_and_never_swallowed(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "aicsm_jax.cli",
+            "run",
+            *TOY,
+            "--out",
+            str(tmp_path / "s"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    time.sleep(0.8)  # importing JAX
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+
+
+# -- Trust: nothing silent -----------------------------------------------------------
+@pytest.mark.parametrize(
+    "flag,value,match",
+    [
+        ("--gp-learning-rate", "nan", "gp_learning_rate must be a finite"),
+        ("--gp-learning-rate", "-0.2", "gp_learning_rate must be > 0"),
+        ("--gp-init-noise", "inf", "gp_init_noise must be a finite"),
+        ("--sigma-decay", "inf", "sigma_decay must be a finite"),
+        ("--c-d", "-inf", "c_d must be a finite"),
+        ("--updates", "3000000000", "at most 2**31 - 1"),
+        ("--horizon", "nan", "--horizon must be a finite number"),
+    ],
+)
+def test_numeric_flags_out_of_range_are_one_line(flag, value, match, tmp_path, capsys):
+    argv = ["run", *TOY, f"{flag}={value}", "--out", str(tmp_path / "s")]
+    _one_line_error(capsys, argv, match)
+    assert not (tmp_path / "s").exists()
+
+
+def test_learner_config_numbers_are_validated():
+    for kw in [
+        {"gp_learning_rate": float("nan")},
+        {"gp_init_noise": float("inf")},
+        {"sigma_scale": 1e39},
+        {"gp_steps": 0},
+        {"gp_restarts": 0},
+    ]:
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            LearnerConfig(**kw).validate()
+
+
+def test_out_empty_is_refused(tmp_path, capsys, monkeypatch, studies):
+    monkeypatch.chdir(tmp_path)
+    _one_line_error(capsys, ["run", *TOY, "--out", ""], "--out must name")
+    _one_line_error(capsys, ["plot", str(studies[0]), "--out", ""], "--out must name")
+    assert not list(tmp_path.iterdir())
+
+
+def test_json_is_written_strict(tmp_path):
+    from aicsm_jax.io import write_json
+
+    write_json(tmp_path / "a.json", {"x": float("nan"), "y": [np.float32("inf"), 1.5]})
+
+    def bad(token):
+        raise ValueError(token)
+
+    got = json.loads((tmp_path / "a.json").read_text(), parse_constant=bad)
+    assert got == {"x": None, "y": [None, 1.5]}
+
+
+# -- Trust: errors that say what to do -----------------------------------------------
+def test_spec_differs_names_the_fields(studies, tmp_path):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    other = StudySpec(
+        task="toy", learner=CFG.replace(n_rollouts=5, n_best=5), n_seeds=2, chunk=2
+    )
+    with pytest.raises(ResultsError, match=r"learner\.n_rollouts: 4 -> 5"):
+        run_study(other, d, resume=True, progress=None)
+
+
+def test_out_that_is_a_file_is_a_sentence(tmp_path, capsys):
+    (tmp_path / "f").write_text("a file")
+    with pytest.raises(SystemExit) as e:
+        cli.main(["run", *TOY, "--out", str(tmp_path / "f")])
+    assert "[Errno" not in e.value.code and "is not a folder" in e.value.code
+
+
+# -- Trust: a joint study killed at every write resumes to the same bytes -----------
+class _Killed(BaseException):
+    """What a kill -9 at a write point leaves: the process stops there."""
+
+
+def _arrays(folder):
+    out = {}
+    for name in ("results.npz", "checkpoint.npz"):
+        with np.load(folder / name) as z:
+            out.update({f"{name}:{k}": z[k] for k in z.files if k != "meta_json"})
+    return out
+
+
+@pytest.mark.parametrize(
+    "kill_points",
+    [(2, 6), pytest.param(tuple(range(1, 40, 3)), marks=pytest.mark.slow)],
+    ids=["two-kills", "every-third-write"],
+)
+def test_a_joint_study_killed_at_write_points_ends_byte_identical(
+    kill_points, tmp_path, monkeypatch
+):
+    from aicsm_jax import study
+
+    spec = StudySpec(
+        task="toy", learner=CFG, n_seeds=2, chunk=2, learners=("active", "random")
+    )
+    run_study(spec, tmp_path / "ref", progress=None)
+    ref = {k: _arrays(tmp_path / "ref" / k) for k in ("active", "random")}
+
+    real_npz, real_json = study._write_npz, study._write_json
+    count = {"n": 0, "kill_at": 0}
+
+    def counted(real):
+        def write(path, obj):
+            count["n"] += 1
+            if count["n"] == count["kill_at"]:
+                raise _Killed  # before this write: the file keeps its old bytes
+            real(path, obj)
+
+        return write
+
+    monkeypatch.setattr(study, "_write_npz", counted(real_npz))
+    monkeypatch.setattr(study, "_write_json", counted(real_json))
+    d = tmp_path / "joint"
+    kills = 0
+    for kill_at in (*kill_points, 0):  # 0: the last run is not killed
+        count.update(n=0, kill_at=kill_at)
+        resume = (d / "active" / "config.json").exists()
+        try:
+            run_study(spec, d, resume=resume, force=True, progress=None)
+        except _Killed:
+            kills += 1
+            continue
+        break
+    assert kills == len(kill_points)
+    for k in ("active", "random"):
+        got = _arrays(d / k)
+        assert got.keys() == ref[k].keys()
+        for name, a in ref[k].items():
+            assert got[name].dtype == a.dtype and got[name].tobytes() == a.tobytes(), (
+                name
+            )
+        assert load_results(d / k)["meta"]["complete"]
