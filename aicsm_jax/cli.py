@@ -695,7 +695,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--force",
         action="store_true",
         help="start from update 0 where --resume finds no checkpoint, or --out holds "
-        "results without a config.json (they are overwritten)",
+        "results without a config.json (they are overwritten); with --resume, "
+        "adopt a config.json without its fingerprint (its files must match)",
     )
     r.add_argument(
         "--no-compile-cache",

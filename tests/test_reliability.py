@@ -897,3 +897,56 @@ def test_a_joint_study_killed_at_write_points_ends_byte_identical(
                 name
             )
         assert load_results(d / k)["meta"]["complete"]
+
+
+@pytest.mark.slow
+def test_a_joint_cli_study_killed_with_sigkill_resumes_byte_identical(tmp_path):
+    """kill -9 of the console script after each of its first chunks, resumed each
+    time, ends with the files of an uninterrupted run."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    joint = ["run", *TOY, "--learner", "active,random", "--chunk", "1"]
+
+    def start(out, *extra):
+        cmd = [sys.executable, "-m", "aicsm_jax.cli", *joint, "--out", str(out)]
+        return subprocess.Popen(
+            [*cmd, *extra],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    assert start(tmp_path / "ref").wait(timeout=600) == 0
+    d, kills = tmp_path / "k", 0
+    for _ in range(6):
+        extra = ["--resume"] if (d / "random" / "config.json").exists() else []
+        p = start(d, *extra)
+        done0 = _done(d)
+        while p.poll() is None and _done(d) <= done0:
+            time.sleep(0.02)
+        if p.poll() is not None:
+            break
+        p.kill()  # SIGKILL, right after a chunk's files
+        p.wait()
+        kills += 1
+    else:
+        assert start(d, "--resume").wait(timeout=600) == 0
+    assert kills >= 2
+    for k in ("active", "random"):
+        ref, got = _arrays(tmp_path / "ref" / k), _arrays(d / k)
+        assert got.keys() == ref.keys()
+        assert all(got[n].tobytes() == a.tobytes() for n, a in ref.items())
+
+
+def _done(folder) -> int:
+    """The updates the random learner's config records (0 if none)."""
+    try:
+        return json.loads((folder / "random" / "config.json").read_text())[
+            "updates_done"
+        ]
+    except (OSError, ValueError, KeyError):
+        return 0
