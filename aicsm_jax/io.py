@@ -21,19 +21,20 @@ import numpy as np
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary path beside ``path`` to write; renamed onto ``path`` when the
     block ends without an error, deleted when it raises.
 
     The rename replaces whatever ``path`` is, a symbolic link included: a write
     never goes through a planted link. For writers that need a file name
-    (video encoders); ``atomic_write`` for those that take a file.
+    (video encoders, which may also need ``suffix`` to end in their format's);
+    ``atomic_write`` for those that take a file.
     """
     path = Path(path)
     if path.is_dir() and not path.is_symlink():
         raise IsADirectoryError(errno.EISDIR, f"{path} is a folder; name a file")
     make_folder(path.parent)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -170,7 +170,7 @@ def write_mp4(frames: np.ndarray, path: str | Path, fps: float) -> Path:
     h, w = frames.shape[1:3]
     frames = np.pad(frames, ((0, 0), (0, h % 2), (0, w % 2), (0, 0)), mode="edge")
     path = Path(path)
-    with warnings.catch_warnings(), atomic_path(path) as tmp:
+    with warnings.catch_warnings(), atomic_path(path, ".tmp.mp4") as tmp:
         # imageio starts ffmpeg with subprocess (fork, then exec at once), which
         # JAX's at-fork hook warns about; nothing runs in the child before exec.
         warnings.filterwarnings(
