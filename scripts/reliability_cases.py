@@ -208,8 +208,14 @@ def _setup_render_code(work):
     meta = json.loads((d / "config.json").read_text())
     meta["spec"]["task"] = "factorymod:marker"
     meta["spec"]["task_kwargs"] = {"path": str(work / "MARKER_RENDER")}
-    meta.pop("fingerprint", None)
+    # fingerprinted as its spec gives, so that only the task's origin stops it
+    from aicsm_jax.spec import fingerprint
+
+    meta["fingerprint"] = fingerprint(meta["spec"])
     (d / "config.json").write_text(json.dumps(meta))
+    a = _npz(d / "results.npz")
+    a["fingerprint"] = np.str_(meta["fingerprint"])
+    np.savez(d / "results.npz", **a)
     return ["render", "--study", str(d), "--tau", "35", "--out", str(d / "r.gif")]
 
 
