@@ -32,6 +32,12 @@ def uninterrupted():
 
 
 @pytest.fixture(scope="module")
+def fresh(tmp_path_factory):
+    """The same study run without a stop by today's code on this machine."""
+    return run_study(_spec(), tmp_path_factory.mktemp("fresh") / "s", progress=None)
+
+
+@pytest.fixture(scope="module")
 def resumed(tmp_path_factory):
     out = tmp_path_factory.mktemp("old") / "study"
     shutil.copytree(OLD, out)
@@ -44,16 +50,23 @@ def resumed(tmp_path_factory):
     return out, hist, notes
 
 
-def test_an_old_checkpoint_resumes_to_the_uninterrupted_run(resumed, uninterrupted):
+def test_an_old_checkpoint_resumes_to_the_uninterrupted_run(
+    resumed, fresh, uninterrupted
+):
     out, hist, notes = resumed
     spec = _spec()
     assert any("2/4 policy updates already done" in n for n in notes), notes
     for k in History._fields:
-        assert hist[k].shape == uninterrupted[k].shape, k
+        assert hist[k].shape == uninterrupted[k].shape == fresh[k].shape, k
         assert hist[k].shape[:2] == (2, 4), k
-        np.testing.assert_allclose(hist[k], uninterrupted[k], rtol=1e-5, atol=1e-6)
+        # on this machine, as the uninterrupted run
+        np.testing.assert_allclose(hist[k], fresh[k], rtol=1e-5, atol=1e-6)
+        # as the run recorded with the checkpoint, on the machine that wrote it
+        # (another CPU's float32 kernels: the learning-rate fit's large
+        # coefficients differ there in the fifth digit)
+        np.testing.assert_allclose(hist[k], uninterrupted[k], rtol=1e-3, atol=1e-5)
     res = load_results(out)
-    np.testing.assert_allclose(res["sp_exp"], uninterrupted["sp_exp"], rtol=1e-5)
+    np.testing.assert_allclose(res["sp_exp"], fresh["sp_exp"], rtol=1e-5)
     assert spec.learner.n_updates == 4
     # the stop is real: the folder held the first chunk only
     np.testing.assert_array_equal(

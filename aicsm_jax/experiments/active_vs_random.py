@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from aicsm_jax import plots
+from aicsm_jax import study as study_mod
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
@@ -43,7 +44,6 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
-from aicsm_jax import study as study_mod
 from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 
 _LEARNER = _LearnerConfig()  # the learners' defaults

@@ -100,7 +100,12 @@ def calibrate_c_step_us(paths) -> float | None:
     """
     per_step = []
     for p in paths:
-        r = json.loads(Path(p).read_text())
+        try:
+            r = json.loads(Path(p).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            continue  # an unreadable record says nothing of the time
+        if not isinstance(r, dict):
+            continue
         steps = r.get("physics_steps_per_rollout", 0) * r.get("rollouts", 0)
         if r.get("config", {}).get("backend") != "c" or not steps:
             continue
@@ -277,8 +282,20 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
 
 # ------------------------------------------------------------------ the run
 def _changed(path: Path, config: dict) -> tuple[dict, set[str]]:
-    """The finished result at ``path`` and the settings ``config`` changes."""
-    old = json.loads(path.read_text())
+    """The finished result at ``path`` and the settings ``config`` changes;
+    exits with one line where it is unreadable or no experiment's result."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise SystemExit(
+            f"error: {path} is unreadable or truncated ({e}); pass --force to "
+            "compute it again, or another --out"
+        ) from None
+    if not isinstance(old, dict) or not isinstance(old.get("config", {}), dict):
+        raise SystemExit(
+            f"error: {path} is not an experiment's result; pass --force to compute "
+            "it again, or another --out"
+        )
     new_cfg = jsonable(config)
     changed = {
         k

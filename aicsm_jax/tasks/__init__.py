@@ -140,6 +140,26 @@ def load_task(task, **kwargs):
     return task
 
 
+def load_recorded_task(task, kwargs: dict, *, allow_code: bool, where: str):
+    """The task a stored study spec names (``where``: its config.json), built.
+
+    A results folder never runs code by itself: a ``"module:factory"`` it names
+    is imported only with ``allow_code`` (the user's consent, e.g. the command
+    line's ``--allow-code``). Built-in names need nothing.
+
+    Raises:
+      TaskValueError: a factory without ``allow_code``, or what ``load_task``
+        raises.
+    """
+    if protocol.is_factory(task) and not allow_code:
+        raise TaskValueError(
+            f"{where} names the user task {task!r}, whose module would be "
+            "imported and run; a results folder never runs code on its own: "
+            "pass --allow-code (allow_code=True) if you trust that module"
+        )
+    return load_task(task, **kwargs)
+
+
 __all__ = [
     "TASK_NAMES",
     "RolloutResult",
@@ -147,6 +167,7 @@ __all__ = [
     "TaskError",
     "check_inputs",
     "check_task",
+    "load_recorded_task",
     "load_task",
     "make_task",
 ]
