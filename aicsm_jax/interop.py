@@ -26,8 +26,8 @@ import numpy as np
 
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import TASK_NAMES, load_task
-from aicsm_jax.tasks.base import check_inputs
-from aicsm_jax.tasks.protocol import RESULT_FIELDS, rollout
+from aicsm_jax.tasks.base import check_inputs, rollout
+from aicsm_jax.tasks.protocol import RESULT_FIELDS
 
 REWARDS = ("reward_exp", "reward_lin")
 MUJOCO_TASKS = tuple(n for n in TASK_NAMES if n != "toy")

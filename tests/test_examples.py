@@ -20,7 +20,7 @@ from aicsm_jax.study import (
     load_results,
     run_study,
 )
-from aicsm_jax.tasks import check_task, load_task
+from aicsm_jax.tasks import TaskError, check_task, load_task
 
 ROOT = Path(__file__).resolve().parents[1]
 FACTORY = "examples.reach_task:make_task"
@@ -93,8 +93,11 @@ def test_active_and_random_run_on_the_example(study):
         meta = json.loads((out / name / "config.json").read_text())
         assert meta["spec"]["task"] == FACTORY  # recorded as given
         assert meta["fingerprint"] == fingerprint(_spec().parts()[name])
-    # the spec's factory string rebuilds the task: the learned CSM's policy
-    theta = export.csm_policy(load_results(out / "active"), 0, 60.0)
+    # the spec's factory string rebuilds the task, with the user's consent (a
+    # results folder never runs code by itself): the learned CSM's policy
+    with pytest.raises(TaskError, match="allow_code=True"):
+        export.csm_policy(load_results(out / "active"), 0, 60.0)
+    theta = export.csm_policy(load_results(out / "active"), 0, 60.0, allow_code=True)
     assert theta.shape == (60,) and np.all(np.isfinite(theta))
     # the initial run is on tau0 for both; afterwards the learners choose
     assert np.all(hist["active"]["task"][:, : CFG.n_init_updates] == 55.0)
