@@ -849,8 +849,11 @@ def _arrays(folder):
 
 @pytest.mark.parametrize(
     "kill_points",
-    [(2, 6), pytest.param(tuple(range(1, 40, 3)), marks=pytest.mark.slow)],
-    ids=["two-kills", "every-third-write"],
+    # (2, 6): the second write of the first run, the sixth of the resumed one;
+    # "every-write": the k-th write of the k-th run, k = 1, 2, ..., until a run
+    # has fewer writes left than k and finishes
+    [(2, 6), pytest.param(None, marks=pytest.mark.slow)],
+    ids=["two-kills", "every-write"],
 )
 def test_a_joint_study_killed_at_write_points_ends_byte_identical(
     kill_points, tmp_path, monkeypatch
@@ -879,7 +882,8 @@ def test_a_joint_study_killed_at_write_points_ends_byte_identical(
     monkeypatch.setattr(study, "_write_json", counted(real_json))
     d = tmp_path / "joint"
     kills = 0
-    for kill_at in (*kill_points, 0):  # 0: the last run is not killed
+    points = (*kill_points, 0) if kill_points else range(1, 100)
+    for kill_at in points:  # 0: the last run is not killed
         count.update(n=0, kill_at=kill_at)
         resume = (d / "active" / "config.json").exists()
         try:
@@ -888,7 +892,10 @@ def test_a_joint_study_killed_at_write_points_ends_byte_identical(
             kills += 1
             continue
         break
-    assert kills == len(kill_points)
+    if kill_points:
+        assert kills == len(kill_points)
+    else:  # killed at each write point of a run in turn, then finished
+        assert 3 <= kills == kill_at - 1 < 98, kills
     for k in ("active", "random"):
         got = _arrays(d / k)
         assert got.keys() == ref[k].keys()
