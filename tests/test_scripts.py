@@ -765,3 +765,26 @@ def test_experiments_that_assume_a_scalar_tau_refuse_a_vector_one_before_running
     assert not out.exists()  # refused before anything was written
     assert TE.main(["active-vs-random", *base, "--dry-run", "--out", str(out)]) == 0
     assert "active-vs-random  basketball2d" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "platform, flag, said",
+    [
+        ("cpu", [], True),
+        ("cpu", ["--backend", "c"], False),
+        ("cpu", ["--backend", "mjx"], False),
+        ("gpu", [], False),
+    ],
+)
+def test_experiment_without_backend_on_a_cpu_says_mjx_is_slow(
+    platform, flag, said, tmp_path, monkeypatch, capsys
+):
+    """The experiments keep MJX as their default (the committed runs' specs
+    name it); on a machine without a GPU they say so in one line, and how to
+    pick MuJoCo C."""
+    monkeypatch.setattr(jax, "default_backend", lambda: platform)
+    argv = ["csm-optima", "--task", "ball_in_cup", "--dry-run", *flag]
+    assert TE.main([*argv, "--out", str(tmp_path / "plan")]) == 0
+    err = capsys.readouterr().err
+    assert ("pass --backend c" in err) == said
+    assert len([x for x in err.splitlines() if "no GPU found" in x]) == int(said)

@@ -212,6 +212,29 @@ def check_numbers(args: argparse.Namespace) -> None:
                 fail(f"--{name.replace('_', '-')} must lie in [1, 2**31 - 1], got {x}")
 
 
+def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
+    """One line for stderr where a built-in task's physics will be MJX on a
+    machine without an accelerator because ``--backend`` was not given.
+
+    The experiments keep MJX as their default everywhere (the committed runs'
+    specs name it, and a changed default would make them differ), so on a CPU
+    the user is told how slow that is and how to pick MuJoCo C instead.
+    """
+    if args.backend is not None:
+        return None
+    if not any(t in TASK_NAMES and t != "toy" for t in args.task):
+        return None
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return None
+    return (
+        "note: no GPU found, and these experiments' physics is MJX unless "
+        "--backend c is given (MJX on a CPU: hours at --scale full; MuJoCo C: "
+        "minutes); pass --backend c, or --backend mjx to silence this"
+    )
+
+
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
     check_numbers(args)
@@ -232,6 +255,9 @@ def main(args: argparse.Namespace) -> int:
             runner.check_tau_dims(name, t, task)
         except (TaskError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
+    note = mjx_on_cpu_note(args)
+    if note:
+        print(note, file=sys.stderr)
     if args.dry_run:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)
