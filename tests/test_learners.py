@@ -277,8 +277,13 @@ REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
 REWARD_VECTORS_CONFIRM = Path(__file__).parent / "data" / "reward_vectors_confirm.npz"
 
 
+# The default suite checks the 40 vectors drawn after the choice; the 20 the
+# settings were chosen on (a weaker check of the same property, about 40 s on
+# 2 busy cores) run with -m slow.
 @pytest.mark.parametrize(
-    "path", [REWARD_VECTORS, REWARD_VECTORS_CONFIRM], ids=["chosen_on", "confirm"]
+    "path",
+    [pytest.param(REWARD_VECTORS, marks=pytest.mark.slow), REWARD_VECTORS_CONFIRM],
+    ids=["chosen_on", "confirm"],
 )
 def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(path):
     """The active learner's reward-GP fit (its default settings, float32, the
