@@ -16,6 +16,7 @@
 #                seeds each, 40 updates (e.g. study_32)  -> study_<N>_<PHYSICS>.json
 #   profile_N    where one update's time goes at N seeds -> profile_<N>_<PHYSICS>.json
 #   warp_unpack  unpacks warp-lang from .warp/warp.tar.xz.part* into $SITE
+#                (default .warp/site; put it on PYTHONPATH)
 #   latency      scripts/latency.py over LAT_CONFIGS at BATCHES  -> lat/*.json
 #   learncheck   the learning check's candidate study with PHYSICS_JSON
 #                                                               -> learncheck.tar
@@ -66,8 +67,9 @@ json.dump({'versions': versions(), 'device': device_info(), \
       run env XLA_FLAGS="$STUDY_XLA" $PY scripts/bench.py --parts profile --tasks "$TASK" \
         --profile-seeds "$n" --physics "$PHYSICS" --out "$OUT/profile_${n}_${PHYSICS}.json" ;;
     warp_unpack)
-      mkdir -p "${SITE:-/tmp/site}"
-      cat .warp/warp.tar.xz.part* | xz -dc | tar x -C "${SITE:-/tmp/site}" ;;
+      SITE=${SITE:-.warp/site}  # inside the checkout unless named
+      mkdir -p "$SITE"
+      cat .warp/warp.tar.xz.part* | xz -dc | tar x -C "$SITE" ;;
     latency)
       run $PY scripts/latency.py --out "$OUT/lat" --configs "${LAT_CONFIGS:-c,jax_default}" \
         --batches "${LAT_BATCHES:-64,256,1024,4096,16384,32768}" \

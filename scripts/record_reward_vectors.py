@@ -9,7 +9,7 @@ vectors from it
 with a fixed generator, at updates after the initial ones (where the learner
 fits the GP), and writes them as ``tau<i>`` / ``y<i>`` pairs, the layout
 ``tests/test_learners.py`` reads. The studies below are in the history (commit
-b08dd8a: ``git worktree add /tmp/h b08dd8a``, then run from there).
+b08dd8a: ``git worktree add ../aicsm-b08dd8a b08dd8a``, then run from there).
 
   python scripts/record_reward_vectors.py \\
       --study results-fresh2000/active-vs-random/ball_in_cup/active \\

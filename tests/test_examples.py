@@ -5,6 +5,7 @@ as ``--task examples.reach_task:make_task`` from the repository root."""
 import dataclasses
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -186,7 +187,7 @@ def test_the_saved_quickstart_notebook_reads_well():
     nbformat = pytest.importorskip("nbformat")
     raw = NOTEBOOK.read_text()
     assert len(raw.encode()) < 1_000_000
-    assert "/work/" not in raw and "/home/" not in raw and "/tmp/" not in raw
+    assert re.search(r"/(work|home|tmp)/", raw) is None  # no machine paths
     nb = nbformat.read(NOTEBOOK, as_version=4)
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert all(c.outputs for c in code[1:]), "a code cell without its output"
