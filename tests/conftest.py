@@ -14,6 +14,8 @@ import os
 import shutil
 import tempfile
 
+from aicsm_jax._cache import ENV_VAR
+
 _CACHE = tempfile.mkdtemp(prefix="aicsm-jax-test-cache-")
-os.environ["AICSM_JAX_CACHE_DIR"] = _CACHE
+os.environ[ENV_VAR] = _CACHE
 atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)

@@ -18,7 +18,7 @@ from aicsm_jax.experiments.common import COMMON, get_task
 from aicsm_jax.io import os_error_text
 from aicsm_jax.learners import PRESETS
 from aicsm_jax.study import ResultsError
-from aicsm_jax.task_options import task_arg
+from aicsm_jax.task_options import default_backend, task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
 
@@ -220,13 +220,9 @@ def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
     specs name it, and a changed default would make them differ), so on a CPU
     the user is told how slow that is and how to pick MuJoCo C instead.
     """
-    if args.backend is not None:
-        return None
-    if not any(t in TASK_NAMES and t != "toy" for t in args.task):
-        return None
-    import jax
-
-    if jax.default_backend() != "cpu":
+    # default_backend is the machine rule `run` applies: "c" where a built-in
+    # MuJoCo task has no GPU to run MJX on.
+    if args.backend is not None or all(default_backend(t)[0] != "c" for t in args.task):
         return None
     return (
         "note: no GPU found, and these experiments' physics is MJX unless "
