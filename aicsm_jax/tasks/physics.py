@@ -65,6 +65,41 @@ WARP_CAPACITY = {"nconmax": 16, "njmax": 64}
 WARP_MIN_WORLDS = 32_768
 
 
+def warp_overflow_masks() -> tuple[int, int]:
+    """MuJoCo Warp's ``OverflowType`` bits, split: (broken, solver limit).
+
+    ``ITERATIONS`` and ``LS_ITERATIONS`` say only that the solver or its line
+    search stopped at its iteration limit, as MuJoCo C's also does with these
+    scenes' ``iterations="4"``: the state is still the solver's answer. Every
+    other bit (``NEFC``, ``BROADPHASE``, ``NARROWPHASE``, ... and any bit a
+    later release adds) says a buffer ran out, so that world's physics is
+    wrong from that step on.
+    """
+    from mujoco.mjx.third_party.mujoco_warp import OverflowType
+
+    limit = int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    return ~limit, limit
+
+
+def warp_world_broken(bits: Array, broken_mask: int) -> Array:
+    """True where a world's ``OverflowType`` bits (any shape) mark a buffer
+    overflow, not a solver iteration limit (``warp_overflow_masks``)."""
+    return (jnp.asarray(bits) & broken_mask) != 0
+
+
+def warp_quiet(model):
+    """An MJX-Warp model that prints no overflow warnings.
+
+    MuJoCo Warp prints a line for every world and step that reaches a limit
+    (597,818 lines, about 100 MB, in one 1,024-seed study on an H200), most of
+    them the harmless iteration limit; a world that really overflows gets NaN
+    states (``MJXPhysics.run``), which the studies count and report as
+    diverged rollouts instead.
+    """
+    opt_impl = model.opt._impl.replace(warn_overflow=0)
+    return model.replace(opt=model.opt.replace(_impl=opt_impl))
+
+
 def warp_available() -> str | None:
     """None where MJX-Warp can run here, else the reason it cannot (one line)."""
     try:
@@ -121,7 +156,8 @@ class MJXPhysics:
                 from mujoco.mjx.warp import types as mjxw_types
 
                 kw["graph_mode"] = getattr(mjxw_types.GraphMode, graph_mode.upper())
-            self.model = mjx.put_model(mj_model, impl="warp", **kw)
+            self.model = warp_quiet(mjx.put_model(mj_model, impl="warp", **kw))
+            self._broken_mask, _ = warp_overflow_masks()
             self.data0 = None
             self.reserve(1)
         else:
@@ -161,8 +197,10 @@ class MJXPhysics:
         def substep(carry, _):
             d, bad = carry
             d = mjx.step(mx, d)
-            if warp:  # a world whose contact or constraint buffer overflowed
-                bad = bad | jnp.any(d._impl.overflow != 0)
+            if warp:  # a buffer overflowed: not the solver's iteration limit
+                bad = bad | jnp.any(
+                    warp_world_broken(d._impl.overflow, self._broken_mask)
+                )
             return (d, bad), None
 
         def control_step(carry, u):
