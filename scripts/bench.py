@@ -200,15 +200,24 @@ def bench_study(
 
 
 def bench_study_joint(
-    task_name, seeds_list, updates, horizon, physics=None, chunk=None, on_row=None
+    task_name,
+    seeds_list,
+    updates,
+    horizon,
+    physics=None,
+    chunk=None,
+    on_row=None,
+    backend="mjx",
 ):
     """Active and random as one program over (learner, seed) pairs.
 
     Each run equals its learner's run alone (tests/test_learners.py); the two
     learners share every sequential physics call instead of making their own.
+    ``backend="c"`` runs the same study on MuJoCo C (all host cores), the
+    baseline a user would otherwise pick.
     """
     rows = []
-    task = make_task(task_name, **_task_kwargs(horizon, physics or {}))
+    task = make_task(task_name, backend=backend, **_task_kwargs(horizon, physics or {}))
     act = LearnerConfig(learner="active", n_updates=updates)
     lrn = Learner(task, act, joint=(act.replace(learner="random"),))
     c = chunk or updates
@@ -253,6 +262,7 @@ def bench_study_joint(
             "chunk": c,
             "chunk_s": chunk_s,
             "physics": physics or {},
+            "backend": backend,
             "peak_bytes": peak_device_bytes(),
         }
         for i, name in enumerate(("active", "random")):
@@ -360,6 +370,13 @@ def main(argv=None) -> int:
         help="folder of a persistent XLA compilation cache (default: none)",
     )
     p.add_argument(
+        "--study-backend",
+        choices=["mjx", "c"],
+        default="mjx",
+        help="physics of the joint study (--study-joint): MJX, or MuJoCo C on "
+        "every host core",
+    )
+    p.add_argument(
         "--profile-backend",
         default="mjx",
         choices=("mjx", "c"),
@@ -448,6 +465,7 @@ def main(argv=None) -> int:
                 {} if study_task else physics,
                 args.study_chunk,
                 on_rows,
+                "mjx" if study_task else args.study_backend,
             )
         else:
             bench_study(
@@ -460,6 +478,7 @@ def main(argv=None) -> int:
                 {} if study_task else physics,
                 args.study_chunk,
                 on_rows,
+                "mjx" if study_task else args.study_backend,
             )
     save()
     print(f"total {report['total_s']:.1f} s", flush=True)

@@ -14,6 +14,8 @@
 #                                                               -> sim_<task>_<P>.json
 #   study_N      ball-in-a-cup active and random studies of N
 #                seeds each, 40 updates (e.g. study_32)  -> study_<N>_<PHYSICS>.json
+#   cstudy_N     the same joint study on MuJoCo C (every host core)
+#                                                -> cstudy_<N>.json
 #   profile_N    where one update's time goes at N seeds -> profile_<N>_<PHYSICS>.json
 #   warp_unpack  unpacks warp-lang from .warp/warp.tar.xz.part* into $SITE
 #                (default .warp/site; put it on PYTHONPATH)
@@ -62,6 +64,11 @@ json.dump({'versions': versions(), 'device': device_info(), \
         --study-seeds "$n" --updates "$UPDATES" --study-chunk "$CHUNK" \
         --physics "$PHYSICS" --compile-cache "$CACHE" \
         $([ "${JOINT:-1}" = 1 ] && echo --study-joint) --out "$OUT/study_${n}_${PHYSICS}.json" ;;
+    cstudy_*)
+      n=${step#cstudy_}
+      run $PY scripts/bench.py --parts study --tasks "$TASK" --study-seeds "$n" \
+        --updates "$UPDATES" --study-chunk "$CHUNK" --study-joint --study-backend c \
+        --out "$OUT/cstudy_${n}.json" ;;
     profile_*)
       n=${step#profile_}
       run env XLA_FLAGS="$STUDY_XLA" $PY scripts/bench.py --parts profile --tasks "$TASK" \
