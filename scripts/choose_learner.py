@@ -1,119 +1,283 @@
-"""Runs the choice study of a learner beyond the thesis's and applies its rule.
+"""Runs the learner choice in stages and steps, and applies its rule to the summaries.
 
-The candidates, the seed blocks and the rule are those of docs/design.md
-("Beyond the thesis: candidates and the choice rule"); the machinery is the
-ablation's (``aicsm_jax.experiments.ablation``: ``FACTORS``, ``choice_runs``,
-``choice_table``, ``choose``). Combinations that differ only in how the next
-task is chosen run as one joint program per seed block. Writes, under --out:
-every study (``<task>/seed<block>/<group>/``), ``choice_raw.npz`` (updates to
-success and final SP per seed), ``choice.json`` (options, table, decision)
-and ``choice.md`` (the table), and prints the winner.
+The stages are those of docs/design.md ("Beyond the thesis: candidates and the
+choice rule", amendment of 2026-12-22): stage 1 screens the thesis's learner
+and each factor alone on seed blocks 0 and 1000, stage 2 runs the thesis's
+learner, the passing factors and their combination on blocks 2000 and 3000,
+and the confirmation runs the preset "chosen" on block 6000. Every run is on
+MJX-JAX with the scenes' solver settings, worlds by vmap. A stage is split
+into steps that end within 9 minutes on one GPU by the measured H200 rate;
+``--step K`` runs (or resumes) one, keeps its studies under --out and writes
+one summary ``<stage>_step<K>.json`` into --summaries (updates to success and
+final SP per seed and learner, the plan with its spec fingerprints, device,
+versions, commit). ``--decide`` merges a stage's summaries and applies the
+rule on the CPU from them alone (``<stage>.json`` and ``<stage>.md``).
 
-  python scripts/choose_learner.py --dry-run
-  python scripts/choose_learner.py --task ball_in_cup basketball --out results/choose
+  python scripts/choose_learner.py --stage 1 --dry-run
+  python scripts/choose_learner.py --stage 1 --step 1 --summaries results/choose-learner
+  python scripts/choose_learner.py --stage 1 --decide --summaries results/choose-learner
+  python scripts/choose_learner.py --stage 2 --dry-run   # reads stage 1's summaries
+  python scripts/choose_learner.py --confirm --dry-run
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
+import json
+import subprocess
 import sys
+import time
 from pathlib import Path
 
-import numpy as np
-
-from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import ablation
-from aicsm_jax.experiments.common import get_task, steps_per_rollout, write_json
-from aicsm_jax.experiments.runner import batches_time
-from aicsm_jax.io import write_npz, write_text
+from aicsm_jax.experiments import choice_stages as cs
+from aicsm_jax.io import write_json, write_text
 from aicsm_jax.learners import LearnerConfig
 
+ROOT = Path(__file__).resolve().parents[1]
 
-def parse(argv=None) -> argparse.Namespace:
+
+def parse(argv=None):
+    import argparse
+
     d = LearnerConfig()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--task", nargs="+", default=["ball_in_cup", "basketball"])
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--stage", type=int, choices=[1, 2])
+    what.add_argument("--confirm", action="store_true", help="the confirmation")
+    todo = p.add_mutually_exclusive_group(required=True)
+    todo.add_argument("--dry-run", action="store_true", help="print the steps")
+    todo.add_argument("--step", type=int, help="run (or resume) step K (1-based)")
+    todo.add_argument("--decide", action="store_true", help="the rule on the summaries")
     p.add_argument(
-        "--blocks", type=int, nargs="+", default=list(ablation.CHOICE_BLOCKS)
+        "--summaries",
+        default="results/choose-learner",
+        help="folder of the summaries (written and read)",
     )
+    p.add_argument(
+        "--stage1",
+        default=None,
+        help="folder of stage 1's summaries (default: --summaries)",
+    )
+    p.add_argument("--out", default="runs/choose-learner", help="the studies")
+    p.add_argument("--commit", default=None, help="git commit to record")
+    p.add_argument("--cache-dir", default=None, help="XLA compilation cache")
+    # the design's settings; other values only for a toy-size check
+    p.add_argument("--task", nargs="+", default=list(cs.TASKS))
     p.add_argument("--seeds", type=int, default=100, help="seeds per block")
     p.add_argument("--updates", type=int, default=40)
     p.add_argument("--init-updates", type=int, default=None)
-    p.add_argument("--delta", type=int, default=2)
     p.add_argument("--rollouts", type=int, default=10)
     p.add_argument("--gp-steps", type=int, default=d.gp_steps)
     p.add_argument("--gp-restarts", type=int, default=d.gp_restarts)
+    p.add_argument("--chunk", type=int, default=None, help="updates per checkpoint")
+    p.add_argument("--toy-params", type=int, default=4)
     p.add_argument(
         "--factors",
         nargs="+",
         default=list(ablation.FACTORS),
         choices=list(ablation.FACTORS),
-        help="factors varied (the others stay at the thesis's level)",
+        help="stage 1's factors",
     )
-    p.add_argument("--backend", choices=["mjx", "c"], default="mjx")
-    p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default="auto")
-    p.add_argument("--toy-params", type=int, default=4)
-    p.add_argument("--out", default="results/choose-learner")
-    p.add_argument("--dry-run", action="store_true", help="print runs and time")
     return p.parse_args(argv)
+
+
+def settings_of(a, confirm: bool) -> dict:
+    per = {t: {"seeds": a.seeds, "updates": a.updates} for t in a.task}
+    tasks = list(a.task)
+    if confirm:
+        for t, kw in cs.CONFIRM_EXTRA.items():
+            if t not in per:
+                tasks.append(t)
+                per[t] = dict(kw)
+    return {
+        "tasks": tasks,
+        "per_task": per,
+        "init_updates": a.init_updates,
+        "delta": 2,
+        "rollouts": a.rollouts,
+        "gp_steps": a.gp_steps,
+        "gp_restarts": a.gp_restarts,
+        "chunk": a.chunk,
+        "toy_params": a.toy_params,
+        "factors": list(a.factors),
+    }
+
+
+def load_summaries(folder: Path, name: str) -> list[dict]:
+    files = sorted(folder.glob(f"{name}_step*.json"))
+    if not files:
+        raise cs.SummaryError(f"no {name} summaries in {folder}")
+    return [json.loads(f.read_text()) for f in files]
+
+
+def stage1_outcome(a) -> tuple[dict, dict, dict]:
+    """Stage 1's merged summaries, table and screening."""
+    plan = plan_of(a, 1)
+    data = cs.merge(load_summaries(Path(a.stage1 or a.summaries), "stage1"), plan)
+    table = ablation.outcome_table(data, a.updates)
+    return plan, table, cs.screen(table, cs.stage1_levels(a.factors))
+
+
+def plan_of(a, stage) -> dict:
+    if stage == 1:
+        learners = cs.stage_learners(cs.stage1_levels(a.factors), a.task)
+        return cs.make_plan(1, learners, settings_of(a, False), cs.STAGE_BLOCKS[1])
+    if stage == 2:
+        _, _, scr = stage1_outcome(a)
+        if not scr["passing"]:
+            return {}
+        levels = [tuple(x) for x in scr["stage2_levels"]]
+        learners = cs.stage_learners(levels, a.task)
+        s = settings_of(a, False)
+        s["stage1_passing"] = scr["passing"]
+        return cs.make_plan(2, learners, s, cs.STAGE_BLOCKS[2])
+    s = settings_of(a, True)
+    learners = cs.confirm_learners(s["tasks"])
+    return cs.make_plan("confirm", learners, s, (cs.CONFIRM_BLOCK,))
+
+
+def commit_of(given: str | None) -> str | None:
+    if given:
+        return given
+    try:
+        r = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "HEAD"],
+            capture_output=True,
+            check=False,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.strip() or None if r.returncode == 0 else None
+
+
+def run_step(a, plan: dict, name: str) -> Path:
+    from aicsm_jax._cache import compile_cache
+    from aicsm_jax.machine import device_info, versions
+
+    n = len(plan["steps"])
+    if not 1 <= a.step <= n:
+        raise SystemExit(f"error: --step must be in 1..{n}, got {a.step}")
+    compile_cache(a.cache_dir)
+    t0 = time.perf_counter()
+    progs = []
+    for i in plan["steps"][a.step - 1]:
+        p = plan["programs"][i]
+        o = cs.options_of(plan["settings"], p["task"], p["block"])
+        members = {
+            tuple(sorted(kw.items())): names
+            for kw, names in zip(p["overrides"], p["learners"])
+        }
+        spec = ablation.group_spec(p["task"], o, p["block"], members)
+        if cs.fingerprint(spec) != p["fingerprint"]:  # the plan is this code's
+            raise SystemExit(f"error: program {i}'s spec differs from its plan")
+        t1 = time.perf_counter()
+        res, fps = ablation.group_runs(
+            p["task"], o, p["block"], members, Path(a.out), p["group"], progress=print
+        )
+        progs.append(
+            {
+                "task": p["task"],
+                "block": p["block"],
+                "group": p["group"],
+                "fingerprint": p["fingerprint"],
+                "study_fingerprints": fps,
+                "wall_s": round(time.perf_counter() - t1, 1),
+                "outcomes": {
+                    nm: cs.encode(ablation.outcomes(r)) for nm, r in res.items()
+                },
+            }
+        )
+    summary = {
+        "format": cs.FORMAT,
+        "format_version": cs.FORMAT_VERSION,
+        "stage": plan["stage"],
+        "step": a.step,
+        "n_steps": n,
+        "plan_id": cs.plan_id(plan),
+        "physics": plan["physics"],
+        "device": device_info(),
+        "versions": versions(),
+        "commit": commit_of(a.commit),
+        "command": " ".join(["python", "scripts/choose_learner.py", *sys.argv[1:]]),
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "programs": progs,
+        "plan": plan,
+    }
+    path = Path(a.summaries) / f"{name}_step{a.step}.json"
+    write_json(path, summary)
+    print(f"wrote {path}")
+    return path
+
+
+def decide(a, plan: dict, name: str) -> None:
+    folder = Path(a.summaries)
+    if plan["stage"] == 1:
+        _, table, scr = stage1_outcome(a)
+        decision = {"screening": scr}
+        tail = f"Passing stage 1: {', '.join(scr['passing']) or 'none'}" + (
+            f"; stage 2 runs {', '.join(scr['stage2'])}."
+            if scr["passing"]
+            else "; stage 2 is not run and no preset is chosen."
+        )
+        md = ablation.choice_markdown(table, {"why": "see stage 2"}).split(
+            "\nWinner by the rule"
+        )[0]
+        md += (
+            "\n"
+            + "\n".join(
+                f"- {n}: {'passes' if v['passes'] else 'does not pass'}, {v['why']}"
+                for n, v in scr["rows"].items()
+            )
+            + f"\n\n{tail}\n"
+        )
+    else:
+        data = cs.merge(load_summaries(folder, name), plan)
+        U = max(v["updates"] for v in plan["settings"]["per_task"].values())
+        table = ablation.outcome_table(
+            {t: data[t] for t in plan["settings"]["tasks"] if t in cs.TASKS}
+            if plan["stage"] == "confirm"
+            else data,
+            U,
+        )
+        decision = ablation.choose(table) if plan["stage"] == 2 else {}
+        md = ablation.choice_markdown(table, decision or {"why": "confirmation"})
+        tail = decision.get("why", "confirmation table")
+    write_json(
+        folder / f"{name}.json",
+        {
+            "stage": plan["stage"],
+            "plan_id": cs.plan_id(plan),
+            "table": table,
+            "decision": decision,
+            "physics": plan["physics"],
+        },
+    )
+    write_text(folder / f"{name}.md", md)
+    print(tail)
 
 
 def main(argv=None) -> int:
     a = parse(argv)
-    o = ablation.Options(
-        seeds=a.seeds,
-        updates=a.updates,
-        init_updates=a.init_updates,
-        delta=a.delta,
-        rollouts=a.rollouts,
-        gp_steps=a.gp_steps,
-        gp_restarts=a.gp_restarts,
-        backend=a.backend,
-        batch_mode=a.batch_mode,
-        toy_params=a.toy_params,
-    )
-    levels = ablation.combos(tuple(a.factors))
-    tasks = [get_task(t, o) for t in a.task]
-    plan = ablation.choice_plan(tasks, o, a.blocks, levels)
-    t = sum(
-        batches_time(plan["batches"][k.name], steps_per_rollout(k), a.backend)
-        for k in tasks
-    )
-    print(
-        f"{len(levels)} combinations, {len(a.task)} task(s), {len(a.blocks)} "
-        f"block(s) of {a.seeds} seeds: {plan['runs']:,d} runs in "
-        f"{plan['programs']} joint programs, ~{t:,.0f} s of rollouts by the "
-        f"time model ({a.backend}; compilation not included)"
-    )
-    if a.dry_run:
-        return 0
-    out = Path(a.out)
-    results = {k.name: ablation.choice_runs(k, o, a.blocks, levels, out) for k in tasks}
-    raw = {}
-    for tn, res in results.items():
-        for name, r in res.items():
-            raw[f"{tn}/{name}/updates_to_success"] = updates_to_success(
-                r["success_rate"]
-            )
-            raw[f"{tn}/{name}/final_sp"] = np.asarray(r["sp_exp"])[:, -1]
-    write_npz(out / "choice_raw.npz", raw)
-    table = ablation.choice_table(results, a.updates)
-    decision = ablation.choose(table)
-    write_json(
-        out / "choice.json",
-        {
-            "options": dataclasses.asdict(o),
-            "tasks": a.task,
-            "blocks": a.blocks,
-            "factors": a.factors,
-            "command": " ".join(["python", "scripts/choose_learner.py", *sys.argv[1:]]),
-            "table": table,
-            "decision": decision,
-        },
-    )
-    write_text(out / "choice.md", ablation.choice_markdown(table, decision))
-    print(f"winner: {decision['why']}")
+    stage = "confirm" if a.confirm else a.stage
+    name = "confirm" if a.confirm else f"stage{a.stage}"
+    bad = [t for t in a.task if t not in (*cs.TASKS, "toy")]
+    if bad:
+        raise SystemExit(f"error: the choice runs on {list(cs.TASKS)}, got {bad}")
+    try:
+        plan = plan_of(a, stage)
+        if not plan:
+            print("stage 2 is not run: no factor passed stage 1; no preset is chosen")
+            return 0
+        if a.dry_run:
+            print("\n".join(cs.dry_run_lines(plan)))
+        elif a.decide:
+            decide(a, plan, name)
+        else:
+            run_step(a, plan, name)
+    except cs.SummaryError as e:
+        raise SystemExit(f"error: {e}") from None
     return 0
 
 

@@ -4,11 +4,9 @@ at toy size, its rule on hand-made tables, and ``--preset`` on both CLIs."""
 from __future__ import annotations
 
 import importlib.util
-import json
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from aicsm_jax.experiments import ablation
@@ -27,31 +25,6 @@ def _script():
     sys.modules["choose_learner"] = mod
     spec.loader.exec_module(mod)
     return mod
-
-
-def test_toy_choice_writes_the_table_and_applies_the_rule(tmp_path, capsys):
-    out = tmp_path / "choose"
-    args = [*TOY, "--blocks", "1000", "--factors", "A", "--out", str(out)]
-    assert _script().main(args) == 0
-    printed = capsys.readouterr().out
-    rec = json.loads((out / "choice.json").read_text())
-    rows = rec["table"]["rows"]
-    assert list(rows) == ["thesis", "c_d=-0.01"]
-    # the two combinations ran as one joint study of the block's seeds
-    study = out / "toy" / "seed1000" / "schedule"
-    for part in ("active", "active_1"):
-        assert json.loads((study / part / "config.json").read_text())["complete"]
-    with np.load(out / "choice_raw.npz") as raw:
-        assert raw["toy/c_d=-0.01/final_sp"].shape == (2,)
-        first = raw["toy/thesis/updates_to_success"]
-    km = rows["thesis"]["tasks"]["toy"]["km"]
-    assert km["n"] == 2 and km["n_succeeded"] == int(np.isfinite(first).sum())
-    # the decision is the rule applied to the table written
-    assert rec["decision"] == ablation.choose(rec["table"])
-    assert rows[rec["decision"]["winner"]]["eligible"]
-    md = (out / "choice.md").read_text()
-    assert "| c_d=-0.01 |" in md and "Winner by the rule" in md
-    assert f"winner: {rec['decision']['why']}" in printed
 
 
 def _row(median, mean, eligible=True, n_changed=1):
@@ -99,13 +72,6 @@ def test_factorial_and_grouping_follow_the_design():
     for groups in (bic, bb):
         for members in groups.values():
             assert len(members) == 12  # A x C x D run jointly
-
-
-def test_dry_run_prints_runs_and_time(capsys):
-    assert _script().main([*TOY, "--blocks", "0", "1000", "--dry-run"]) == 0
-    line = capsys.readouterr().out
-    # toy: B is PoWER (one run for its two levels): 24 runs x 2 seeds x 2 blocks
-    assert "48 combinations" in line and "96 runs in 4 joint programs" in line
 
 
 def test_preset_on_the_run_command(monkeypatch):

@@ -358,16 +358,21 @@ def choice_groups(task_name: str, levels_list: list) -> dict:
       {group name: {overrides: [combo names]}} with the overrides as sorted
       tuples of items, in the table's order.
     """
+    return joint_groups(
+        [(combo_name(lv), combo_overrides(lv, task_name)) for lv in levels_list]
+    )
+
+
+def joint_groups(named: list) -> dict:
+    """Learners ``[(name, LearnerConfig overrides)]`` grouped as ``choice_groups``
+    groups them: one joint program per schedule, one run per distinct overrides."""
     from aicsm_jax.learners import JOINT_FIELDS
 
     groups: dict = {}
-    for lv in levels_list:
-        kw = combo_overrides(lv, task_name)
+    for name, kw in named:
         sched = {k: v for k, v in kw.items() if k not in JOINT_FIELDS}
         g = "+".join(f"{k}={v}" for k, v in sorted(sched.items())) or "schedule"
-        groups.setdefault(g, {}).setdefault(tuple(sorted(kw.items())), []).append(
-            combo_name(lv)
-        )
+        groups.setdefault(g, {}).setdefault(tuple(sorted(kw.items())), []).append(name)
     return groups
 
 
@@ -379,69 +384,117 @@ def choice_runs(task, o: Options, blocks, levels_list, out: Path) -> dict:
     {combo name: {"success_rate": (S, U), "sp_exp": (S, U), "rollouts": ...}}
     with the blocks' seeds stacked in order.
     """
-    from aicsm_jax import study as study_mod
-
     got: dict = {}
     for g, members in choice_groups(task.name, levels_list).items():
-        cfgs = [
-            learner_config(
-                o,
-                task.name,
-                learner="active",
-                delta=int(o.delta),
-                n_updates=int(o.updates),
-                **dict(kw),
-            )
-            for kw in members
-        ]
         for block in blocks:
-            ob = dataclasses.replace(o, seed=int(block))
-            spec = make_spec(task.name, cfgs[0], ob)
-            if len(cfgs) > 1:
-                spec = dataclasses.replace(spec, learners=tuple(cfgs))
-            folder_g = out / task.name / f"seed{block}" / g.replace("=", "_")
-            parts = list(spec.parts()) if len(cfgs) > 1 else [None]
-            dirs = [folder_g if p is None else folder_g / p for p in parts]
-            done = all(
-                (d / "config.json").exists()
-                and study_mod.load_config(d).get("complete")
-                for d in dirs
-            )
-            if not done:
-                resume = any((d / "config.json").exists() for d in dirs)
-                study_mod.run_study(spec, folder_g, resume=resume)
-            for names, d in zip(members.values(), dirs):
-                res = study_mod.load_results(d)
-                for name in names:
-                    for k in ("success_rate", "sp_exp", "rollouts"):
-                        got.setdefault(name, {}).setdefault(k, []).append(
-                            np.asarray(res[k])
-                        )
+            res = group_runs(task.name, o, block, members, out, g)[0]
+            for name, r in res.items():
+                for k, v in r.items():
+                    got.setdefault(name, {}).setdefault(k, []).append(v)
     return {
         n: {k: np.concatenate(v, axis=0) for k, v in d.items()} for n, d in got.items()
     }
 
 
+def group_spec(task_name: str, o: Options, block: int, members: dict):
+    """The study spec of one group of ``joint_groups`` on seed block ``block``
+    (a joint spec where the group has more than one learner)."""
+    cfgs = [
+        learner_config(
+            o,
+            task_name,
+            learner="active",
+            delta=int(o.delta),
+            n_updates=int(o.updates),
+            **dict(kw),
+        )
+        for kw in members
+    ]
+    spec = make_spec(task_name, cfgs[0], dataclasses.replace(o, seed=int(block)))
+    if len(cfgs) > 1:
+        spec = dataclasses.replace(spec, learners=tuple(cfgs))
+    return spec
+
+
+def group_runs(
+    task_name: str,
+    o: Options,
+    block: int,
+    members: dict,
+    out: Path,
+    group: str,
+    progress="bar",
+) -> tuple[dict, list]:
+    """Runs, resumes or loads one group's joint study on one seed block, in
+    ``out/<task>/seed<block>/<group>/``.
+
+    Returns:
+      ({learner name: {"success_rate": (S, U), "sp_exp": (S, U), "rollouts"}},
+      [the fingerprint of each learner folder's study]).
+    """
+    from aicsm_jax import study as study_mod
+
+    spec = group_spec(task_name, o, block, members)
+    folder_g = out / task_name / f"seed{block}" / group.replace("=", "_")
+    parts = list(spec.parts()) if spec.learners else [None]
+    dirs = [folder_g if p is None else folder_g / p for p in parts]
+    done = all(
+        (d / "config.json").exists() and study_mod.load_config(d).get("complete")
+        for d in dirs
+    )
+    if not done:
+        resume = any((d / "config.json").exists() for d in dirs)
+        study_mod.run_study(spec, folder_g, resume=resume, progress=progress)
+    got, fps = {}, []
+    for names, d in zip(members.values(), dirs):
+        res = study_mod.load_results(d)
+        fps.append(study_mod.load_config(d)["fingerprint"])
+        for name in names:
+            got[name] = {
+                k: np.asarray(res[k]) for k in ("success_rate", "sp_exp", "rollouts")
+            }
+    return got, fps
+
+
 def choice_table(results: dict, n_updates: int) -> dict:
+    """``outcome_table`` of histories ``{task: choice_runs(...)}``."""
+    return outcome_table(
+        {t: {n: outcomes(r) for n, r in res.items()} for t, res in results.items()},
+        n_updates,
+    )
+
+
+def outcomes(r: dict) -> dict:
+    """What the rule reads of a learner's histories, per seed: updates to
+    success (inf: never) and final SP."""
+    return {
+        "updates_to_success": updates_to_success(r["success_rate"]),
+        "final_sp": np.asarray(r["sp_exp"])[:, -1],
+    }
+
+
+def outcome_table(data: dict, n_updates: int) -> dict:
     """Per combination: per-task statistics against the thesis's learner and
     the pooled score of the rule (docs/design.md).
 
     Args:
-      results: {task name: choice_runs(...)}; every task has the same combos.
+      data: {task name: {combo name: outcomes(...)}}; every task has the same
+        combos, the thesis's among them.
       n_updates: the update budget (censoring point).
     """
     U = int(n_updates)
-    tasks = list(results)
-    names = list(results[tasks[0]])
+    tasks = list(data)
+    names = list(data[tasks[0]])
     rows = {}
     for name in names:
         row: dict = {"tasks": {}}
         firsts, eligible = [], True
         for t in tasks:
-            r, base = results[t][name], results[t][THESIS_COMBO]
-            first = updates_to_success(r["success_rate"])
-            first_b = updates_to_success(base["success_rate"])
-            sp, sp_b = r["sp_exp"][:, -1], base["sp_exp"][:, -1]
+            r, base = data[t][name], data[t][THESIS_COMBO]
+            first = np.asarray(r["updates_to_success"], float)
+            first_b = np.asarray(base["updates_to_success"], float)
+            sp = np.asarray(r["final_sp"], float)
+            sp_b = np.asarray(base["final_sp"], float)
             perm = stats.permutation_test(sp, sp_b)
             lower = bool(sp.mean() < sp_b.mean() and perm["p"] <= 0.05)
             eligible &= not lower
