@@ -110,10 +110,24 @@ def load_summaries(folder: Path, name: str) -> list[dict]:
     return [json.loads(f.read_text()) for f in files]
 
 
+def merged(a, plan: dict, folder: Path, name: str) -> tuple[dict, dict]:
+    """A stage's summaries merged under their own plan, which must have the
+    physics, settings, learners and blocks that these flags give ``plan``
+    (the specs' fingerprints are the summaries')."""
+    summaries = load_summaries(folder, name)
+    ran = summaries[0]["plan"]
+    for k in ("stage", "physics", "settings", "learners", "blocks"):
+        if ran.get(k) != plan.get(k):
+            raise cs.SummaryError(
+                f"the {name} summaries in {folder} ran with other {k} than "
+                "these flags give"
+            )
+    return ran, cs.merge(summaries, ran)
+
+
 def stage1_outcome(a) -> tuple[dict, dict, dict]:
-    """Stage 1's merged summaries, table and screening."""
-    plan = plan_of(a, 1)
-    data = cs.merge(load_summaries(Path(a.stage1 or a.summaries), "stage1"), plan)
+    """Stage 1's plan (as run), table and screening, from its summaries."""
+    plan, data = merged(a, plan_of(a, 1), Path(a.stage1 or a.summaries), "stage1")
     table = ablation.outcome_table(data, a.updates)
     return plan, table, cs.screen(table, cs.stage1_levels(a.factors))
 
@@ -214,7 +228,7 @@ def run_step(a, plan: dict, name: str) -> Path:
 def decide(a, plan: dict, name: str) -> None:
     folder = Path(a.summaries)
     if plan["stage"] == 1:
-        _, table, scr = stage1_outcome(a)
+        plan, table, scr = stage1_outcome(a)
         decision = {"screening": scr}
         tail = f"Passing stage 1: {', '.join(scr['passing']) or 'none'}" + (
             f"; stage 2 runs {', '.join(scr['stage2'])}."
@@ -233,14 +247,10 @@ def decide(a, plan: dict, name: str) -> None:
             + f"\n\n{tail}\n"
         )
     else:
-        data = cs.merge(load_summaries(folder, name), plan)
-        U = max(v["updates"] for v in plan["settings"]["per_task"].values())
-        table = ablation.outcome_table(
-            {t: data[t] for t in plan["settings"]["tasks"] if t in cs.TASKS}
-            if plan["stage"] == "confirm"
-            else data,
-            U,
-        )
+        plan, data = merged(a, plan, folder, name)
+        if plan["stage"] == "confirm":  # the rule's table of the two tasks
+            data = {t: d for t, d in data.items() if t in cs.TASKS}
+        table = ablation.outcome_table(data, a.updates)
         decision = ablation.choose(table) if plan["stage"] == 2 else {}
         md = ablation.choice_markdown(table, decision or {"why": "confirmation"})
         tail = decision.get("why", "confirmation table")

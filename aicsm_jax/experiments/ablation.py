@@ -399,17 +399,8 @@ def choice_runs(task, o: Options, blocks, levels_list, out: Path) -> dict:
 def group_spec(task_name: str, o: Options, block: int, members: dict):
     """The study spec of one group of ``joint_groups`` on seed block ``block``
     (a joint spec where the group has more than one learner)."""
-    cfgs = [
-        learner_config(
-            o,
-            task_name,
-            learner="active",
-            delta=int(o.delta),
-            n_updates=int(o.updates),
-            **dict(kw),
-        )
-        for kw in members
-    ]
+    base = {"learner": "active", "delta": int(o.delta), "n_updates": int(o.updates)}
+    cfgs = [learner_config(o, task_name, **{**base, **dict(kw)}) for kw in members]
     spec = make_spec(task_name, cfgs[0], dataclasses.replace(o, seed=int(block)))
     if len(cfgs) > 1:
         spec = dataclasses.replace(spec, learners=tuple(cfgs))
