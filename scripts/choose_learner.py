@@ -14,8 +14,8 @@ versions, commit). ``--decide`` merges a stage's summaries and applies the
 rule on the CPU from them alone (``<stage>.json`` and ``<stage>.md``).
 
   python scripts/choose_learner.py --stage 1 --dry-run
-  python scripts/choose_learner.py --stage 1 --step 1 --summaries results/choose-learner
-  python scripts/choose_learner.py --stage 1 --decide --summaries results/choose-learner
+  python scripts/choose_learner.py --stage 1 --step 1 --summaries results/choose-learner_ball_in_cup+basketball_seed0
+  python scripts/choose_learner.py --stage 1 --decide --summaries results/choose-learner_ball_in_cup+basketball_seed0
   python scripts/choose_learner.py --stage 2 --dry-run   # reads stage 1's summaries
   python scripts/choose_learner.py --confirm --dry-run
 """
@@ -50,7 +50,7 @@ def parse(argv=None):
     todo.add_argument("--decide", action="store_true", help="the rule on the summaries")
     p.add_argument(
         "--summaries",
-        default="results/choose-learner",
+        default="results/choose-learner_ball_in_cup+basketball_seed0",
         help="folder of the summaries (written and read)",
     )
     p.add_argument(
@@ -173,6 +173,13 @@ def run_step(a, plan: dict, name: str) -> Path:
     n = len(plan["steps"])
     if not 1 <= a.step <= n:
         raise SystemExit(f"error: --step must be in 1..{n}, got {a.step}")
+    real = [t for t in plan["settings"]["tasks"] if t != "toy"]
+    import jax
+
+    if real and jax.default_backend() == "cpu":
+        raise SystemExit(
+            f"error: the stages run {real} on MJX-JAX on a GPU; JAX sees none here"
+        )
     compile_cache(a.cache_dir)
     t0 = time.perf_counter()
     progs = []
