@@ -32,6 +32,7 @@ from aicsm_jax.experiments import ablation
 from aicsm_jax.experiments import choice_stages as cs
 from aicsm_jax.io import write_json, write_text
 from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.study import ResultsError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -293,7 +294,7 @@ def main(argv=None) -> int:
             decide(a, plan, name)
         else:
             run_step(a, plan, name)
-    except cs.SummaryError as e:
+    except (cs.SummaryError, ResultsError) as e:
         raise SystemExit(f"error: {e}") from None
     return 0
 

@@ -206,6 +206,14 @@ def test_summaries_of_another_plan_are_refused(stage1, tmp_path):
     args[args.index("--seeds") + 1] = "3"
     with pytest.raises(SystemExit, match="ran with other settings"):
         _script().main(args)
+    # a step whose --out holds finished studies of other settings
+    tmp1 = stage1[0]
+    args = _args(tmp1, "--stage", "1", "--step", "1", "--gp-steps", "11")
+    args[args.index("--summaries") + 1] = str(tmp_path / "other")
+    with pytest.raises(
+        SystemExit, match="^error: .* holds finished studies of another"
+    ):
+        _script().main(args)
 
 
 def _outcomes(first, sp):

@@ -424,6 +424,7 @@ def group_runs(
       [the fingerprint of each learner folder's study]).
     """
     from aicsm_jax import study as study_mod
+    from aicsm_jax.spec import fingerprint
 
     spec = group_spec(task_name, o, block, members)
     folder_g = out / task_name / f"seed{block}" / group.replace("=", "_")
@@ -433,6 +434,13 @@ def group_runs(
         (d / "config.json").exists() and study_mod.load_config(d).get("complete")
         for d in dirs
     )
+    want = [
+        fingerprint(s) for s in (spec.parts() if spec.learners else {0: spec}).values()
+    ]
+    if done and [study_mod.load_config(d)["fingerprint"] for d in dirs] != want:
+        raise study_mod.ResultsError(
+            f"{folder_g} holds finished studies of another spec; give another --out"
+        )
     if not done:
         resume = any((d / "config.json").exists() for d in dirs)
         study_mod.run_study(spec, folder_g, resume=resume, progress=progress)
