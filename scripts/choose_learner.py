@@ -85,7 +85,7 @@ def parse(argv=None):
 def settings_of(a, confirm: bool) -> dict:
     per = {t: {"seeds": a.seeds, "updates": a.updates} for t in a.task}
     tasks = list(a.task)
-    if confirm:
+    if confirm and "toy" not in tasks:  # a toy-size check runs the toy task alone
         for t, kw in cs.CONFIRM_EXTRA.items():
             if t not in per:
                 tasks.append(t)
@@ -254,14 +254,17 @@ def decide(a, plan: dict, name: str) -> None:
             )
             + f"\n\n{tail}\n"
         )
+    elif plan["stage"] == 2:
+        plan, data = merged(a, plan, folder, name)
+        table = ablation.outcome_table(data, a.updates)
+        decision = ablation.choose(table)
+        md = ablation.choice_markdown(table, decision)
+        tail = decision["why"]
     else:
         plan, data = merged(a, plan, folder, name)
-        if plan["stage"] == "confirm":  # the rule's table of the two tasks
-            data = {t: d for t, d in data.items() if t in cs.TASKS}
-        table = ablation.outcome_table(data, a.updates)
-        decision = ablation.choose(table) if plan["stage"] == 2 else {}
-        md = ablation.choice_markdown(table, decision or {"why": "confirmation"})
-        tail = decision.get("why", "confirmation table")
+        per = plan["settings"]["per_task"]
+        table = cs.confirm_table(data, {t: v["updates"] for t, v in per.items()})
+        decision, md, tail = {}, cs.confirm_markdown(table), "confirmation table"
     write_json(
         folder / f"{name}.json",
         {

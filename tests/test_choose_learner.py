@@ -216,6 +216,52 @@ def test_summaries_of_another_plan_are_refused(stage1, tmp_path):
         _script().main(args)
 
 
+def test_confirmation_decides_from_its_summaries(tmp_path, monkeypatch, capsys):
+    script = _script()
+    args = _args(tmp_path, "--confirm", "--decide")
+    with pytest.raises(SystemExit, match='no preset "chosen"'):
+        script.main(args)
+    monkeypatch.setitem(learners.PRESETS, "chosen", {"c_d": -0.01})
+    plan = script.plan_of(script.parse(args), "confirm")
+    assert list(plan["learners"]) == ["chosen", "thesis", "random"]
+    assert plan["blocks"] == [cs.CONFIRM_BLOCK] and len(plan["steps"]) == 1
+    first = {"chosen": [2, 3, 4, None], "thesis": [5, 6, None, None]}
+    first["random"] = [None] * 4
+    progs = []
+    for i, p in enumerate(plan["programs"]):
+        names = [n for ns in p["learners"] for n in ns]
+        out = {
+            n: {
+                "updates_to_success": first[n],
+                "rollouts_to_success": [
+                    None if f is None else 10 * f for f in first[n]
+                ],
+                "final_sp": [0.5, 0.6, 0.7, 0.8],
+            }
+            for n in names
+        }
+        progs.append({"task": p["task"], "block": p["block"], "outcomes": out})
+    summary = {
+        "format": cs.FORMAT,
+        "stage": "confirm",
+        "step": 1,
+        "plan_id": cs.plan_id(plan),
+        "versions": {},
+        "programs": progs,
+        "plan": plan,
+    }
+    (tmp_path / "sum").mkdir()
+    (tmp_path / "sum" / "confirm_step1.json").write_text(json.dumps(summary))
+    assert script.main(args) == 0
+    rec = json.loads((tmp_path / "sum" / "confirm.json").read_text())
+    chosen = rec["table"]["toy"]["chosen"]
+    assert chosen["km"]["median"] == 3.0 and chosen["success_by_last_pct"] == 75.0
+    assert chosen["median_rollouts_to_success"] == 30.0
+    assert 0 < chosen["logrank_vs_random"]["p"] < chosen["logrank_vs_thesis"]["p"]
+    assert rec["table"]["toy"]["random"]["km"]["median"] is None
+    assert "| toy | chosen | 3 [" in (tmp_path / "sum" / "confirm.md").read_text()
+
+
 def _outcomes(first, sp):
     return {"updates_to_success": np.asarray(first, float), "final_sp": np.asarray(sp)}
 

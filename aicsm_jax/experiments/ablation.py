@@ -465,11 +465,16 @@ def choice_table(results: dict, n_updates: int) -> dict:
 
 def outcomes(r: dict) -> dict:
     """What the rule reads of a learner's histories, per seed: updates to
-    success (inf: never) and final SP."""
-    return {
-        "updates_to_success": updates_to_success(r["success_rate"]),
-        "final_sp": np.asarray(r["sp_exp"])[:, -1],
-    }
+    success (inf: never) and final SP; and, for reading, the rollouts made by
+    the update of success (inf: never) where the histories count them."""
+    first = updates_to_success(r["success_rate"])
+    out = {"updates_to_success": first, "final_sp": np.asarray(r["sp_exp"])[:, -1]}
+    if "rollouts" in r:
+        roll = np.asarray(r["rollouts"], float)
+        at = np.where(np.isfinite(first), first, 1).astype(int) - 1
+        got = roll[np.arange(roll.shape[0]), at]
+        out["rollouts_to_success"] = np.where(np.isfinite(first), got, np.inf)
+    return out
 
 
 def outcome_table(data: dict, n_updates: int) -> dict:

@@ -320,21 +320,29 @@ def dry_run_lines(plan: dict) -> list[str]:
 _PHYSICS_VERSIONS = ("aicsm_jax", "jax", "mujoco", "mujoco_mjx", "numpy")
 
 
+_COUNTS = ("updates_to_success", "rollouts_to_success")  # inf: never
+
+
 def encode(o: dict) -> dict:
-    """Per-seed outcomes as JSON lists ("never": null)."""
-    u = np.asarray(o["updates_to_success"], float)
-    return {
-        "updates_to_success": [None if not np.isfinite(v) else int(v) for v in u],
-        "final_sp": [float(v) for v in np.asarray(o["final_sp"])],
+    """Per-seed outcomes (``ablation.outcomes``) as JSON lists ("never": null)."""
+    out = {
+        k: [None if not np.isfinite(v) else int(v) for v in np.asarray(o[k], float)]
+        for k in _COUNTS
+        if k in o
     }
+    out["final_sp"] = [float(v) for v in np.asarray(o["final_sp"])]
+    return out
 
 
 def decode(o: dict) -> dict:
-    u = [math.inf if v is None else float(v) for v in o["updates_to_success"]]
-    return {
-        "updates_to_success": np.asarray(u, float),
-        "final_sp": np.asarray(o["final_sp"], float),
+    """``encode``'s lists as arrays again."""
+    out = {
+        k: np.asarray([math.inf if v is None else float(v) for v in o[k]], float)
+        for k in _COUNTS
+        if k in o
     }
+    out["final_sp"] = np.asarray(o["final_sp"], float)
+    return out
 
 
 def merge(summaries: list[dict], plan: dict | None = None) -> dict:
@@ -388,8 +396,82 @@ def merge(summaries: list[dict], plan: dict | None = None) -> dict:
     for t, names in got.items():
         for name in plan["learners"]:
             blocks = names[name]
+            keys = set.intersection(*(set(blocks[b]) for b in plan["blocks"]))
             out.setdefault(t, {})[name] = {
                 key: np.concatenate([blocks[b][key] for b in plan["blocks"]])
-                for key in ("updates_to_success", "final_sp")
+                for key in sorted(keys)
             }
     return out
+
+
+# ------------------------------------------------------------ confirmation
+def confirm_table(data: dict, updates: dict) -> dict:
+    """The confirmation's statistics per task and learner, 5.4's censored ones:
+    the KM median of updates to success with its 95 % interval, the share at
+    full success by the last update, final SP, the median rollouts to success,
+    and for the preset the log-rank test and the permutation test of final SP
+    against the thesis's learner and against random order.
+
+    Args:
+      data: {task: {"chosen" | "thesis" | "random": outcomes}} (``merge``).
+      updates: {task: the update budget (censoring point)}.
+    """
+    from aicsm_jax.experiments import stats
+
+    out: dict = {}
+    for t, rows in data.items():
+        U = int(updates[t])
+        out[t] = {}
+        for name, o in rows.items():
+            first, sp = o["updates_to_success"], o["final_sp"]
+            roll = o.get("rollouts_to_success", np.full(first.shape, np.inf))
+            row = {
+                "km": stats.km_median(first, U),
+                "success_by_last_pct": 100.0 * float(np.isfinite(first).mean()),
+                "final_sp_mean": float(sp.mean()),
+                "median_rollouts_to_success": (
+                    float(np.median(roll[np.isfinite(roll)]))
+                    if np.isfinite(roll).any()
+                    else None
+                ),
+            }
+            if name == "chosen":
+                for other in ("thesis", "random"):
+                    b = rows[other]
+                    row[f"logrank_vs_{other}"] = stats.logrank(
+                        first, b["updates_to_success"], U
+                    )
+                    row[f"permutation_final_sp_vs_{other}"] = stats.permutation_test(
+                        sp, b["final_sp"]
+                    )
+            out[t][name] = row
+    return out
+
+
+def confirm_markdown(table: dict) -> str:
+    """``confirm_table`` as Markdown, one row per task and learner."""
+
+    def f(v):
+        return "never" if v is None else f"{v:g}"
+
+    head = ["task", "learner", "KM median [95 %]", "% by last update", "final SP"]
+    head += ["median rollouts to success", "log-rank p vs thesis / random"]
+    head += ["final SP permutation p vs thesis / random"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for t, rows in table.items():
+        for name, r in rows.items():
+            km = r["km"]
+            cells = [t, name, f"{f(km['median'])} [{f(km['ci'][0])}, {f(km['ci'][1])}]"]
+            cells += [f"{r['success_by_last_pct']:.0f}", f"{r['final_sp_mean']:.3f}"]
+            cells.append(f(r["median_rollouts_to_success"]))
+            if name == "chosen":
+                cells.append(
+                    f"{r['logrank_vs_thesis']['p']:.2g} / {r['logrank_vs_random']['p']:.2g}"
+                )
+                p_t = r["permutation_final_sp_vs_thesis"]["p"]
+                p_r = r["permutation_final_sp_vs_random"]["p"]
+                cells.append(f"{p_t:.2g} / {p_r:.2g}")
+            else:
+                cells += ["", ""]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
