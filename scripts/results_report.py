@@ -45,7 +45,16 @@ DEFAULT_RUNS = (
     "results/5.1-5.3_ball_in_cup+basketball_seed0",
     "results/5.4_basketball2d_seed0",
     "results/5.4+ablation_ball_in_cup+basketball_seed3000",
+    "results/5.4_ball_in_cup+basketball_seed4000_gpu",
 )
+# A run that repeats another on other seeds and another machine, by folder
+# name: each of its tasks is set beside the other run's same task, number by
+# number, with whether the two agree within their intervals.
+REPLICATES = {
+    "5.4_ball_in_cup+basketball_seed4000_gpu": (
+        "5.4+ablation_ball_in_cup+basketball_seed3000"
+    ),
+}
 CLOSE = 0.10  # relative gap below which a number counts as close to the thesis's
 
 
@@ -334,6 +343,192 @@ def variants_table(res: dict) -> list[str]:
     ]
 
 
+def _histories(res: dict) -> dict[str, dict]:
+    """The histories of a 5.4 record's two studies, read from its folder."""
+    from aicsm_jax import load_results
+
+    return {k: load_results(Path(res["_dir"]) / k) for k in ("active", "random")}
+
+
+def _mean_ci(x) -> tuple[float, list[float]]:
+    """The mean of per-seed numbers x (n,) and its 95 % bootstrap interval."""
+    import numpy as np
+
+    from aicsm_jax.experiments import stats
+
+    x = np.asarray(x, float)
+    return float(x.mean()), list(stats.bootstrap_ci(x, np.mean))
+
+
+def replication_numbers(res: dict, at: int) -> dict:
+    """5.4's numbers of one record, each ``(value, 95 % interval)``, from its
+    histories: Kaplan-Meier medians of updates to success, and means over seeds
+    (bootstrap intervals) of success and skill performance; ``at`` is the
+    update at which the success rates over tau are read."""
+    import numpy as np
+
+    from aicsm_jax.analysis import km_median, updates_to_success
+
+    U = int(res["numbers"]["n_updates"])
+    h = _histories(res)
+    out = {}
+    for k in ("active", "random"):
+        sr, sp = np.asarray(h[k]["success_rate"]), np.asarray(h[k]["sp_exp"])
+        first = updates_to_success(sr)
+        km = km_median(first, U)
+        out[f"{k}: Kaplan-Meier median updates to success on every tau"] = (
+            km["median"],
+            km["ci"],
+            "updates",
+        )
+        out[f"{k}: seeds at full success within {U} updates"] = (
+            *_mean_ci(100.0 * np.isfinite(first)),
+            "%",
+        )
+        out[f"{k}: success rate over tau at update {at}"] = (
+            *_mean_ci(100.0 * sr[:, at - 1]),
+            "%",
+        )
+        out[f"{k}: seeds at full success at update {U}"] = (
+            *_mean_ci(100.0 * (sr[:, -1] >= 1.0 - 1e-6)),
+            "%",
+        )
+        out[f"{k}: skill performance at update {U}"] = (*_mean_ci(sp[:, -1]), "")
+    return out
+
+
+def agreement(a, ci_a, b, ci_b, budget: int) -> str:
+    """``agree`` (each number in the other's interval) | ``intervals overlap``
+    | ``differ`` (disjoint intervals). None is a number beyond the budget."""
+
+    def num(v, hi=False):
+        return (math.inf if hi else budget + 1.0) if v is None else float(v)
+
+    (la, ha), (lb, hb) = ci_a, ci_b
+    va, vb = num(a), num(b)
+    la, lb = num(la), num(lb)
+    ha, hb = num(ha, hi=True), num(hb, hi=True)
+    if la <= vb <= ha and lb <= va <= hb:
+        return "agree"
+    return "intervals overlap" if la <= hb and lb <= ha else "differ"
+
+
+def _seeds(res: dict) -> str:
+    s = res.get("seeds", {})
+    b, n = s.get("base_seed"), s.get("n_seeds")
+    return f"seeds {b}-{b + n - 1}" if b is not None and n else "seeds ?"
+
+
+def _physics(res: dict) -> str:
+    cfg = res.get("config", {})
+    if cfg.get("backend") == "c":
+        return "MuJoCo C"
+    if cfg.get("backend") == "mjx":
+        impl = cfg.get("impl") or cfg.get("task_kwargs", {}).get("impl") or "jax"
+        return {"jax": "MJX-JAX", "warp": "MJX-Warp"}.get(impl, f"MJX ({impl})")
+    return str(cfg.get("backend"))
+
+
+def _with_ci(v, ci, unit: str) -> str:
+    """A number and its interval, the unit said once."""
+    if v is None and ci and ci[0] is None:
+        return "beyond the budget"
+    num = "beyond the budget" if v is None else _fmt(v)
+    inner = _ci(ci)
+    end = {"": "", "%": " %"}.get(unit, f" {unit}")
+    return f"{num} {inner}{end}" if inner else f"{num}{end}"
+
+
+def replication_block(res: dict, ref: dict) -> list[str]:
+    """A 5.4 record beside the record it repeats: one row per number, and the
+    tests' and claims' verdicts in both."""
+    U = int(ref["numbers"]["n_updates"])
+    big_ref = ref["numbers"]["by_seed_count"][
+        str(max(map(int, ref["numbers"]["by_seed_count"])))
+    ]
+    big_new = res["numbers"]["by_seed_count"][
+        str(max(map(int, res["numbers"]["by_seed_count"])))
+    ]
+    at = int(big_ref["at_update"])
+    a, b = replication_numbers(ref, at), replication_numbers(res, at)
+    col_ref, col_new = (
+        f"{_physics(r)}, {_device(r)}, jax {r['versions'].get('jax')}, {_seeds(r)}"
+        for r in (ref, res)
+    )
+    n_ref, n_new = (r["seeds"]["n_seeds"] for r in (ref, res))
+    lines = [
+        (
+            f"### {res['task']}: {n_new} seeds ({res['_root']}) beside {n_ref} "
+            f"seeds ({ref['_root']})"
+        ),
+        "",
+        (
+            f"The same experiment on other seeds, with other physics, on another "
+            f"machine: `{ref['_root']}` ({col_ref}) and `{res['_root']}` "
+            f"({col_new}). Each number is computed from the two runs' histories "
+            "by the project's analysis: Kaplan-Meier medians with their 95 % "
+            "intervals (Brookmeyer-Crowley), and means over seeds with 95 % "
+            "percentile-bootstrap intervals; the success rates over tau are read "
+            f"at update {at}, the first run's active median. *agree*: each run's "
+            "number lies in the other's interval; *intervals overlap*: the "
+            "intervals overlap but a number lies outside the other's interval; "
+            "*differ*: the intervals are disjoint."
+        ),
+        "",
+        f"| Quantity | {ref['_root']} | {res['_root']} | Within the intervals |",
+        "|---|---|---|---|",
+    ]
+    verdicts = []
+    for q, (va, ca, unit) in a.items():
+        vb, cb, _ = b[q]
+        v = agreement(va, ca, vb, cb, U)
+        verdicts.append(v)
+        lines.append(
+            f"| {q} | {_with_ci(va, ca, unit)} | {_with_ci(vb, cb, unit)} | {v} |"
+        )
+    lines.append("")
+    same = []
+    for name, key in (
+        ("log-rank", "logrank"),
+        ("Mann-Whitney", "mann_whitney_updates"),
+    ):
+        pa, pb = big_ref[key]["p"], big_new[key]["p"]
+        same.append((pa < 0.01) == (pb < 0.01))
+        lines.append(
+            f"- {name} test of active against random on updates to success: "
+            f"p = {pa:.2g} and {pb:.2g}: "
+            + (
+                "both below 0.01."
+                if pa < 0.01 and pb < 0.01
+                else "not both below 0.01."
+            )
+        )
+    holds = {True: "supported", False: "not supported", None: "undecided"}
+    for ca, cb in zip(ref.get("claims", []), res.get("claims", [])):
+        same.append(ca["holds"] == cb["holds"])
+        lines.append(
+            f"- Thesis: *{ca['claim']}*: {holds[ca['holds']]} and "
+            f"{holds[cb['holds']]}"
+            + (
+                ", the same verdict."
+                if ca["holds"] == cb["holds"]
+                else ": they differ."
+            )
+        )
+    n_agree = verdicts.count("agree")
+    lines += [
+        "",
+        (
+            f"In all: {n_agree} of {len(verdicts)} numbers agree within their "
+            f"intervals ({verdicts.count('intervals overlap')} overlap only, "
+            f"{verdicts.count('differ')} differ); {sum(same)} of {len(same)} tests "
+            "and claims get the same verdict."
+        ),
+        "",
+    ]
+    return lines
+
+
 def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str:
     """Returns the Markdown text; copies the figures into ``docs/figures``."""
     if isinstance(results_dir, (list, tuple)):
@@ -472,6 +667,16 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     lines += [f"![{fig} ({task})](figures/{dst_name})", ""]
                 else:
                     lines += [f"{fig}: figure file {src} is missing.", ""]
+            ref = next(
+                (
+                    r
+                    for r in runs
+                    if r["_root"] == REPLICATES.get(res["_root"]) and r["task"] == task
+                ),
+                None,
+            )
+            if ref is not None:
+                lines += replication_block(res, ref)
     return "\n".join(lines).rstrip() + "\n"
 
 

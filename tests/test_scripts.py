@@ -430,6 +430,17 @@ def test_results_report_gives_the_kaplan_meier_median_of_5_4():
     assert res["comparisons"][0]["ours"] == 34.5  # the record is left as it is
 
 
+def test_results_report_agreement_of_two_runs():
+    """Each number in the other's interval, overlap only, or disjoint; None is
+    a number beyond the budget, an open end reaches beyond it."""
+    assert RR.agreement(20, [19, 22], 20, [19, 20], 40) == "agree"
+    assert RR.agreement(30, [21, 39], 38.7, [32.8, 44.5], 40) == "intervals overlap"
+    assert RR.agreement(30, [21, 33], 38.7, [34, 44.5], 40) == "differ"
+    assert RR.agreement(None, [None, None], None, [None, None], 40) == "agree"
+    assert RR.agreement(None, [38, None], 20, [19, 22], 40) == "differ"
+    assert RR.agreement(36, [35, None], None, [37, None], 40) == "intervals overlap"
+
+
 def test_committed_results_regenerate_docs_results_md(tmp_path):
     """docs/results.md is what the report makes of the committed runs."""
     docs = tmp_path / "docs"
