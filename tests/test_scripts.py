@@ -441,6 +441,26 @@ def test_results_report_agreement_of_two_runs():
     assert RR.agreement(36, [35, None], None, [37, None], 40) == "intervals overlap"
 
 
+def test_results_manifest_names_the_folders_in_the_tree():
+    """Every run results/README.md lists as in the tree is there, and the GPU
+    replication is the run its entry says (card, seeds, physics)."""
+    text = (ROOT / "results" / "README.md").read_text()
+    listed = text.split("## Runs no longer in the tree")[0]
+    folders = [ln.split("`")[1] for ln in listed.splitlines() if ln.startswith("| `")]
+    assert "5.4_ball_in_cup+basketball_seed4000_gpu/" in folders
+    for f in folders:
+        assert (ROOT / "results" / f).is_dir(), f
+    gpu = ROOT / "results" / "5.4_ball_in_cup+basketball_seed4000_gpu"
+    for task in ("ball_in_cup", "basketball"):
+        res = json.loads((gpu / "active-vs-random" / task / "result.json").read_text())
+        assert res["device"]["devices"] == ["NVIDIA H200"]
+        assert res["seeds"]["base_seed"] == 4000 and res["seeds"]["n_seeds"] == 256
+        assert res["config"]["backend"] == "mjx"
+        for k in ("active", "random"):
+            assert (gpu / "active-vs-random" / task / k / "results.npz").is_file()
+    assert not list(gpu.rglob("checkpoint*"))
+
+
 def test_committed_results_regenerate_docs_results_md(tmp_path):
     """docs/results.md is what the report makes of the committed runs."""
     docs = tmp_path / "docs"
