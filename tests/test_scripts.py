@@ -430,6 +430,37 @@ def test_results_report_gives_the_kaplan_meier_median_of_5_4():
     assert res["comparisons"][0]["ours"] == 34.5  # the record is left as it is
 
 
+def test_results_report_agreement_of_two_runs():
+    """Each number in the other's interval, overlap only, or disjoint; None is
+    a number beyond the budget, an open end reaches beyond it."""
+    assert RR.agreement(20, [19, 22], 20, [19, 20], 40) == "agree"
+    assert RR.agreement(30, [21, 39], 38.7, [32.8, 44.5], 40) == "intervals overlap"
+    assert RR.agreement(30, [21, 33], 38.7, [34, 44.5], 40) == "differ"
+    assert RR.agreement(None, [None, None], None, [None, None], 40) == "agree"
+    assert RR.agreement(None, [38, None], 20, [19, 22], 40) == "differ"
+    assert RR.agreement(36, [35, None], None, [37, None], 40) == "intervals overlap"
+
+
+def test_results_manifest_names_the_folders_in_the_tree():
+    """Every run results/README.md lists as in the tree is there, and the GPU
+    replication is the run its entry says (card, seeds, physics)."""
+    text = (ROOT / "results" / "README.md").read_text()
+    listed = text.split("## Runs no longer in the tree")[0]
+    folders = [ln.split("`")[1] for ln in listed.splitlines() if ln.startswith("| `")]
+    assert "5.4_ball_in_cup+basketball_seed4000_gpu/" in folders
+    for f in folders:
+        assert (ROOT / "results" / f).is_dir(), f
+    gpu = ROOT / "results" / "5.4_ball_in_cup+basketball_seed4000_gpu"
+    for task in ("ball_in_cup", "basketball"):
+        res = json.loads((gpu / "active-vs-random" / task / "result.json").read_text())
+        assert res["device"]["devices"] == ["NVIDIA H200"]
+        assert res["seeds"]["base_seed"] == 4000 and res["seeds"]["n_seeds"] == 256
+        assert res["config"]["backend"] == "mjx"
+        for k in ("active", "random"):
+            assert (gpu / "active-vs-random" / task / k / "results.npz").is_file()
+    assert not list(gpu.rglob("checkpoint*"))
+
+
 def test_committed_results_regenerate_docs_results_md(tmp_path):
     """docs/results.md is what the report makes of the committed runs."""
     docs = tmp_path / "docs"
