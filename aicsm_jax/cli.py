@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import re
 import sys
 import typing
 from pathlib import Path
 
+from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
 
 if typing.TYPE_CHECKING:
@@ -52,21 +52,8 @@ _LEGACY_FLAGS = {
 }
 
 
-def _derived_defaults() -> dict:
-    """Fields whose command-line default is derived from another setting:
-    field -> (shown default, function of the parsed args).
-
-    (A function: the parser imports JAX, the module does not, so a Ctrl-C
-    while it starts is handled by ``main``.)
-    """
-    from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
-
-    return {
-        "n_best": (
-            f"min(n_rollouts, {DEFAULT_N_BEST})",
-            lambda a: default_n_best(a.n_rollouts),
-        )
-    }
+_derived_defaults = _flags.derived_defaults
+docstring_attributes = _flags.docstring_attributes
 
 
 def _fail(msg: str) -> typing.NoReturn:
@@ -194,99 +181,55 @@ def _version() -> str:
 
 
 # -- LearnerConfig on the command line ---------------------------------------------
-def docstring_attributes(cls) -> dict[str, str]:
-    """The ``Attributes:`` section of a Google-style docstring: name -> text."""
-    doc = cls.__doc__ or ""
-    lines = doc.splitlines()
-    try:
-        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes:")
-    except StopIteration:
-        return {}
-    out: dict[str, str] = {}
-    indent = None
-    name = None
-    for ln in lines[start + 1 :]:
-        if not ln.strip():
-            if out:
-                break
-            continue
-        lead = len(ln) - len(ln.lstrip())
-        if indent is None:
-            indent = lead
-        if lead < indent:
-            break
-        m = re.match(r"([\w, ]+):\s*(.*)", ln.strip())
-        if lead == indent and m:
-            names = [n.strip() for n in m.group(1).split(",")]
-            for n in names:
-                out[n] = m.group(2)
-            name = names
-        elif name is not None:
-            for n in name:
-                out[n] += " " + ln.strip()
-    return out
-
-
 def _plain(text: str) -> str:
     return text.replace("``", "").replace("%", "%%")
 
 
 def add_dataclass_flags(
-    parser, cls, legacy=None, derived=None, several=()
+    parser, name: str, rows: list[dict], legacy=None, several=()
 ) -> list[str]:
-    """Adds one flag per field of the dataclass ``cls``, typed from its
-    annotations, helped by its docstring, defaults shown; returns the fields.
+    """Adds one flag per field of a dataclass, from its rows of the flag table
+    (``aicsm_jax._flags``: kind, choices, docstring, default), helped by its
+    docstring, defaults shown; returns the fields.
 
     ``--field-name`` for every field (``legacy`` maps a field to an older flag
     that is kept as well); Literal types give choices, bools a
-    ``--x/--no-x`` pair. ``derived`` maps a field to (shown default, function
-    of the parsed args) for defaults that follow other flags. A field in
-    ``several`` with choices takes a comma-separated list of them and parses
-    to a tuple (its default too).
+    ``--x/--no-x`` pair. A row with ``shown`` has a default that follows other
+    flags (``_derived_defaults``): it parses to None. A field in ``several``
+    with choices takes a comma-separated list of them and parses to a tuple
+    (its default too).
     """
     legacy = legacy or {}
-    derived = derived or {}
-    hints = typing.get_type_hints(cls)
-    docs = docstring_attributes(cls)
-    group = parser.add_argument_group(f"{cls.__name__} (every field)")
+    group = parser.add_argument_group(f"{name} (every field)")
     names = []
-    for f in dataclasses.fields(cls):
-        t = hints[f.name]
-        flags = [f"--{f.name.replace('_', '-')}"]
-        if f.name in legacy:
-            flags.insert(0, legacy[f.name])
-        kw: dict = {"dest": f.name}
-        args = typing.get_args(t)
-        optional = type(None) in args
-        base = [a for a in args if a is not type(None)]
-        if typing.get_origin(t) is typing.Literal:
-            base = [t]
-        if len(base) == 1 and typing.get_origin(base[0]) is typing.Literal:
-            kw["choices"] = list(typing.get_args(base[0]))
+    for row in rows:
+        field = row["name"]
+        flags = [f"--{field.replace('_', '-')}"]
+        if field in legacy:
+            flags.insert(0, legacy[field])
+        kw: dict = {"dest": field}
+        if row["kind"] == "choices":
+            kw["choices"] = list(row["choices"])
             kw["type"] = str
-        elif t is bool:
+        elif row["kind"] == "bool":
             kw["action"] = argparse.BooleanOptionalAction
-        elif t in (int, float, str):
-            kw["type"] = t
-            kw["metavar"] = t.__name__.upper()
         else:
-            raise TypeError(f"{cls.__name__}.{f.name}: no flag for type {t}")
-        if f.name in derived:
-            shown = derived[f.name][0]
+            kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
+            kw["metavar"] = row["kind"].upper()
+        if "shown" in row:
+            shown = row["shown"]
             kw["default"] = None
         else:
-            shown = f.default
-            kw["default"] = f.default
-            if optional and f.default is None:
-                shown = "None"
-        kw["help"] = f"{_plain(docs.get(f.name, f.name))} (default: {shown})"
+            shown = row["default"]
+            kw["default"] = row["default"]
+        kw["help"] = f"{_plain(row['doc'])} (default: {shown})"
         if "choices" in kw and "metavar" not in kw:
             kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
-        if f.name in several and "choices" in kw:
+        if field in several and "choices" in kw:
             kw["type"] = _comma_list(flags[-1], kw.pop("choices"))
             kw["metavar"] += "[,...]"
         group.add_argument(*flags, **kw)
-        names.append(f.name)
+        names.append(field)
     return names
 
 
@@ -770,11 +713,9 @@ def _study_policy(args):
 
 
 def _add_physics_flag(p: argparse.ArgumentParser) -> None:
-    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
-
     p.add_argument(
         "--physics",
-        choices=sorted(PHYSICS_PRESETS),
+        choices=_flags.table()["physics_presets"],
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
@@ -782,11 +723,9 @@ def _add_physics_flag(p: argparse.ArgumentParser) -> None:
 
 
 def _add_impl_flag(p: argparse.ArgumentParser) -> None:
-    from aicsm_jax.tasks.scene import IMPLS
-
     p.add_argument(
         "--impl",
-        choices=list(IMPLS),
+        choices=_flags.table()["impls"],
         default=None,
         help="MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA "
         "GPUs, pip install 'aicsm-jax[warp]') (default: jax)",
@@ -817,10 +756,11 @@ def _top_parser() -> tuple[argparse.ArgumentParser, typing.Any]:
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The console script's parser; with ``only`` a command, the experiments'
-    subcommands are left out unless it is ``experiment`` (they import JAX and
-    every experiment module)."""
-    from aicsm_jax.learners import LearnerConfig
+    subcommands are left out unless it is ``experiment``.
 
+    It imports neither JAX nor the modules that define the flags: their fields
+    come from the flag table (``aicsm_jax._flags``).
+    """
     p, sub = _top_parser()
     r = sub.add_parser(
         "run",
@@ -883,13 +823,16 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         "extra; WANDB_MODE=offline keeps it on disk); repeatable or comma-separated",
     )
     names = add_dataclass_flags(
-        r, LearnerConfig, _LEGACY_FLAGS, _derived_defaults(), several=("learner",)
+        r,
+        "LearnerConfig",
+        _flags.table()["learner_config"],
+        _LEGACY_FLAGS,
+        several=("learner",),
     )
-    from aicsm_jax.learners import PRESETS
-
     r.add_argument(
         "--preset",
-        choices=sorted(PRESETS),
+        type=_flags.preset_arg,
+        metavar=_flags.preset_metavar(),
         default=None,
         help="a named learner (LearnerConfig.preset, docs/design.md); the "
         "LearnerConfig flags given override it (default: none, the defaults)",

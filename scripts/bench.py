@@ -11,6 +11,11 @@ numpy loop. Results go to a JSON file (``--out``) and a table on stdout.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import os

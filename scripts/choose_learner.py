@@ -15,6 +15,11 @@ and ``choice.md`` (the table), and prints the winner.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import dataclasses
 import sys

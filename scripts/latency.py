@@ -18,6 +18,11 @@ merges them. A benchmark, not a test: nothing here asserts a speed.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import os

@@ -19,6 +19,11 @@ may differ. It prints one line per failing update and a JSON verdict, and exits
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import sys

@@ -18,6 +18,11 @@ anything is reported.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 from pathlib import Path

@@ -20,6 +20,11 @@ b08dd8a: ``git worktree add ../aicsm-b08dd8a b08dd8a``, then run from there).
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import sys

@@ -22,6 +22,11 @@ Minutes on two CPU cores; it is evidence, not part of the default test suite
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import os

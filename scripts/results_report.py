@@ -16,6 +16,11 @@ numbers: edit the prose after the GPU run, not the numbers.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 import math

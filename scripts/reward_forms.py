@@ -22,6 +22,11 @@ Tiny CPU run:
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import sys
 import time

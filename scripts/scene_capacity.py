@@ -10,6 +10,11 @@ MJX-Warp's buffers (``aicsm_jax.tasks.physics.WARP_CAPACITY``, docs/scenes.md).
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import json
 

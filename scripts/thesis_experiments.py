@@ -50,6 +50,11 @@ The same runs: ``aicsm-jax experiment NAME ...`` with the same flags.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import sys
 from pathlib import Path
 

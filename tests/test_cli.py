@@ -81,6 +81,47 @@ def test_version_and_help_answer_from_package_metadata_without_jax(flag):
         assert all(name in p.stdout for name in cli.COMMANDS)
 
 
+def test_the_flag_table_is_in_step_with_the_modules_that_define_the_flags():
+    """The parsers read LearnerConfig's and the experiments' fields from
+    aicsm_jax/_flags_table.py; after a change, write it again."""
+    from aicsm_jax import _flags
+    from aicsm_jax.experiments import flag_table
+
+    again = "python -m aicsm_jax.experiments.flag_table"
+    assert _flags.table() == flag_table.collect(), f"run: {again}"
+
+
+HEAVY = ("jax", "jaxlib", "mujoco", "scipy", "matplotlib", "optax")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [[c] for c in cli.COMMANDS]
+    + [["experiment", "all"], ["experiment", "active-vs-random"]],
+    ids=lambda a: "-".join(a),
+)
+def test_help_of_every_subcommand_imports_no_jax(argv):
+    """Parsing comes first: a subcommand's --help loads none of JAX, MuJoCo,
+    scipy or matplotlib (seconds to import); the time is measured by
+    scripts/startup_time.py, not here."""
+    code = (
+        "import sys\nfrom aicsm_jax.cli import main\ntry:\n    main(sys.argv[1:])\n"
+        "except SystemExit as e:\n    assert e.code == 0, e.code\n"
+        f"heavy = sorted(set({HEAVY!r}) & set(sys.modules))\n"
+        "print('imported:', heavy)"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, *argv, "--help"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[-1] == "imported: []"
+    assert "usage: aicsm-jax " + " ".join(argv) in p.stdout
+
+
 def test_every_learner_config_field_is_a_flag_with_help_and_default():
     parser = cli.build_parser()
     run = parser._subparsers._group_actions[0].choices["run"]

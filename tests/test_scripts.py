@@ -4,6 +4,8 @@ import dataclasses
 import importlib.util
 import json
 import math
+import re
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -788,3 +790,38 @@ def test_experiment_without_backend_on_a_cpu_says_mjx_is_slow(
     err = capsys.readouterr().err
     assert ("pass --backend c" in err) == said
     assert len([x for x in err.splitlines() if "no GPU found" in x]) == int(said)
+
+
+SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py") if p.name != "_deps.py")
+
+
+@pytest.mark.parametrize("name", SCRIPTS)
+def test_a_script_without_the_dependencies_fails_in_one_line(name):
+    """A Python without the package's dependencies (here: without its
+    site-packages, -S) gets one line saying what to do, not a traceback."""
+    p = subprocess.run(
+        [sys.executable, "-S", str(ROOT / "scripts" / name), "--help"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+    )
+    assert p.returncode == 1, (p.stdout, p.stderr)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {name} needs"), p.stderr
+    assert "jax" in lines[0] and ".venv/bin/activate" in lines[0]
+
+
+def test_the_scripts_dependency_check_names_every_dependency_of_the_package():
+    import tomllib
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import _deps
+    finally:
+        sys.path.pop(0)
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    names = {re.split(r"[<>=!~\[ ]", d)[0] for d in deps["dependencies"]}
+    assert set(_deps.REQUIRED) == names
+    assert _deps.missing() == []  # this Python has them all

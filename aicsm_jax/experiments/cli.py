@@ -3,24 +3,21 @@
 ``scripts/thesis_experiments.py NAME ...`` and ``aicsm-jax experiment NAME ...``
 parse the same flags and reach the same runs. Each experiment's flags are the
 fields of its options dataclass; a flag not given keeps the ``--scale`` preset.
+The parser reads them from the flag table (``aicsm_jax._flags``), so parsing and
+``--help`` import no experiment module (nor JAX); ``main`` imports them.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 
+from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
-from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
-from aicsm_jax.experiments.common import COMMON, get_task
-from aicsm_jax.io import os_error_text
-from aicsm_jax.learners import PRESETS
-from aicsm_jax.study import ResultsError
 from aicsm_jax.task_options import default_backend, task_arg
-from aicsm_jax.tasks import TASK_NAMES, TaskError
-from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
+
+_TABLE = _flags.table()
 
 HELPS = {
     "seeds": "independent runs",
@@ -38,7 +35,7 @@ HELPS = {
     "tasks_learned": "tasks learned after the initial one",
     "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
     "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
-    "variants": f"subset of {list(ablation.VARIANTS)}",
+    "variants": f"subset of {_TABLE['variants']}",
 }
 
 
@@ -49,12 +46,12 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         type=task_arg,
         default=["ball_in_cup"],
         metavar="TASK",
-        help=f"one or more tasks of {list(TASK_NAMES)} or user tasks "
+        help=f"one or more tasks of {_TABLE['task_names']} or user tasks "
         "'package.module:factory' (each gets OUT/<experiment>/<task name>/)",
     )
     p.add_argument(
         "--scale",
-        choices=SCALES,
+        choices=_TABLE["scales"],
         default="full",
         help="size preset: small = tiny sizes (seconds on a CPU); full = the sizes "
         "of docs/results.md (sized for a GPU; --dry-run says how long); budget = "
@@ -72,13 +69,13 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     )
     p.add_argument(
         "--physics",
-        choices=sorted(PHYSICS_PRESETS),
+        choices=_TABLE["physics_presets"],
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
     p.add_argument(
         "--impl",
-        choices=list(IMPLS),
+        choices=_TABLE["impls"],
         default=None,
         help="MJX's implementation: jax or warp (MuJoCo Warp, NVIDIA GPUs)",
     )
@@ -87,7 +84,8 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     )
     p.add_argument(
         "--preset",
-        choices=sorted(PRESETS),
+        type=_flags.preset_arg,
+        metavar=_flags.preset_metavar(),
         default=None,
         help="the learners' named preset (LearnerConfig.preset, docs/design.md); "
         "each experiment's own settings and variants go on top",
@@ -117,19 +115,19 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     p.add_argument(
         "--step-ms",
         type=float,
-        default=runner.STEP_MS,
+        default=_TABLE["time_model"]["step_ms"],
         help="--dry-run time model of MJX: ms per physics step of a small batch",
     )
     p.add_argument(
         "--world-us",
         type=float,
-        default=runner.WORLD_US,
+        default=_TABLE["time_model"]["world_us"],
         help="--dry-run time model of MJX: extra us per step per world in a batch",
     )
     p.add_argument(
         "--c-step-us",
         type=float,
-        default=runner.C_STEP_US,
+        default=_TABLE["time_model"]["c_step_us"],
         help="--dry-run time model of --backend c: us per physics step and world",
     )
     if name is None:
@@ -140,15 +138,15 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         )
         return
     p.add_argument("--seeds", type=int, default=None, help=HELPS["seeds"])
-    for f in dataclasses.fields(REGISTRY[name].options):
-        if f.name in COMMON or f.name == "seeds":
+    for field, kind in _TABLE["experiments"][name]["fields"]:
+        if field == "seeds":
             continue
-        flag, h = "--" + f.name.replace("_", "-"), HELPS.get(f.name)
-        if f.type in ("bool", bool):
+        flag, h = "--" + field.replace("_", "-"), HELPS.get(field)
+        if kind == "bool":
             p.add_argument(flag, action="store_true", help=h)
-        elif f.name == "variants":
+        elif kind == "variants":
             p.add_argument(flag, nargs="+", default=None, help=h)
-        elif f.name == "report_seeds":
+        elif kind == "report_seeds":
             p.add_argument(flag, type=int, nargs="+", default=None, help=h)
         else:
             p.add_argument(flag, type=int, default=None, help=h)
@@ -156,8 +154,8 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
 
 def populate(sub) -> None:
     """Adds one subparser per experiment, and ``all``, to ``sub``."""
-    for name in EXPERIMENTS:
-        s = sub.add_parser(name, help=f"thesis section {REGISTRY[name].section}")
+    for name, exp in _TABLE["experiments"].items():
+        s = sub.add_parser(name, help=f"thesis section {exp['section']}")
         _add_common(s, name)
     a = sub.add_parser("all", help="every experiment in sequence (sizes from --scale)")
     _add_common(a, None)
@@ -198,11 +196,8 @@ def check_numbers(args: argparse.Namespace) -> None:
         fail(f"--horizon must be a finite number > 0, got {args.horizon}")
     ints = ["toy_params", "seeds"]
     if args.exp != "all":
-        ints += [
-            f.name
-            for f in dataclasses.fields(REGISTRY[args.exp].options)
-            if f.name not in COMMON and f.name != "variants"
-        ]
+        fields = _TABLE["experiments"][args.exp]["fields"]
+        ints += [name for name, kind in fields if kind != "variants"]
     for name in ints:
         v = getattr(args, name, None)
         if isinstance(v, bool) or v is None:
@@ -234,6 +229,12 @@ def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
     check_numbers(args)
+    from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, runner
+    from aicsm_jax.experiments.common import get_task
+    from aicsm_jax.io import os_error_text
+    from aicsm_jax.study import ResultsError
+    from aicsm_jax.tasks import TaskError
+
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
     if not args.no_compile_cache:

@@ -1,0 +1,349 @@
+"""Written by python -m aicsm_jax._flags (see there); do not edit."""
+
+TABLE = {
+    "learner_config": [
+        {
+            "name": "learner",
+            "kind": "choices",
+            "choices": ["active", "random", "dasilva"],
+            "doc": '``"active"`` (Algorithm 2), ``"random"`` or ``"dasilva"``.',
+            "default": "active",
+        },
+        {
+            "name": "n_updates",
+            "kind": "int",
+            "doc": "budget of policy updates, the initial PoWER run on tau0 included.",
+            "default": 40,
+        },
+        {
+            "name": "n_init_updates",
+            "kind": "int",
+            "doc": "PoWER updates on tau0 before the loop (thesis: 6 / 5 "
+            "until converged; a fixed count keeps the program one "
+            "compiled loop).",
+            "default": 6,
+        },
+        {
+            "name": "delta",
+            "kind": "int",
+            "doc": "PoWER updates per selected task (thesis: 2).",
+            "default": 2,
+        },
+        {
+            "name": "dasilva_task_updates",
+            "kind": "int",
+            "doc": 'PoWER updates per task for ``"dasilva"``.',
+            "default": 6,
+        },
+        {
+            "name": "c_d",
+            "kind": "float",
+            "doc": "similarity constant of eq. (38), per task unit "
+            "squared (thesis -0.1).",
+            "default": -0.1,
+        },
+        {
+            "name": "eisp_variant",
+            "kind": "choices",
+            "choices": ["as_written", "candidate"],
+            "doc": 'eq. (38) ``"as_written"`` (Delta R(tau), the default) '
+            'or ``"candidate"`` (Delta R(tau_c)); '
+            "docs/thesis_ambiguities.md.",
+            "default": "as_written",
+        },
+        {
+            "name": "n_rollouts",
+            "kind": "int",
+            "doc": "PoWER rollouts per update (N of Algorithm 1).",
+            "default": 10,
+        },
+        {
+            "name": "n_best",
+            "kind": "int",
+            "doc": "PoWER importance sampler: best n of the rollouts it ranks.",
+            "default": 3,
+            "shown": "min(n_rollouts, 3)",
+        },
+        {
+            "name": "power_reuse",
+            "kind": "bool",
+            "doc": "the sampler ranks all rollouts of the current task's "
+            "block (True) or only the current update's N (False; "
+            "``power.PowerConfig``).",
+            "default": True,
+        },
+        {
+            "name": "policy_search",
+            "kind": "choices",
+            "choices": ["power", "sep_cma_es", "cma_es", "pgpe"],
+            "doc": "the policy search of every update, one of "
+            '``policy_search.NAMES``: ``"power"`` (Algorithm 1) or '
+            'an evolution strategy of evosax (``"sep_cma_es"``, '
+            '``"cma_es"``, ``"pgpe"``), which samples '
+            "``n_rollouts`` per update from ``sigma_scale`` times "
+            "the task's exploration std; ``n_best``, "
+            "``power_reuse`` and ``sigma_decay`` are PoWER's "
+            "alone.",
+            "default": "power",
+        },
+        {
+            "name": "sigma_scale",
+            "kind": "float",
+            "doc": "multiplies the task's ``exploration_std()``.",
+            "default": 1.0,
+        },
+        {
+            "name": "sigma_decay",
+            "kind": "float",
+            "doc": "PoWER exploration decay per update (1 = fixed).",
+            "default": 1.0,
+        },
+        {
+            "name": "csm_kernel",
+            "kind": "choices",
+            "choices": ["gpdmp", "rbf"],
+            "doc": '``"gpdmp"`` (squared dot product) or ``"rbf"``.',
+            "default": "gpdmp",
+        },
+        {
+            "name": "csm_selection",
+            "kind": "choices",
+            "choices": ["regions", "all"],
+            "doc": '``"regions"`` (most recent of each region) or '
+            '``"all"``; ``None`` picks the thesis\'s choice for '
+            "the learner (regions, and all for da Silva).",
+            "default": None,
+        },
+        {
+            "name": "n_regions",
+            "kind": "int",
+            "doc": 'regions of the task range for ``"regions"`` (thesis: 3).',
+            "default": 3,
+        },
+        {
+            "name": "fit_csm_hyper",
+            "kind": "bool",
+            "doc": "fit the CSM GP's hyper-parameters by evidence each refit.",
+            "default": False,
+        },
+        {
+            "name": "lr_model",
+            "kind": "choices",
+            "choices": ["exponential", "exponential_c0", "logistic"],
+            "doc": '``"exponential"`` (eq. 34), ``"exponential_c0"`` (eq. '
+            "45: the asymptote fixed at 0, the best eq. (44) "
+            'reward) or ``"logistic"`` (eq. 43 on eq. (41) '
+            "rewards).",
+            "default": "exponential",
+        },
+        {
+            "name": "gp_steps",
+            "kind": "int",
+            "doc": "Adam steps of each reward-GP evidence fit.",
+            "default": 300,
+        },
+        {
+            "name": "gp_restarts",
+            "kind": "int",
+            "doc": "random restarts of each reward-GP fit (da Silva's GP too).",
+            "default": 16,
+        },
+        {
+            "name": "gp_learning_rate",
+            "kind": "float",
+            "doc": "Adam's initial step of the reward-GP fit (log units).",
+            "default": 0.2,
+        },
+        {
+            "name": "gp_init_lengthscale",
+            "kind": "float",
+            "doc": "the reward-GP fit's starting lengthscale, in the "
+            "scaled inputs ([-1, 1]): restart 0's, and the centre "
+            "of the others' (docs/design.md says how the start was "
+            "chosen).",
+            "default": 0.3,
+        },
+        {
+            "name": "gp_init_noise",
+            "kind": "float",
+            "doc": "the reward-GP fit's starting white-noise variance, in "
+            "the normalised targets (with ``gp_normalize``).",
+            "default": 0.1,
+        },
+        {
+            "name": "gp_polish_steps",
+            "kind": "int",
+            "doc": "L-BFGS steps after each restart's Adam run "
+            "(``gp.GPConfig.polish_steps``); 0, see there.",
+            "default": 0,
+        },
+        {
+            "name": "gp_normalize",
+            "kind": "bool",
+            "doc": "fit the reward GP to normalised rewards (zero mean, "
+            "unit variance; scikit-learn's ``normalize_y``), "
+            "docs/design.md.",
+            "default": True,
+        },
+        {
+            "name": "explore_bonus",
+            "kind": "float",
+            "doc": "active only: the pick maximises EISP + explore_bonus "
+            "x max EISP / sqrt(1 + n), n the database's samples in "
+            "the candidate's CSM region (0 = off, the thesis).",
+            "default": 0.0,
+        },
+        {
+            "name": "max_region_streak",
+            "kind": "int",
+            "doc": "active only: when the newest max_region_streak x "
+            "n_parallel samples of the database lie in one CSM "
+            "region, the next pick avoids that region (0 = off, "
+            "the thesis).",
+            "default": 0,
+        },
+        {
+            "name": "lr_refit",
+            "kind": "bool",
+            "doc": "active only: refit J(t)'s a and c at every block "
+            "start after the first from the improvements observed "
+            "so far (exponential models; False = fitted once on "
+            "tau0, the thesis).",
+            "default": False,
+        },
+        {
+            "name": "n_parallel",
+            "kind": "int",
+            "doc": "task parameters practised side by side per block, "
+            "greedy EISP picks (random: distinct draws), each with "
+            "n_rollouts / n_parallel rollouts per update; the "
+            "history's ``task`` records the first pick (1 = the "
+            "thesis).",
+            "default": 1,
+        },
+    ],
+    "learner_presets": ["thesis"],
+    "physics_presets": ["default", "fast", "it1", "warp"],
+    "impls": ["jax", "warp"],
+    "task_names": ["ball_in_cup", "basketball", "basketball2d", "toy"],
+    "experiments": {
+        "csm-optima": {
+            "section": "5.1.1",
+            "first_task_only": True,
+            "fields": [
+                ["seeds", "int"],
+                ["updates", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["fit_csm_hyper", "bool"],
+            ],
+        },
+        "learning-rate": {
+            "section": "5.2",
+            "first_task_only": False,
+            "fields": [
+                ["seeds", "int"],
+                ["updates", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["n_taus", "int"],
+            ],
+        },
+        "random-optima": {
+            "section": "5.1.2",
+            "first_task_only": True,
+            "fields": [
+                ["seeds", "int"],
+                ["init_updates", "int"],
+                ["to_optimum", "int"],
+                ["tasks_learned", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["gp_steps", "int"],
+                ["gp_restarts", "int"],
+                ["chunk", "int"],
+            ],
+        },
+        "dasilva": {
+            "section": "5.1.3",
+            "first_task_only": True,
+            "fields": [
+                ["seeds", "int"],
+                ["init_updates", "int"],
+                ["to_optimum", "int"],
+                ["tasks_learned", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["gp_steps", "int"],
+                ["gp_restarts", "int"],
+                ["chunk", "int"],
+            ],
+        },
+        "active-vs-random": {
+            "section": "5.4",
+            "first_task_only": False,
+            "fields": [
+                ["seeds", "int"],
+                ["updates", "int"],
+                ["init_updates", "int"],
+                ["delta", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["gp_steps", "int"],
+                ["gp_restarts", "int"],
+                ["chunk", "int"],
+                ["report_seeds", "report_seeds"],
+            ],
+        },
+        "reward-model": {
+            "section": "5.3",
+            "first_task_only": True,
+            "fields": [
+                ["seeds", "int"],
+                ["init_updates", "int"],
+                ["delta", "int"],
+                ["blocks", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["gp_steps", "int"],
+                ["gp_restarts", "int"],
+            ],
+        },
+        "ablation": {
+            "section": "5.4 / 6",
+            "first_task_only": True,
+            "fields": [
+                ["seeds", "int"],
+                ["updates", "int"],
+                ["init_updates", "int"],
+                ["delta", "int"],
+                ["rollouts", "int"],
+                ["n_best", "int"],
+                ["gp_steps", "int"],
+                ["gp_restarts", "int"],
+                ["chunk", "int"],
+                ["variants", "variants"],
+            ],
+        },
+    },
+    "scales": ["small", "budget", "full"],
+    "variants": [
+        "baseline",
+        "selection=all",
+        "eisp=candidate",
+        "delta=1",
+        "delta=4",
+        "c_d=-0.01",
+        "c_d=-1",
+        "lr=eq45",
+        "random",
+        "n_best=10",
+        "search=sep_cma_es",
+        "random+search=sep_cma_es",
+        "search=cma_es",
+        "random+search=cma_es",
+        "search=pgpe",
+        "random+search=pgpe",
+    ],
+    "time_model": {"step_ms": 0.8, "world_us": 0.12, "c_step_us": 7.7},
+}

@@ -1,0 +1,102 @@
+"""Writes the flag table the parsers read (``aicsm_jax._flags`` says why):
+
+    python -m aicsm_jax.experiments.flag_table
+
+``collect()`` reads the flags from the modules that define them (it imports
+JAX); tests/test_cli.py checks the stored table against it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pprint
+import typing
+from pathlib import Path
+
+from aicsm_jax import _flags
+
+TABLE_FILE = Path(_flags.__file__).with_name("_flags_table.py")
+
+
+def _field_kind(cls, f, hint) -> dict:
+    """A dataclass field as a flag: kind (choices, bool, int, float, str), its
+    choices, and whether None is allowed."""
+    args = typing.get_args(hint)
+    base = [a for a in args if a is not type(None)]
+    if typing.get_origin(hint) is typing.Literal:
+        base = [hint]
+    if len(base) == 1 and typing.get_origin(base[0]) is typing.Literal:
+        return {"kind": "choices", "choices": list(typing.get_args(base[0]))}
+    if hint is bool:
+        return {"kind": "bool"}
+    if hint in (int, float, str):
+        return {"kind": hint.__name__}
+    raise TypeError(f"{cls.__name__}.{f.name}: no flag for type {hint}")
+
+
+def collect() -> dict:
+    """The table, read from the modules that define the flags (imports JAX)."""
+    from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
+    from aicsm_jax.experiments.common import COMMON
+    from aicsm_jax.learners import PRESETS, LearnerConfig
+    from aicsm_jax.tasks import TASK_NAMES
+    from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
+
+    hints = typing.get_type_hints(LearnerConfig)
+    docs = _flags.docstring_attributes(LearnerConfig)
+    derived = _flags.derived_defaults()
+    learner = []
+    for f in dataclasses.fields(LearnerConfig):
+        row = {"name": f.name, **_field_kind(LearnerConfig, f, hints[f.name])}
+        row["doc"] = docs.get(f.name, f.name)
+        row["default"] = f.default
+        if f.name in derived:
+            row["shown"] = derived[f.name][0]
+        learner.append(row)
+
+    def kind(f) -> str:
+        if f.type in ("bool", bool):
+            return "bool"
+        return f.name if f.name in ("variants", "report_seeds") else "int"
+
+    experiments = {
+        name: {
+            "section": REGISTRY[name].section,
+            "first_task_only": REGISTRY[name].first_task_only,
+            "fields": [
+                [f.name, kind(f)]
+                for f in dataclasses.fields(REGISTRY[name].options)
+                if f.name not in COMMON
+            ],
+        }
+        for name in EXPERIMENTS
+    }
+    return {
+        "learner_config": learner,
+        "learner_presets": sorted(PRESETS),
+        "physics_presets": sorted(PHYSICS_PRESETS),
+        "impls": list(IMPLS),
+        "task_names": list(TASK_NAMES),
+        "experiments": experiments,
+        "scales": list(SCALES),
+        "variants": list(ablation.VARIANTS),
+        "time_model": {
+            "step_ms": runner.STEP_MS,
+            "world_us": runner.WORLD_US,
+            "c_step_us": runner.C_STEP_US,
+        },
+    }
+
+
+def write() -> None:
+    """Writes ``collect()`` into ``_flags_table.py``."""
+    text = pprint.pformat(collect(), width=84, sort_dicts=False)
+    TABLE_FILE.write_text(
+        '"""Written by python -m aicsm_jax._flags (see there); do not edit."""\n\n'
+        f"TABLE = {text}\n"
+    )
+
+
+if __name__ == "__main__":
+    write()
+    print(TABLE_FILE)
