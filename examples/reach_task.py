@@ -17,7 +17,7 @@ position sensor on the pointer's tip.
 Run it from the repository root (``examples`` is found from the current folder):
 
     aicsm-jax run --task examples.reach_task:make_task --backend c \\
-        --seeds 2 --updates 12 --out results/reach
+        --seeds 2 --updates 12 --out runs/reach
 
 or from Python: ``run_study(StudySpec(task=make_task(backend="c"), ...))``.
 """

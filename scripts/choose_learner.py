@@ -10,7 +10,7 @@ success and final SP per seed), ``choice.json`` (options, table, decision)
 and ``choice.md`` (the table), and prints the winner.
 
   python scripts/choose_learner.py --dry-run
-  python scripts/choose_learner.py --task ball_in_cup basketball --out results/choose
+  python scripts/choose_learner.py --task ball_in_cup basketball --out runs/choose
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def parse(argv=None) -> argparse.Namespace:
     p.add_argument("--backend", choices=["mjx", "c"], default="mjx")
     p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default="auto")
     p.add_argument("--toy-params", type=int, default=4)
-    p.add_argument("--out", default="results/choose-learner")
+    p.add_argument("--out", default="runs/choose-learner", help="output folder")
     p.add_argument("--dry-run", action="store_true", help="print runs and time")
     return p.parse_args(argv)
 

@@ -3,7 +3,7 @@
     python scripts/thesis_experiments.py csm-optima --task toy --scale small
     python scripts/thesis_experiments.py active-vs-random --task ball_in_cup basketball
     python scripts/thesis_experiments.py all --task ball_in_cup basketball \
-        --scale budget --out results
+        --scale budget --out runs/budget
     python scripts/thesis_experiments.py all --task ball_in_cup basketball \
         --scale full --dry-run          # the plan: rollouts, batches, time model
 

@@ -792,7 +792,9 @@ def test_experiment_without_backend_on_a_cpu_says_mjx_is_slow(
     assert len([x for x in err.splitlines() if "no GPU found" in x]) == int(said)
 
 
-SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("*.py") if p.name != "_deps.py")
+SCRIPTS = sorted(
+    p.name for p in (ROOT / "scripts").glob("*.py") if p.name != "_deps.py"
+)
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
@@ -825,3 +827,67 @@ def test_the_scripts_dependency_check_names_every_dependency_of_the_package():
     names = {re.split(r"[<>=!~\[ ]", d)[0] for d in deps["dependencies"]}
     assert set(_deps.REQUIRED) == names
     assert _deps.missing() == []  # this Python has them all
+
+
+def test_experiments_write_into_a_folder_of_the_users_unless_told(tmp_path):
+    """The default --out is the user's runs/ (ignored by git), never the
+    committed results/, which is written only when named."""
+    args = TE.build_parser().parse_args(["csm-optima", "--task", "toy"])
+    assert args.out == "runs/experiments"
+    assert "runs/" in (ROOT / ".gitignore").read_text().split()
+    named = TE.build_parser().parse_args(["all", "--out", "results"])
+    assert named.out == "results"
+
+
+BOTH = ["--task", "ball_in_cup", "basketball", "--scale", "small"]
+
+
+def test_all_says_which_experiments_a_task_is_skipped_for(tmp_path, capsys):
+    """all runs five experiments on the first task only: the dry run (stdout,
+    with the plan) and the run (stderr) name them, the task left out and why."""
+    first_only = {"csm-optima", "random-optima", "dasilva", "reward-model", "ablation"}
+    out = str(tmp_path / "plan")
+    assert TE.main(["all", *BOTH, "--backend", "c", "--dry-run", "--out", out]) == 0
+    printed = capsys.readouterr().out
+    note = [x for x in printed.splitlines() if "skipped for basketball" in x]
+    assert len(note) == 1 and all(n in note[0] for n in first_only)
+    assert "--every-task" in note[0]
+    planned = {
+        x.split()[0] for x in printed.splitlines() if x.split()[1:2] == ["basketball"]
+    }
+    assert planned == {"learning-rate", "active-vs-random"}
+    argv = ["all", *BOTH, "--backend", "c", "--dry-run", "--every-task", "--out", out]
+    assert TE.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "skipped" not in printed
+    planned = {
+        x.split()[0] for x in printed.splitlines() if x.split()[1:2] == ["basketball"]
+    }
+    assert first_only < planned
+
+
+def test_all_run_says_which_experiments_a_task_is_skipped_for(
+    tmp_path, monkeypatch, capsys
+):
+    ran = []
+    monkeypatch.setattr(runner, "run_shared_power", lambda t, args: None)
+    monkeypatch.setattr(runner, "run_experiment", lambda n, t, a: ran.append((n, t)))
+    assert TE.main(["all", *BOTH, "--backend", "c", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "skipped for basketball" in err
+    assert {n for n, t in ran if t == "basketball"} == {
+        "learning-rate",
+        "active-vs-random",
+    }
+
+
+def test_dry_run_on_a_cpu_says_its_mjx_time_is_a_gpus(tmp_path, monkeypatch, capsys):
+    """Without --backend c on a machine without a GPU, the total's MJX seconds
+    come from a model of one GPU, and the dry run says so; with --backend c it
+    plans with the CPU's model and says nothing of the kind."""
+    monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
+    argv = ["csm-optima", "--task", "ball_in_cup", "--dry-run", "--out", str(tmp_path)]
+    assert TE.main(argv) == 0
+    assert "one H100 GPU" in capsys.readouterr().out
+    assert TE.main([*argv, "--backend", "c"]) == 0
+    assert "GPU" not in capsys.readouterr().out

@@ -18,6 +18,9 @@ from aicsm_jax._cache import compile_cache
 from aicsm_jax.task_options import default_backend, task_arg
 
 _TABLE = _flags.table()
+# Where experiments write unless --out names a folder: one of the user's, beside
+# `aicsm-jax run`'s runs/ (ignored by git), never the committed results/.
+DEFAULT_OUT = "runs/experiments"
 
 HELPS = {
     "seeds": "independent runs",
@@ -57,7 +60,12 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         "of docs/results.md (sized for a GPU; --dry-run says how long); budget = "
         "full cut to about 8 minutes of GPU rollouts",
     )
-    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument(
+        "--out",
+        default=DEFAULT_OUT,
+        help=f"output folder, a folder of yours (default: {DEFAULT_OUT}; the "
+        "repository's committed results/ is written only when named)",
+    )
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
     p.add_argument("--horizon", type=float, default=None, help="episode length, s")
     p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None)
@@ -134,7 +142,12 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         p.add_argument(
             "--every-task",
             action="store_true",
-            help="run the ball-in-a-cup-only experiments on every task too",
+            help="also run the experiments that all runs on the first --task only "
+            "(those the thesis ran on ball-in-a-cup alone: "
+            + ", ".join(
+                n for n, e in _TABLE["experiments"].items() if e["first_task_only"]
+            )
+            + ") on every task",
         )
         return
     p.add_argument("--seeds", type=int, default=None, help=HELPS["seeds"])
@@ -226,6 +239,26 @@ def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
     )
 
 
+def skipped_note(args: argparse.Namespace) -> str | None:
+    """One line where ``all`` leaves tasks out of some experiments: which
+    experiments, which tasks, why, and the flag that runs them everywhere."""
+    tasks = list(dict.fromkeys(args.task))
+    if args.exp != "all" or args.every_task or len(tasks) < 2:
+        return None
+    names = [n for n, e in _TABLE["experiments"].items() if e["first_task_only"]]
+    return (
+        f"note: all runs {', '.join(names)} on the first --task only "
+        f"({tasks[0]}): skipped for {', '.join(tasks[1:])} (the thesis ran "
+        "them on ball-in-a-cup alone); --every-task runs them on every task"
+    )
+
+
+def _without_gpu() -> bool:
+    import jax
+
+    return jax.default_backend() == "cpu"
+
+
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
     check_numbers(args)
@@ -255,6 +288,9 @@ def main(args: argparse.Namespace) -> int:
     note = mjx_on_cpu_note(args)
     if note:
         print(note, file=sys.stderr)
+    skipped = skipped_note(args)
+    if skipped:  # the dry run's plan is on stdout, so is its note
+        print(skipped, file=sys.stdout if args.dry_run else sys.stderr)
     if args.dry_run:
         keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
         total = dict.fromkeys((*keys, "rollout_time_s"), 0)
@@ -275,6 +311,13 @@ def main(args: argparse.Namespace) -> int:
             f"MuJoCo C: --c-step-us {args.c_step_us}), "
             f"{total['programs']} programs to compile (not included)"
         )
+        if args.backend != "c" and _without_gpu():
+            print(
+                "note: the MJX figures of this time model are those of one H100 "
+                "GPU (--step-ms, --world-us); this machine has none, and MJX on a "
+                "CPU takes far longer; --backend c plans with the CPU's MuJoCo C "
+                "model (--c-step-us)"
+            )
         if reused:
             print(
                 f"{reused} of {len(plan)} would reuse what --out {args.out} holds "
