@@ -28,6 +28,13 @@ TASK_HELP = (
     "called with the task flags, aicsm_jax.tasks.protocol)"
 )
 
+TAU_HELP = (
+    "task parameter, in the task's units: ball_in_cup's string length, 29-43 cm; "
+    "basketball's basket distance, 120-240 cm (a user task: its own)"
+)
+HORIZON_HELP = "episode length, seconds (default: the task's own)"
+STUDY_DIRS_HELP = "study folders, the --out of aicsm-jax run (one or more)"
+
 BACKEND_HELP = (
     "physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx "
     "where JAX sees a GPU, c on a machine without one)"
@@ -779,7 +786,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     r.add_argument(
         "--seed", type=int, default=0, help="base seed, in [0, 2**32) (default: 0)"
     )
-    r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
+    r.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     r.add_argument(
         "--chunk", type=int, default=5, help="updates per checkpoint (default: 5)"
     )
@@ -843,9 +850,18 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_run, **dict.fromkeys(given, _NOT_GIVEN))
 
     pl = sub.add_parser("plot", help=COMMANDS["plot"])
-    pl.add_argument("dirs", nargs="+")
-    pl.add_argument("--out", default=None, help="folder for PNGs (default: first dir)")
-    pl.add_argument("--metric", choices=["sp_exp", "sp_lin"], default="sp_exp")
+    pl.add_argument("dirs", nargs="+", metavar="STUDY", help=STUDY_DIRS_HELP)
+    pl.add_argument(
+        "--out", default=None, help="folder for PNGs (default: the first STUDY)"
+    )
+    pl.add_argument(
+        "--metric",
+        choices=["sp_exp", "sp_lin"],
+        default="sp_exp",
+        help="skill performance curve (eq. 32, the mean reward over the task "
+        "range, 0-1, no unit) with the exponential rewards of eq. (41), sp_exp, or "
+        "the linear ones of eq. (44), sp_lin (default: sp_exp)",
+    )
     pl.add_argument("--partial", action="store_true", help="plot unfinished studies")
     pl.set_defaults(fn=cmd_plot)
 
@@ -855,17 +871,28 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="One row per seed x policy update x task parameter: rewards of "
         "the CSM, task practised, skill performance (columns: aicsm_jax.export).",
     )
-    ex.add_argument("dirs", nargs="+")
-    ex.add_argument("--format", choices=["csv"], default="csv")
+    ex.add_argument("dirs", nargs="+", metavar="STUDY", help=STUDY_DIRS_HELP)
+    ex.add_argument(
+        "--format",
+        choices=["csv"],
+        default="csv",
+        help="csv: comma-separated with a header row, task parameters in the "
+        "task's units (cm for the built-in tasks), rewards 0-1 (default: csv)",
+    )
     ex.add_argument("--out", default=None, help="file to write (default: stdout)")
     ex.add_argument("--partial", action="store_true", help="export unfinished studies")
     ex.set_defaults(fn=cmd_export)
 
     ro = sub.add_parser("rollout", help=COMMANDS["rollout"])
     ro.add_argument("--task", type=task_arg, required=True, help=TASK_HELP)
-    ro.add_argument("--tau", type=float, required=True)
-    ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
-    ro.add_argument("--horizon", type=float, default=None)
+    ro.add_argument("--tau", type=float, required=True, help=TAU_HELP)
+    ro.add_argument(
+        "--policy",
+        default="demo",
+        help="'demo' (the task's demonstration) or a .npy file of the policy's "
+        "parameters (default: demo)",
+    )
+    ro.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     ro.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
     _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
@@ -878,12 +905,19 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         "own speed tools read (e.g. python -m mujoco.mjx.testspeed --mjcf F.mjb).",
     )
     es.add_argument(
-        "--task", choices=["ball_in_cup", "basketball", "basketball2d"], required=True
+        "--task",
+        choices=["ball_in_cup", "basketball", "basketball2d"],
+        required=True,
+        help="a built-in MuJoCo task",
     )
     es.add_argument(
-        "--tau", type=float, nargs="+", required=True, help="task parameter(s)"
+        "--tau",
+        type=float,
+        nargs="+",
+        required=True,
+        help=f"{TAU_HELP}; several for a task of several parameters",
     )
-    es.add_argument("--horizon", type=float, default=None)
+    es.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     _add_physics_flag(es)
     es.add_argument("--out", required=True, help="the .mjb file")
     es.set_defaults(fn=cmd_export_scene, backend="c")
@@ -894,15 +928,28 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="Renders the demo, a policy file, or the learned CSM of a study "
         "(--study DIR --seed I) at --tau.",
     )
-    re_.add_argument("--task", choices=["ball_in_cup", "basketball"], default=None)
+    re_.add_argument(
+        "--task",
+        choices=["ball_in_cup", "basketball"],
+        default=None,
+        help="the task whose --policy to render (default: none; give --task, or "
+        "--study, whose task the study names)",
+    )
     re_.add_argument("--study", default=None, help="a study folder: render its CSM")
     re_.add_argument(
         "--seed", type=int, default=0, help="run index of --study (default: 0)"
     )
-    re_.add_argument("--tau", type=float, required=True)
-    re_.add_argument("--policy", default="demo", help="'demo' or a .npy file")
-    re_.add_argument("--horizon", type=float, default=None)
-    re_.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
+    re_.add_argument("--tau", type=float, required=True, help=TAU_HELP)
+    re_.add_argument(
+        "--policy",
+        default="demo",
+        help="with --task: 'demo' (the task's demonstration) or a .npy file of the "
+        "policy's parameters (default: demo)",
+    )
+    re_.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
+    re_.add_argument(
+        "--frames", type=int, default=8, help="frames in the filmstrip (default: 8)"
+    )
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
     re_.add_argument(
         "--allow-code",

@@ -1,6 +1,7 @@
 """The console script: clean stdout, --version, every LearnerConfig field as a flag,
 and the persistent compilation cache."""
 
+import argparse
 import dataclasses
 import json
 import os
@@ -120,6 +121,34 @@ def test_help_of_every_subcommand_imports_no_jax(argv):
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[-1] == "imported: []"
     assert "usage: aicsm-jax " + " ".join(argv) in p.stdout
+
+
+def _subparsers(parser):
+    """(name, parser) of every subcommand, the experiments' included."""
+    for name, sub in parser._subparsers._group_actions[0].choices.items():
+        yield name, sub
+        if sub._subparsers is not None:
+            for inner, p in sub._subparsers._group_actions[0].choices.items():
+                yield f"{name} {inner}", p
+
+
+def test_every_flag_and_positional_of_every_subcommand_has_help():
+    """No bare 'dirs', no --tau without its units: every argument says what
+    it takes."""
+    seen = 0
+    for name, sub in _subparsers(cli.build_parser()):
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f"{name}: {action.option_strings or action.dest}"
+            seen += 1
+            if action.dest == "tau" and name in ("rollout", "render", "export-scene"):
+                assert "cm" in action.help, name
+            if action.dest == "horizon":
+                assert "second" in action.help or ", s" in action.help, name
+        if name in ("plot", "export"):
+            assert "STUDY [STUDY ...]" in sub.format_usage()
+    assert seen > 200
 
 
 def test_every_learner_config_field_is_a_flag_with_help_and_default():

@@ -21,6 +21,7 @@ _TABLE = _flags.table()
 # Where experiments write unless --out names a folder: one of the user's, beside
 # `aicsm-jax run`'s runs/ (ignored by git), never the committed results/.
 DEFAULT_OUT = "runs/experiments"
+EXP_HELP = "an experiment of the thesis's chapter 5, or all of them in sequence"
 
 HELPS = {
     "seeds": "independent runs",
@@ -68,7 +69,13 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
     )
     p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
     p.add_argument("--horizon", type=float, default=None, help="episode length, s")
-    p.add_argument("--batch-mode", choices=["auto", "vmap", "map"], default=None)
+    p.add_argument(
+        "--batch-mode",
+        choices=["auto", "vmap", "map"],
+        default=None,
+        help="worlds per device: vmap (GPU, and with --backend c), map (CPU) "
+        "(default: auto)",
+    )
     p.add_argument(
         "--backend",
         choices=["mjx", "c"],
@@ -178,14 +185,18 @@ def build_parser(prog: str = "thesis_experiments.py") -> argparse.ArgumentParser
     p = argparse.ArgumentParser(
         prog=prog, description="Regenerate the experiments of the thesis's chapter 5."
     )
-    populate(p.add_subparsers(dest="exp", required=True))
+    populate(
+        p.add_subparsers(dest="exp", required=True, metavar="EXPERIMENT", help=EXP_HELP)
+    )
     return p
 
 
 def add_parser(subparsers, help: str) -> None:
     """``aicsm-jax experiment NAME ...``: the same subcommands as the script."""
     p = subparsers.add_parser("experiment", help=help)
-    populate(p.add_subparsers(dest="exp", required=True))
+    populate(
+        p.add_subparsers(dest="exp", required=True, metavar="EXPERIMENT", help=EXP_HELP)
+    )
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
 
