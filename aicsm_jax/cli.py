@@ -664,7 +664,7 @@ def cmd_render(args) -> int:
         protocol.require(task, RENDER_NEEDS, "rendering")
         check_inputs(task, theta[None], np.array([args.tau], np.float32))
         paths = render.render_task(
-            task, theta, args.tau, args.out, n_frames=args.frames
+            task, theta, args.tau, args.out, n_frames=args.frames, progress=True
         )
     except (ValueError, RuntimeError, protocol.TaskError, MemoryError) as e:
         _fail(str(e))

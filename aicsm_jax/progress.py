@@ -74,7 +74,8 @@ class StudyProgress:
         if self.mode == "bar" and done < self.total:
             self.note(
                 f"[{self.label}] compiling the study's programs (the first chunk "
-                "includes XLA compilation: minutes on a CPU) ..."
+                "includes XLA compilation: minutes on a CPU; a 'Very slow "
+                "compile?' message from XLA meanwhile is harmless) ..."
             )
         if self.mode == "bar":
             from tqdm.auto import tqdm

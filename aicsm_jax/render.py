@@ -18,6 +18,7 @@ first context is made; if that fails too, a ``RuntimeError`` says what to set.
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -83,6 +84,7 @@ def render_frames(
     camera: str | int | None = None,
     width: int = 480,
     height: int = 360,
+    progress: str | None = None,
 ) -> np.ndarray:
     """Returns (T, height, width, 3) uint8 images of the poses qpos (T, nq).
 
@@ -92,6 +94,7 @@ def render_frames(
       camera: a camera name or id of the model; None: the default free camera.
       width, height: pixels; at most the model's offscreen buffer
         (``<visual><global offwidth offheight>``).
+      progress: a label: a bar over the frames on stderr; None: silent.
     """
     qpos = np.asarray(qpos, float)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq:
@@ -111,6 +114,11 @@ def render_frames(
     data = mujoco.MjData(model)
     renderer = _renderer(model, width, height)
     frames = np.empty((len(qpos), height, width, 3), np.uint8)
+    bar = None
+    if progress is not None:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(qpos), desc=progress, unit="frame", file=sys.stderr)
     try:
         for i, q in enumerate(qpos):
             data.qpos[:] = q
@@ -120,8 +128,12 @@ def render_frames(
             else:
                 renderer.update_scene(data, camera=camera)
             frames[i] = renderer.render()
+            if bar is not None:
+                bar.update()
     finally:
         renderer.close()
+        if bar is not None:
+            bar.close()
     return frames
 
 
@@ -299,6 +311,7 @@ def render_trajectory(
     width: int = 480,
     height: int = 360,
     title: str | None = None,
+    progress: bool = False,
 ) -> dict[str, Path]:
     """Renders a qpos trajectory sampled every dt seconds to a video and a filmstrip.
 
@@ -315,6 +328,7 @@ def render_trajectory(
       fps: animation frame rate; poses are subsampled to it.
       camera, width, height: see :func:`render_frames`.
       title: filmstrip title.
+      progress: a bar over the frames drawn on stderr.
 
     Returns:
       {"gif": path, "video": path, "png": path} for what was written.
@@ -329,7 +343,12 @@ def render_trajectory(
         step = max(1, round(1.0 / (fps * dt)))
         idx = np.arange(0, len(qpos), step)
         frames = render_frames(
-            model, qpos[idx], camera=camera, width=width, height=height
+            model,
+            qpos[idx],
+            camera=camera,
+            width=width,
+            height=height,
+            progress="animation" if progress else None,
         )
         if gif_path is not None:
             out["gif"] = write_gif(frames, gif_path, 1.0 / (step * dt))
@@ -342,7 +361,12 @@ def render_trajectory(
             idx = np.asarray(strip_times, float) / dt
         idx = np.unique(np.clip(np.round(idx), 0, len(qpos) - 1).astype(int))
         frames = render_frames(
-            model, qpos[idx], camera=camera, width=width, height=height
+            model,
+            qpos[idx],
+            camera=camera,
+            width=width,
+            height=height,
+            progress="filmstrip" if progress else None,
         )
         out["png"] = write_filmstrip(frames, idx * dt, png_path, title=title)
     return out
@@ -357,6 +381,7 @@ def render_task(
     fps: float = 25.0,
     width: int = 640,
     height: int = 360,
+    progress: bool = False,
 ) -> list[Path]:
     """Renders one rollout of a MuJoCo task to ``out`` and a .png filmstrip beside it.
 
@@ -366,11 +391,19 @@ def render_task(
     or ``mj_model``; optional attributes ``qpos_dt`` (s between poses, default
     0.01), ``render_camera`` (a camera name; default the model's first camera,
     else the free camera) and ``rollout_c`` (for the filmstrip's title). The
-    size is clipped to the model's offscreen buffer.
+    size is clipped to the model's offscreen buffer. With ``progress``, each
+    stage (the rollout, its score, the frames) is said on stderr as it starts,
+    the frames with a bar: the first rollout of a process compiles the task's
+    plan, which takes a minute or more on a loaded CPU.
 
     Returns:
       [video path, png path].
     """
+
+    def say(text: str) -> None:
+        if progress:
+            print(f"render: {text}", file=sys.stderr, flush=True)
+
     video = Path(out)
     if video.suffix.lower() not in VIDEO_FORMATS:
         video = video.with_suffix(".gif")
@@ -391,6 +424,7 @@ def render_task(
         f"rendering {poses} poses and {n_frames} filmstrip frames",
         "use fewer frames (--frames) or a shorter --horizon",
     )
+    say(f"simulating the rollout at tau = {tau:g} (the first one compiles) ...")
     qpos = task.qpos_trajectory(theta, tau)
     if n_frames > len(qpos):
         raise ValueError(
@@ -402,6 +436,7 @@ def render_task(
         camera = 0  # the world file's camera (both scenes have a "side" view)
     title = f"{task.name}, \u03c4 = {tau:g} {getattr(task, 'units', '')}".rstrip()
     if hasattr(task, "rollout_c"):
+        say("scoring it for the filmstrip's title ...")
         r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))
         title += (
             f": d = {100 * float(r.distance[0]):.1f} cm, "
@@ -420,5 +455,6 @@ def render_task(
         width=width,
         height=height,
         title=title,
+        progress=progress,
     )
     return [paths["video"], paths["png"]]

@@ -189,3 +189,47 @@ def test_render_trajectory_writes_gif_mp4_and_filmstrip(tmp_path):
         assert paths["video"].read_bytes()[4:8] == b"ftyp"
     with pytest.raises(ValueError, match="video_path"):
         render.render_trajectory(model, qpos, 0.05, video_path=tmp_path / "a.webm")
+
+
+class _BoxTask:
+    """The least render_task needs: a model and a pose trajectory."""
+
+    name, units, qpos_dt, n_control, n_params = "box", "cm", 0.05, 20, 1
+
+    def __init__(self):
+        self.mj_model = mujoco.MjModel.from_xml_string(
+            """<mujoco><visual><global offwidth="64" offheight="48"/></visual>
+            <worldbody><light pos="0 0 2"/>
+            <camera name="c" pos="0 -1 0.2" xyaxes="1 0 0 0 0 1"/>
+            <body><joint type="slide" axis="1 0 0"/>
+            <geom type="box" size=".05 .05 .05"/></body></worldbody></mujoco>"""
+        )
+
+    def qpos_trajectory(self, theta, tau):
+        return np.linspace(-0.3, 0.3, self.n_control)[:, None]
+
+
+@pytest.mark.parametrize("progress", [True, False])
+def test_render_task_says_each_stage_and_counts_the_frames(tmp_path, capsys, progress):
+    """The console's render is silent for minutes otherwise (the first rollout
+    compiles): with progress, a line per stage and a bar over the frames."""
+    try:
+        render.render_task(
+            _BoxTask(),
+            np.zeros(1),
+            35.0,
+            tmp_path / "b.gif",
+            n_frames=3,
+            fps=10,
+            progress=progress,
+        )
+    except RuntimeError as err:
+        pytest.skip(f"no offscreen OpenGL here: {err}")
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    if not progress:
+        assert captured.err == ""
+        return
+    assert "render: simulating the rollout at tau = 35" in captured.err
+    assert "animation" in captured.err and "10/10" in captured.err
+    assert "filmstrip" in captured.err and "3/3" in captured.err
