@@ -25,7 +25,8 @@ Subcommands (thesis section), each a module of ``aicsm_jax/experiments/``:
                            reference "baseline" is the learner's defaults. ablation.py
   all                      all of the above, sizes from --scale.
 
-Every experiment writes ``OUT/<experiment>/<task>/``: PNG figures, then
+Every experiment writes ``OUT/<experiment>/<task>/`` (OUT: --out, by default
+runs/experiments): PNG figures, then
 ``result.json`` (config, seeds, versions, device, command, numbers, the thesis's
 numbers and the comparisons ``scripts/results_report.py`` turns into
 ``docs/results.md``). Files are written atomically; ``result.json`` is written

@@ -197,10 +197,13 @@ def test_the_saved_quickstart_notebook_reads_well():
 
 
 def test_the_readme_is_a_front_page_with_the_ci_commands():
-    """At most about 150 lines; its first commands install as .ci/run does and
-    run the tests as .ci/run does."""
+    """At most about 200 lines (a page with CPU and GPU install blocks, two
+    Python examples and a BibTeX block, as evosax's and brax's have); it starts
+    with two commands, which install as .ci/run does and run the tests as
+    .ci/run does."""
     readme = (ROOT / "README.md").read_text()
-    assert len(readme.splitlines()) <= 150
+    assert len(readme.splitlines()) <= 200
+    assert readme.split("\n\n")[1].startswith("```bash\n")  # the first thing
     block = readme.split("```bash\n", 1)[1].split("```", 1)[0].splitlines()
     assert len(block) == 2, block
     ci = (ROOT / ".ci" / "run").read_text()
@@ -209,3 +212,41 @@ def test_the_readme_is_a_front_page_with_the_ci_commands():
     assert "aicsm-jax run" in block[0] and "--out runs/" in block[0]
     assert block[1] == ".venv/bin/python -m pytest"
     assert ".venv/bin/python -m pytest\n" in ci
+
+
+def _python_blocks() -> list[str]:
+    readme = (ROOT / "README.md").read_text()
+    return [b.split("```", 1)[0] for b in readme.split("```python\n")[1:]]
+
+
+def test_the_readme_rollout_prints_what_its_comments_say(capsys):
+    """The first Python block of the front page, as written: its output is the
+    one its comments give."""
+    code = _python_blocks()[0]
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out.splitlines()
+    said = [
+        ln.split("# ")[-1].split(": ")[-1] for ln in code.splitlines() if "print(" in ln
+    ]
+    assert printed == said
+
+
+def test_the_readme_study_runs_again_without_an_error(tmp_path, monkeypatch):
+    """The front page's study, at a toy size: a second run loads what the first
+    wrote instead of stopping with FileExistsError."""
+    code = _python_blocks()[1]
+    for old, new in (
+        ('task="ball_in_cup", task_kwargs={"backend": backend}', 'task="toy"'),
+        ("n_updates=20", "n_updates=3, n_init_updates=2, n_rollouts=2, gp_steps=5"),
+        ("n_seeds=8", "n_seeds=2"),
+        (
+            'run_study(spec, "runs/bic", resume=done)',
+            'run_study(spec, "runs/bic", resume=done, progress=None)',
+        ),
+    ):
+        assert old in code, old
+        code = code.replace(old, new)
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        exec(compile(code, "README.md", "exec"), {})
+    assert (tmp_path / "runs" / "bic" / "random" / "results.npz").is_file()
