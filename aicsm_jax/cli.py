@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import json
 import sys
 import typing
@@ -111,10 +112,12 @@ def _number_flags(args, flags: dict) -> None:
 # KeyboardInterrupt where the program is; the signal is remembered, so that an
 # interrupt something swallowed still ends the command with 128 + its number.
 _SIGNALLED: list[int] = []
-# While the parser is built (JAX's and MuJoCo's extensions are imported), a
+# While a command's extensions (JAX's, MuJoCo's) are imported, after parsing, a
 # signal is only remembered: interrupting an extension's start can crash the
 # interpreter. It takes effect once they are in.
 _DEFERRED = [False]
+# What a command imports first (under _DEFERRED); the others need JAX and MuJoCo.
+_EXTENSIONS = {"plot": ("numpy", "matplotlib"), "export": ("numpy",)}
 
 
 def _on_signal(signum, frame):
@@ -735,7 +738,7 @@ def _add_impl_flag(p: argparse.ArgumentParser) -> None:
         choices=_flags.table()["impls"],
         default=None,
         help="MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA "
-        "GPUs, pip install 'aicsm-jax[warp]') (default: jax)",
+        "GPUs, pip install -e '.[warp]') (default: jax)",
     )
 
 
@@ -980,14 +983,16 @@ def main(argv=None) -> int:
     _catch_signals()
     args = None
     try:
+        parsed = build_parser().parse_args(argv)  # --help exits here: no JAX
         _DEFERRED[0] = True
         try:
-            parser = build_parser()
+            for name in _EXTENSIONS.get(command, ("jax", "mujoco")):
+                importlib.import_module(name)
         finally:
             _DEFERRED[0] = False
         if _SIGNALLED:
             raise KeyboardInterrupt
-        args = parser.parse_args(argv)
+        args = parsed
         rc = args.fn(args)
     except (KeyboardInterrupt, Exception):
         # After a signal, whatever comes up is its consequence (an extension

@@ -9,7 +9,7 @@ ball-in-a-cup at tau = 40 cm, simulated by MuJoCo C:
     python examples/evosax_search.py --task ball_in_cup --tau 40 --generations 30
 
 Prints a JSON line: the reward of the demonstration and of the best policy found
-in each generation. Needs evosax: pip install 'aicsm-jax[es]'.
+in each generation. Needs evosax: pip install -e ".[es]".
 """
 
 from __future__ import annotations

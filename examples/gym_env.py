@@ -8,7 +8,7 @@ the demonstration of ball-in-a-cup at tau = 40 cm (MuJoCo C):
     python examples/gym_env.py --task ball_in_cup --tau 40 --episodes 50
 
 Prints a JSON line: the demonstration's reward and the best reward after each
-episode. Needs gymnasium: pip install 'aicsm-jax[gym]'.
+episode. Needs gymnasium: pip install -e ".[gym]".
 """
 
 from __future__ import annotations
