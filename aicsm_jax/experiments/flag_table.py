@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import pprint
+import shutil
+import subprocess
 import typing
 from pathlib import Path
 
@@ -19,8 +21,8 @@ TABLE_FILE = Path(_flags.__file__).with_name("_flags_table.py")
 
 
 def _field_kind(cls, f, hint) -> dict:
-    """A dataclass field as a flag: kind (choices, bool, int, float, str), its
-    choices, and whether None is allowed."""
+    """A dataclass field as a flag: its kind (choices, bool, int, float, str)
+    and, for a Literal, its choices (an Optional field's None aside)."""
     args = typing.get_args(hint)
     base = [a for a in args if a is not type(None)]
     if typing.get_origin(hint) is typing.Literal:
@@ -95,6 +97,9 @@ def write() -> None:
         '"""Written by python -m aicsm_jax._flags (see there); do not edit."""\n\n'
         f"TABLE = {text}\n"
     )
+    ruff = shutil.which("ruff")
+    if ruff:  # the committed file is ruff-formatted: keep its diffs small
+        subprocess.run([ruff, "format", "-q", str(TABLE_FILE)], check=False)
 
 
 if __name__ == "__main__":
