@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import json
-import re
 import sys
 import typing
 from pathlib import Path
 
+from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
 
 if typing.TYPE_CHECKING:
@@ -27,6 +28,13 @@ TASK_HELP = (
     "'package.module:factory' (importable from the current folder or PYTHONPATH; "
     "called with the task flags, aicsm_jax.tasks.protocol)"
 )
+
+TAU_HELP = (
+    "task parameter, in the task's units: ball_in_cup's string length, 29-43 cm; "
+    "basketball's basket distance, 120-240 cm (a user task: its own)"
+)
+HORIZON_HELP = "episode length, seconds (default: the task's own)"
+STUDY_DIRS_HELP = "study folders, the --out of aicsm-jax run (one or more)"
 
 BACKEND_HELP = (
     "physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx "
@@ -52,21 +60,8 @@ _LEGACY_FLAGS = {
 }
 
 
-def _derived_defaults() -> dict:
-    """Fields whose command-line default is derived from another setting:
-    field -> (shown default, function of the parsed args).
-
-    (A function: the parser imports JAX, the module does not, so a Ctrl-C
-    while it starts is handled by ``main``.)
-    """
-    from aicsm_jax.power import DEFAULT_N_BEST, default_n_best
-
-    return {
-        "n_best": (
-            f"min(n_rollouts, {DEFAULT_N_BEST})",
-            lambda a: default_n_best(a.n_rollouts),
-        )
-    }
+_derived_defaults = _flags.derived_defaults
+docstring_attributes = _flags.docstring_attributes
 
 
 def _fail(msg: str) -> typing.NoReturn:
@@ -117,10 +112,12 @@ def _number_flags(args, flags: dict) -> None:
 # KeyboardInterrupt where the program is; the signal is remembered, so that an
 # interrupt something swallowed still ends the command with 128 + its number.
 _SIGNALLED: list[int] = []
-# While the parser is built (JAX's and MuJoCo's extensions are imported), a
+# While a command's extensions (JAX's, MuJoCo's) are imported, after parsing, a
 # signal is only remembered: interrupting an extension's start can crash the
 # interpreter. It takes effect once they are in.
 _DEFERRED = [False]
+# What a command imports first (under _DEFERRED); the others need JAX and MuJoCo.
+_EXTENSIONS = {"plot": ("numpy", "matplotlib"), "export": ("numpy",)}
 
 
 def _on_signal(signum, frame):
@@ -194,99 +191,55 @@ def _version() -> str:
 
 
 # -- LearnerConfig on the command line ---------------------------------------------
-def docstring_attributes(cls) -> dict[str, str]:
-    """The ``Attributes:`` section of a Google-style docstring: name -> text."""
-    doc = cls.__doc__ or ""
-    lines = doc.splitlines()
-    try:
-        start = next(i for i, ln in enumerate(lines) if ln.strip() == "Attributes:")
-    except StopIteration:
-        return {}
-    out: dict[str, str] = {}
-    indent = None
-    name = None
-    for ln in lines[start + 1 :]:
-        if not ln.strip():
-            if out:
-                break
-            continue
-        lead = len(ln) - len(ln.lstrip())
-        if indent is None:
-            indent = lead
-        if lead < indent:
-            break
-        m = re.match(r"([\w, ]+):\s*(.*)", ln.strip())
-        if lead == indent and m:
-            names = [n.strip() for n in m.group(1).split(",")]
-            for n in names:
-                out[n] = m.group(2)
-            name = names
-        elif name is not None:
-            for n in name:
-                out[n] += " " + ln.strip()
-    return out
-
-
 def _plain(text: str) -> str:
     return text.replace("``", "").replace("%", "%%")
 
 
 def add_dataclass_flags(
-    parser, cls, legacy=None, derived=None, several=()
+    parser, name: str, rows: list[dict], legacy=None, several=()
 ) -> list[str]:
-    """Adds one flag per field of the dataclass ``cls``, typed from its
-    annotations, helped by its docstring, defaults shown; returns the fields.
+    """Adds one flag per field of a dataclass, from its rows of the flag table
+    (``aicsm_jax._flags``: kind, choices, docstring, default), helped by its
+    docstring, defaults shown; returns the fields.
 
     ``--field-name`` for every field (``legacy`` maps a field to an older flag
     that is kept as well); Literal types give choices, bools a
-    ``--x/--no-x`` pair. ``derived`` maps a field to (shown default, function
-    of the parsed args) for defaults that follow other flags. A field in
-    ``several`` with choices takes a comma-separated list of them and parses
-    to a tuple (its default too).
+    ``--x/--no-x`` pair. A row with ``shown`` has a default that follows other
+    flags (``_derived_defaults``): it parses to None. A field in ``several``
+    with choices takes a comma-separated list of them and parses to a tuple
+    (its default too).
     """
     legacy = legacy or {}
-    derived = derived or {}
-    hints = typing.get_type_hints(cls)
-    docs = docstring_attributes(cls)
-    group = parser.add_argument_group(f"{cls.__name__} (every field)")
+    group = parser.add_argument_group(f"{name} (every field)")
     names = []
-    for f in dataclasses.fields(cls):
-        t = hints[f.name]
-        flags = [f"--{f.name.replace('_', '-')}"]
-        if f.name in legacy:
-            flags.insert(0, legacy[f.name])
-        kw: dict = {"dest": f.name}
-        args = typing.get_args(t)
-        optional = type(None) in args
-        base = [a for a in args if a is not type(None)]
-        if typing.get_origin(t) is typing.Literal:
-            base = [t]
-        if len(base) == 1 and typing.get_origin(base[0]) is typing.Literal:
-            kw["choices"] = list(typing.get_args(base[0]))
+    for row in rows:
+        field = row["name"]
+        flags = [f"--{field.replace('_', '-')}"]
+        if field in legacy:
+            flags.insert(0, legacy[field])
+        kw: dict = {"dest": field}
+        if row["kind"] == "choices":
+            kw["choices"] = list(row["choices"])
             kw["type"] = str
-        elif t is bool:
+        elif row["kind"] == "bool":
             kw["action"] = argparse.BooleanOptionalAction
-        elif t in (int, float, str):
-            kw["type"] = t
-            kw["metavar"] = t.__name__.upper()
         else:
-            raise TypeError(f"{cls.__name__}.{f.name}: no flag for type {t}")
-        if f.name in derived:
-            shown = derived[f.name][0]
+            kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
+            kw["metavar"] = row["kind"].upper()
+        if "shown" in row:
+            shown = row["shown"]
             kw["default"] = None
         else:
-            shown = f.default
-            kw["default"] = f.default
-            if optional and f.default is None:
-                shown = "None"
-        kw["help"] = f"{_plain(docs.get(f.name, f.name))} (default: {shown})"
+            shown = row["default"]
+            kw["default"] = row["default"]
+        kw["help"] = f"{_plain(row['doc'])} (default: {shown})"
         if "choices" in kw and "metavar" not in kw:
             kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
-        if f.name in several and "choices" in kw:
+        if field in several and "choices" in kw:
             kw["type"] = _comma_list(flags[-1], kw.pop("choices"))
             kw["metavar"] += "[,...]"
         group.add_argument(*flags, **kw)
-        names.append(f.name)
+        names.append(field)
     return names
 
 
@@ -714,7 +667,7 @@ def cmd_render(args) -> int:
         protocol.require(task, RENDER_NEEDS, "rendering")
         check_inputs(task, theta[None], np.array([args.tau], np.float32))
         paths = render.render_task(
-            task, theta, args.tau, args.out, n_frames=args.frames
+            task, theta, args.tau, args.out, n_frames=args.frames, progress=True
         )
     except (ValueError, RuntimeError, protocol.TaskError, MemoryError) as e:
         _fail(str(e))
@@ -770,11 +723,9 @@ def _study_policy(args):
 
 
 def _add_physics_flag(p: argparse.ArgumentParser) -> None:
-    from aicsm_jax.tasks.scene import PHYSICS_PRESETS
-
     p.add_argument(
         "--physics",
-        choices=sorted(PHYSICS_PRESETS),
+        choices=_flags.table()["physics_presets"],
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
@@ -782,14 +733,12 @@ def _add_physics_flag(p: argparse.ArgumentParser) -> None:
 
 
 def _add_impl_flag(p: argparse.ArgumentParser) -> None:
-    from aicsm_jax.tasks.scene import IMPLS
-
     p.add_argument(
         "--impl",
-        choices=list(IMPLS),
+        choices=_flags.table()["impls"],
         default=None,
         help="MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA "
-        "GPUs, pip install 'aicsm-jax[warp]') (default: jax)",
+        "GPUs, pip install -e '.[warp]') (default: jax)",
     )
 
 
@@ -817,10 +766,11 @@ def _top_parser() -> tuple[argparse.ArgumentParser, typing.Any]:
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The console script's parser; with ``only`` a command, the experiments'
-    subcommands are left out unless it is ``experiment`` (they import JAX and
-    every experiment module)."""
-    from aicsm_jax.learners import LearnerConfig
+    subcommands are left out unless it is ``experiment``.
 
+    It imports neither JAX nor the modules that define the flags: their fields
+    come from the flag table (``aicsm_jax._flags``).
+    """
     p, sub = _top_parser()
     r = sub.add_parser(
         "run",
@@ -839,7 +789,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     r.add_argument(
         "--seed", type=int, default=0, help="base seed, in [0, 2**32) (default: 0)"
     )
-    r.add_argument("--horizon", type=float, default=None, help="episode length (s)")
+    r.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     r.add_argument(
         "--chunk", type=int, default=5, help="updates per checkpoint (default: 5)"
     )
@@ -883,13 +833,16 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         "extra; WANDB_MODE=offline keeps it on disk); repeatable or comma-separated",
     )
     names = add_dataclass_flags(
-        r, LearnerConfig, _LEGACY_FLAGS, _derived_defaults(), several=("learner",)
+        r,
+        "LearnerConfig",
+        _flags.table()["learner_config"],
+        _LEGACY_FLAGS,
+        several=("learner",),
     )
-    from aicsm_jax.learners import PRESETS
-
     r.add_argument(
         "--preset",
-        choices=sorted(PRESETS),
+        type=_flags.preset_arg,
+        metavar=_flags.preset_metavar(),
         default=None,
         help="a named learner (LearnerConfig.preset, docs/design.md); the "
         "LearnerConfig flags given override it (default: none, the defaults)",
@@ -900,9 +853,18 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_run, **dict.fromkeys(given, _NOT_GIVEN))
 
     pl = sub.add_parser("plot", help=COMMANDS["plot"])
-    pl.add_argument("dirs", nargs="+")
-    pl.add_argument("--out", default=None, help="folder for PNGs (default: first dir)")
-    pl.add_argument("--metric", choices=["sp_exp", "sp_lin"], default="sp_exp")
+    pl.add_argument("dirs", nargs="+", metavar="STUDY", help=STUDY_DIRS_HELP)
+    pl.add_argument(
+        "--out", default=None, help="folder for PNGs (default: the first STUDY)"
+    )
+    pl.add_argument(
+        "--metric",
+        choices=["sp_exp", "sp_lin"],
+        default="sp_exp",
+        help="skill performance curve (eq. 32, the mean reward over the task "
+        "range, 0-1, no unit) with the exponential rewards of eq. (41), sp_exp, or "
+        "the linear ones of eq. (44), sp_lin (default: sp_exp)",
+    )
     pl.add_argument("--partial", action="store_true", help="plot unfinished studies")
     pl.set_defaults(fn=cmd_plot)
 
@@ -912,17 +874,28 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="One row per seed x policy update x task parameter: rewards of "
         "the CSM, task practised, skill performance (columns: aicsm_jax.export).",
     )
-    ex.add_argument("dirs", nargs="+")
-    ex.add_argument("--format", choices=["csv"], default="csv")
+    ex.add_argument("dirs", nargs="+", metavar="STUDY", help=STUDY_DIRS_HELP)
+    ex.add_argument(
+        "--format",
+        choices=["csv"],
+        default="csv",
+        help="csv: comma-separated with a header row, task parameters in the "
+        "task's units (cm for the built-in tasks), rewards 0-1 (default: csv)",
+    )
     ex.add_argument("--out", default=None, help="file to write (default: stdout)")
     ex.add_argument("--partial", action="store_true", help="export unfinished studies")
     ex.set_defaults(fn=cmd_export)
 
     ro = sub.add_parser("rollout", help=COMMANDS["rollout"])
     ro.add_argument("--task", type=task_arg, required=True, help=TASK_HELP)
-    ro.add_argument("--tau", type=float, required=True)
-    ro.add_argument("--policy", default="demo", help="'demo' or a .npy file")
-    ro.add_argument("--horizon", type=float, default=None)
+    ro.add_argument("--tau", type=float, required=True, help=TAU_HELP)
+    ro.add_argument(
+        "--policy",
+        default="demo",
+        help="'demo' (the task's demonstration) or a .npy file of the policy's "
+        "parameters (default: demo)",
+    )
+    ro.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     ro.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
     _add_physics_flag(ro)
     ro.set_defaults(fn=cmd_rollout)
@@ -935,12 +908,19 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         "own speed tools read (e.g. python -m mujoco.mjx.testspeed --mjcf F.mjb).",
     )
     es.add_argument(
-        "--task", choices=["ball_in_cup", "basketball", "basketball2d"], required=True
+        "--task",
+        choices=["ball_in_cup", "basketball", "basketball2d"],
+        required=True,
+        help="a built-in MuJoCo task",
     )
     es.add_argument(
-        "--tau", type=float, nargs="+", required=True, help="task parameter(s)"
+        "--tau",
+        type=float,
+        nargs="+",
+        required=True,
+        help=f"{TAU_HELP}; several for a task of several parameters",
     )
-    es.add_argument("--horizon", type=float, default=None)
+    es.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     _add_physics_flag(es)
     es.add_argument("--out", required=True, help="the .mjb file")
     es.set_defaults(fn=cmd_export_scene, backend="c")
@@ -951,15 +931,28 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="Renders the demo, a policy file, or the learned CSM of a study "
         "(--study DIR --seed I) at --tau.",
     )
-    re_.add_argument("--task", choices=["ball_in_cup", "basketball"], default=None)
+    re_.add_argument(
+        "--task",
+        choices=["ball_in_cup", "basketball"],
+        default=None,
+        help="the task whose --policy to render (default: none; give --task, or "
+        "--study, whose task the study names)",
+    )
     re_.add_argument("--study", default=None, help="a study folder: render its CSM")
     re_.add_argument(
         "--seed", type=int, default=0, help="run index of --study (default: 0)"
     )
-    re_.add_argument("--tau", type=float, required=True)
-    re_.add_argument("--policy", default="demo", help="'demo' or a .npy file")
-    re_.add_argument("--horizon", type=float, default=None)
-    re_.add_argument("--frames", type=int, default=8, help="frames in the filmstrip")
+    re_.add_argument("--tau", type=float, required=True, help=TAU_HELP)
+    re_.add_argument(
+        "--policy",
+        default="demo",
+        help="with --task: 'demo' (the task's demonstration) or a .npy file of the "
+        "policy's parameters (default: demo)",
+    )
+    re_.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
+    re_.add_argument(
+        "--frames", type=int, default=8, help="frames in the filmstrip (default: 8)"
+    )
     re_.add_argument("--out", required=True, help="output file; a .png beside it")
     re_.add_argument(
         "--allow-code",
@@ -990,14 +983,16 @@ def main(argv=None) -> int:
     _catch_signals()
     args = None
     try:
+        parsed = build_parser().parse_args(argv)  # --help exits here: no JAX
         _DEFERRED[0] = True
         try:
-            parser = build_parser()
+            for name in _EXTENSIONS.get(command, ("jax", "mujoco")):
+                importlib.import_module(name)
         finally:
             _DEFERRED[0] = False
         if _SIGNALLED:
             raise KeyboardInterrupt
-        args = parser.parse_args(argv)
+        args = parsed
         rc = args.fn(args)
     except (KeyboardInterrupt, Exception):
         # After a signal, whatever comes up is its consequence (an extension

@@ -22,6 +22,12 @@ rule on the CPU from them alone (``<stage>.json`` and ``<stage>.md``).
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
+import argparse
 import json
 import subprocess
 import sys

@@ -3,7 +3,7 @@
     python scripts/thesis_experiments.py csm-optima --task toy --scale small
     python scripts/thesis_experiments.py active-vs-random --task ball_in_cup basketball
     python scripts/thesis_experiments.py all --task ball_in_cup basketball \
-        --scale budget --out results
+        --scale budget --out runs/budget
     python scripts/thesis_experiments.py all --task ball_in_cup basketball \
         --scale full --dry-run          # the plan: rollouts, batches, time model
 
@@ -25,7 +25,8 @@ Subcommands (thesis section), each a module of ``aicsm_jax/experiments/``:
                            reference "baseline" is the learner's defaults. ablation.py
   all                      all of the above, sizes from --scale.
 
-Every experiment writes ``OUT/<experiment>/<task>/``: PNG figures, then
+Every experiment writes ``OUT/<experiment>/<task>/`` (OUT: --out, by default
+runs/experiments): PNG figures, then
 ``result.json`` (config, seeds, versions, device, command, numbers, the thesis's
 numbers and the comparisons ``scripts/results_report.py`` turns into
 ``docs/results.md``). Files are written atomically; ``result.json`` is written
@@ -49,6 +50,11 @@ The same runs: ``aicsm-jax experiment NAME ...`` with the same flags.
 """
 
 from __future__ import annotations
+
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
 
 import sys
 from pathlib import Path
