@@ -84,3 +84,23 @@ def test_the_warp_model_prints_no_overflow_warnings():
     # nothing else of the model changes
     assert quiet.opt.iterations == model.opt.iterations
     assert quiet.opt._impl.ccd_iterations == model.opt._impl.ccd_iterations
+
+
+def test_the_warp_model_starts_its_solver_cold_and_the_mjmodel_keeps_its_warm_start():
+    """MuJoCo Warp always starts Newton from the warm start where MuJoCo C
+    takes the cheaper of it and the smooth acceleration; at the 37 cm rim
+    strike that costs it one iteration more than the scene's 4 allow
+    (docs/scenes.md, "MJX-Warp against MuJoCo C"). Only the MJX-Warp model
+    gets ``DisableBit.WARMSTART``; MuJoCo C's MjModel is left as it is."""
+    import mujoco
+
+    from aicsm_jax._mjx import mjx
+    from aicsm_jax.tasks import make_task
+
+    m = make_task("ball_in_cup", backend="c").c_model(37.0)
+    model = mjx.put_model(m, impl="warp")
+    cold = physics.warp_cold_start(model)
+    assert cold.opt.disableflags & mjx.DisableBit.WARMSTART
+    assert not model.opt.disableflags & mjx.DisableBit.WARMSTART
+    assert not m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_WARMSTART
+    assert cold.opt.iterations == model.opt.iterations == m.opt.iterations

@@ -100,6 +100,26 @@ def warp_quiet(model):
     return model.replace(opt=model.opt.replace(_impl=opt_impl))
 
 
+def warp_cold_start(model):
+    """An MJX-Warp model whose Newton solver starts from the smooth acceleration.
+
+    MuJoCo C (and MJX-JAX) start each solve from whichever of the previous
+    step's acceleration (the warm start) and the unconstrained one has the
+    lower cost; MuJoCo Warp starts from the warm start whenever there is a
+    constraint. On the ball-in-a-cup demo at 37 cm the warm start is the worse
+    one when the ball strikes the rim (physics step 496, t = 0.992 s): from it
+    MuJoCo Warp needs 5 Newton iterations where the scene allows 4, stops
+    short, and the ball leaves the rim 4.6 cm/s off (15.6 mm from MuJoCo C's
+    by 1.24 s, against a tolerance of 5 mm). From the smooth acceleration,
+    MuJoCo C's choice there, it converges in 3 (0.019 mm over the episode).
+    Warp's ``DisableBit.WARMSTART`` is set on the MJX model only: the MjModel
+    (MuJoCo C, MJX-JAX) keeps its warm start (docs/scenes.md, "MJX-Warp
+    against MuJoCo C").
+    """
+    flags = model.opt.disableflags | mjx.DisableBit.WARMSTART
+    return model.replace(opt=model.opt.replace(disableflags=flags))
+
+
 def warp_available() -> str | None:
     """None where MJX-Warp can run here, else the reason it cannot (one line)."""
     try:
@@ -156,7 +176,9 @@ class MJXPhysics:
                 from mujoco.mjx.warp import types as mjxw_types
 
                 kw["graph_mode"] = getattr(mjxw_types.GraphMode, graph_mode.upper())
-            self.model = warp_quiet(mjx.put_model(mj_model, impl="warp", **kw))
+            self.model = warp_cold_start(
+                warp_quiet(mjx.put_model(mj_model, impl="warp", **kw))
+            )
             self._broken_mask, _ = warp_overflow_masks()
             self.data0 = None
             self.reserve(1)
