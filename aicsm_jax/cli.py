@@ -742,6 +742,13 @@ def _add_impl_flag(p: argparse.ArgumentParser) -> None:
     )
 
 
+# Why MJX-Warp is opt-in (docs/design.md, "MJX's two implementations").
+WARP_NOTE = (
+    "note: --impl warp is not the default: MJX-Warp passes the parity tests on "
+    "a GPU but its learning check has not run yet (docs/design.md)"
+)
+
+
 # The subcommands in the order --help lists them, with their one-line help.
 COMMANDS = {
     "run": "run a study (many seeds of one learner)",
@@ -993,6 +1000,8 @@ def main(argv=None) -> int:
         if _SIGNALLED:
             raise KeyboardInterrupt
         args = parsed
+        if getattr(args, "impl", None) == "warp":
+            print(WARP_NOTE, file=sys.stderr)
         rc = args.fn(args)
     except (KeyboardInterrupt, Exception):
         # After a signal, whatever comes up is its consequence (an extension

@@ -447,3 +447,26 @@ def test_resume_without_backend_keeps_the_backend_the_study_ran_with(
     args = cli.build_parser().parse_args(argv)  # a new study: the CPU default
     cli._pick_backend(args)
     assert args.backend == "c"
+
+
+def test_impl_warp_says_in_one_line_that_it_is_not_the_default(tmp_path, capsys):
+    """MJX-Warp passes the parity tests on a GPU but is opt-in until its
+    learning check has run: asking for it says so, in one line, first."""
+    out = tmp_path / "w"
+    try:
+        rc = cli.main(
+            ["rollout", "--task", "ball_in_cup", "--tau", "35", "--backend", "mjx"]
+            + ["--impl", "warp"]
+        )
+    except SystemExit as e:  # where MJX-Warp cannot run: a one-line error
+        rc = e.code
+    err = capsys.readouterr().err.splitlines()
+    assert err and err[0] == cli.WARP_NOTE
+    assert "not the default" in cli.WARP_NOTE and "learning check" in cli.WARP_NOTE
+    assert not out.exists()
+    from aicsm_jax.tasks.physics import warp_available
+
+    if warp_available() is not None:  # this machine: refused in one more line
+        msg = str(rc) if not isinstance(rc, int) else err[-1]
+        assert msg.startswith("error:") and "cannot run here" in msg
+        assert "\n" not in msg
