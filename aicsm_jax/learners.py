@@ -296,6 +296,10 @@ class History(NamedTuple):
     eisp: Array  # (U, K) last acquisition values (zeros before the first choice)
     lr_params: Array  # (U, 3) learning-rate model (a, b, c) in force
     rollouts: Array  # (U,) cumulative rollouts spent (PoWER + evaluation)
+    # Diverged rollouts (``diverged`` of the task's result: a NaN or exploding
+    # state, scored as the worst result), per task parameter of tau_eval.
+    diverged_power: Array  # (U, K) int32 this update's PoWER rollouts
+    diverged_eval: Array  # (U, K) bool the CSM's evaluation
 
 
 class LearnerState(NamedTuple):
@@ -324,6 +328,7 @@ class LearnerState(NamedTuple):
     # default learner's state and checkpoints are as before).
     refit: RefitState | None = None  # lr_refit: the observed improvements
     par: ParallelState | None = None  # n_parallel > 1: the tasks and searches
+    next_diverged: Array | None = None  # (N,) bool which of next_thetas diverged
 
 
 class RefitState(NamedTuple):
@@ -615,6 +620,7 @@ class Learner:
             learner_idx=jnp.int32(learner_idx),
             refit=self._empty_refit() if self._keep_refit else None,
             par=self._empty_par() if self.n_par > 1 else None,
+            next_diverged=jnp.zeros(N, bool),
         )
 
     def _empty_refit(self) -> RefitState:
@@ -860,15 +866,16 @@ class Learner:
         def fresh(_):
             thetas = policy_search.sample(k_sample, self.search_cfg, pw)
             res = self.task.evaluate(thetas, self._repeat(tau, N))
-            return thetas, res.reward_exp
+            return thetas, res.reward_exp, res.diverged
+
+        def carried(_):
+            return s.next_thetas, s.next_reward, s.next_diverged
 
         if self.n_par == 1:
-            thetas, reward = jax.lax.cond(
-                start | (u == 0),
-                fresh,
-                lambda _: (s.next_thetas, s.next_reward),
-                None,
+            thetas, reward, div = jax.lax.cond(
+                start | (u == 0), fresh, carried, None
             )
+            roll_idx = jnp.broadcast_to(task_idx, (N,))
             pw = policy_search.update(self.search_cfg, pw, thetas, reward)
 
             # Lines 15-16: the current policy of tau is the CSM's newest sample;
@@ -879,11 +886,20 @@ class Learner:
             def sample_next():
                 return policy_search.sample(k_sample_next, self.search_cfg, pw)
         else:
-            pw, par, db_prov, th_par = jax.lax.cond(
+            pw, par, db_prov, th_par, div = jax.lax.cond(
                 u < n0,
-                lambda _: self._update_single(s, pw, par, tau, u, fresh, k_sample_next),
-                lambda _: self._update_par(s, pw, par, start, k_sample, k_sample_next),
+                lambda _: self._update_single(
+                    s, pw, par, tau, u, fresh, carried, k_sample_next
+                ),
+                lambda _: self._update_par(
+                    s, pw, par, start, carried, k_sample, k_sample_next
+                ),
                 None,
+            )
+            roll_idx = jnp.where(
+                u < n0,
+                jnp.full(N, self.idx0, jnp.int32),
+                jnp.repeat(par.task_idx, N // self.n_par),
             )
             roll_taus = jnp.where(
                 u < n0, self._repeat(self.tau_eval[self.idx0], N), self._par_taus(par)
@@ -902,22 +918,29 @@ class Learner:
 
         def eval_only(_):
             ev = self.task.evaluate(theta_csm, self.tau_eval)
-            return ev, jnp.zeros_like(s.next_thetas), jnp.zeros_like(s.next_reward)
+            return (
+                ev,
+                jnp.zeros_like(s.next_thetas),
+                jnp.zeros_like(s.next_reward),
+                jnp.zeros_like(s.next_diverged),
+            )
 
         def eval_and_next(_):
             th_next = sample_next()
             if not self.fuse_physics:
                 ev = self.task.evaluate(theta_csm, self.tau_eval)
                 nxt = self.task.evaluate(th_next, roll_taus)
-                return ev, th_next, nxt.reward_exp
+                return ev, th_next, nxt.reward_exp, nxt.diverged
             res = self.task.evaluate(
                 jnp.concatenate([theta_csm, th_next]),
                 jnp.concatenate([self.tau_eval, roll_taus]),
             )
             ev = jax.tree.map(lambda x: x[:K], res)
-            return ev, th_next, res.reward_exp[K:]
+            return ev, th_next, res.reward_exp[K:], res.diverged[K:]
 
-        ev, next_thetas, next_reward = jax.lax.cond(end, eval_only, eval_and_next, None)
+        ev, next_thetas, next_reward, next_diverged = jax.lax.cond(
+            end, eval_only, eval_and_next, None
+        )
 
         init_rewards = jnp.where(
             u < n0,
@@ -957,6 +980,7 @@ class Learner:
             learner_idx=s.learner_idx,
             refit=self._record_refit(s, ev, task_idx, par, start, end),
             par=par,
+            next_diverged=next_diverged,
         )
         rec = History(
             sp_exp=jnp.mean(ev.reward_exp),  # eq. (32), uniform P(tau) on tau_eval
@@ -968,32 +992,36 @@ class Learner:
             eisp=eisp,
             lr_params=jnp.stack([lr.a, lr.b, lr.c]),
             rollouts=new.rollouts,
+            diverged_power=jnp.zeros(K, jnp.int32).at[roll_idx].add(
+                div.astype(jnp.int32)
+            ),
+            diverged_eval=ev.diverged,
         )
         return new, rec
 
-    def _update_single(self, s, pw, par, tau, u, fresh, k_next):
+    def _update_single(self, s, pw, par, tau, u, fresh, carried, k_next):
         """n_parallel > 1, the initial run: the thesis's one search on tau0.
-        Returns (its state, ParallelState, provisional D, next rollouts)."""
-        thetas, reward = jax.lax.cond(
-            u == 0, fresh, lambda _: (s.next_thetas, s.next_reward), None
-        )
+        Returns (its state, ParallelState, provisional D, next rollouts, which
+        of this update's rollouts diverged)."""
+        thetas, reward, div = jax.lax.cond(u == 0, fresh, carried, None)
         pw = policy_search.update(self.search_cfg, pw, thetas, reward)
         db_prov = csm.add(s.db, self.tau_vector(tau), policy_search.mean(pw))
-        return pw, par, db_prov, policy_search.sample(k_next, self.search_cfg, pw)
+        nxt = policy_search.sample(k_next, self.search_cfg, pw)
+        return pw, par, db_prov, nxt, div
 
-    def _update_par(self, s, pw, par, start, k_sample, k_next):
+    def _update_par(self, s, pw, par, start, carried, k_sample, k_next):
         """n_parallel > 1, a block: one update of each task's search on its
         N / p rollouts. Returns (the tau0 search, ParallelState, provisional D
-        holding every task's current policy, next rollouts)."""
+        holding every task's current policy, next rollouts, which of this
+        update's rollouts diverged)."""
         p, n = self.n_par, self.cfg.n_rollouts // self.n_par
 
         def fresh(_):
             th = self._par_sample(k_sample, par)
-            return th, self.task.evaluate(th, self._par_taus(par)).reward_exp
+            res = self.task.evaluate(th, self._par_taus(par))
+            return th, res.reward_exp, res.diverged
 
-        thetas, reward = jax.lax.cond(
-            start, fresh, lambda _: (s.next_thetas, s.next_reward), None
-        )
+        thetas, reward, div = jax.lax.cond(start, fresh, carried, None)
         pws = jax.vmap(
             lambda st, th, r: policy_search.update(self.par_search_cfg, st, th, r)
         )(par.power, thetas.reshape(p, n, -1), reward.reshape(p, n))
@@ -1004,7 +1032,7 @@ class Learner:
             db_prov = csm.add(
                 db_prov, self.tau_vector(self.tau_eval[par.task_idx[j]]), means[j]
             )
-        return pw, par, db_prov, self._par_sample(k_next, par)
+        return pw, par, db_prov, self._par_sample(k_next, par), div
 
     def _record_refit(self, s, ev, task_idx, par, start, end):
         """RefitState after this update: the model reward of the block's tasks

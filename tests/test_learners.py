@@ -170,10 +170,16 @@ REF_TINY = LearnerConfig(
 )
 
 
+DIVERGENCE_FIELDS = ("diverged_power", "diverged_eval")
+
+
 def _assert_matches_reference(prefix, hist):
     with np.load(REFERENCE_FILE) as ref:
         reference = dict(ref)
     for f, v in hist._asdict().items():
+        if f in DIVERGENCE_FIELDS:  # recorded since; the toy task never diverges
+            assert f"{prefix}_{f}" not in reference and not np.any(v), f
+            continue
         # The learning-rate fit is an iterative optimisation inside a program
         # that XLA now fuses differently: its parameters moved by up to 4e-5
         # relative (measured), every reward, choice and rollout count by < 1e-5.
