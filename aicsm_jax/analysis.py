@@ -101,3 +101,88 @@ def km_median(first: np.ndarray, budget: int) -> dict:
         "n_succeeded": int(np.isfinite(_sample(first, "first")).sum()),
         "n": int(np.asarray(first).size),
     }
+
+
+# A study stops where more than this share of one update's rollouts (PoWER's
+# and the evaluation's, over all its seeds) diverged, unless told to go on.
+# 1.0: off (no share exceeds it) until docs/design.md sets it.
+MAX_DIVERGED_SHARE = 1.0
+
+
+def diverged_per_update(diverged_power, diverged_eval, n_rollouts: int) -> dict:
+    """Per policy update, the diverged rollouts of a study's seeds.
+
+    Args:
+      diverged_power: (S, U, K) int, diverged PoWER rollouts per task parameter.
+      diverged_eval: (S, U, K) bool, diverged evaluations of the CSM.
+      n_rollouts: PoWER rollouts per update and seed (N).
+
+    Returns:
+      ``power``, ``evaluation`` (U,) counts, ``per_tau`` (U, K) both summed,
+      ``rollouts`` (the S (N + K) rollouts of one update) and ``share`` (U,).
+    """
+    p = np.asarray(diverged_power, np.int64)
+    e = np.asarray(diverged_eval).astype(np.int64)
+    S, _, K = e.shape
+    rollouts = S * (int(n_rollouts) + K)
+    power, evaluation = p.sum(axis=(0, 2)), e.sum(axis=(0, 2))
+    return {
+        "power": power,
+        "evaluation": evaluation,
+        "per_tau": p.sum(axis=0) + e.sum(axis=0),
+        "rollouts": rollouts,
+        "share": (power + evaluation) / rollouts,
+    }
+
+
+def divergence_totals(hist: dict, n_rollouts: int, tau_values=None) -> dict:
+    """A study's diverged rollouts in total, as the summaries and reports give them.
+
+    Args:
+      hist: the arrays of ``load_results`` (or ``run_study``), with
+        ``diverged_power`` and ``diverged_eval``.
+      n_rollouts: PoWER rollouts per update and seed.
+      tau_values: the (K,) or (K, k) grid (default: ``hist["tau_values"]``).
+
+    Returns:
+      ``rollouts`` (all of the study's, PoWER's and the evaluation's),
+      ``diverged``, ``diverged_power``, ``diverged_eval``, ``max_update_share``
+      (the largest share of one update's rollouts), ``first_update`` (1-based,
+      None: none diverged) and ``taus`` (the task parameters where any
+      diverged; grid indices without a grid); all None where the results were
+      written before divergence was recorded.
+    """
+    keys = ("diverged_power", "diverged_eval")
+    if not all(k in hist for k in keys) or not hist.get("divergence_recorded", True):
+        return {
+            k: None
+            for k in (
+                "rollouts",
+                "diverged",
+                "diverged_power",
+                "diverged_eval",
+                "max_update_share",
+                "first_update",
+                "taus",
+            )
+        }
+    d = diverged_per_update(hist["diverged_power"], hist["diverged_eval"], n_rollouts)
+    count = d["power"] + d["evaluation"]
+    any_ = np.flatnonzero(count)
+    return {
+        "rollouts": int(d["rollouts"] * count.size),
+        "diverged": int(count.sum()),
+        "diverged_power": int(d["power"].sum()),
+        "diverged_eval": int(d["evaluation"].sum()),
+        "max_update_share": float(d["share"].max()) if count.size else 0.0,
+        "first_update": int(any_[0]) + 1 if any_.size else None,
+        "taus": _taus_at(np.flatnonzero(d["per_tau"].sum(axis=0)), tau_values, hist),
+    }
+
+
+def _taus_at(idx: np.ndarray, tau_values, hist: dict) -> list:
+    """The task parameters at grid indices ``idx`` (the indices without a grid)."""
+    grid = hist.get("tau_values") if tau_values is None else tau_values
+    if grid is None:
+        return idx.tolist()
+    return np.asarray(grid)[idx].tolist()

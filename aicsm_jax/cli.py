@@ -441,7 +441,13 @@ def _load_policy(task, spec: str) -> np.ndarray:
 # -- commands ------------------------------------------------------------------------
 def cmd_run(args) -> int:
     from aicsm_jax.analysis import km_median, updates_to_success
-    from aicsm_jax.study import ResultsError, StudySpec, fingerprint, run_study
+    from aicsm_jax.study import (
+        DivergenceError,
+        ResultsError,
+        StudySpec,
+        fingerprint,
+        run_study,
+    )
     from aicsm_jax.tasks import TaskError
 
     _check_out(args.out)
@@ -473,8 +479,9 @@ def cmd_run(args) -> int:
             force=args.force,
             progress=None if args.quiet else "bar",
             callback=log,
+            allow_divergence=args.allow_divergence,
         )
-    except (ResultsError, ValueError, TaskError, MemoryError) as e:
+    except (ResultsError, DivergenceError, ValueError, TaskError, MemoryError) as e:
         _fail(str(e))
     except OSError as e:
         _fail(f"cannot write the study into --out {args.out}: {_os_error(e)}")
@@ -499,6 +506,7 @@ def cmd_run(args) -> int:
             "seeds": km["n"],
             "median_updates_to_all_success": km["median"],
             "median_updates_to_all_success_ci95": km["ci"],
+            "divergence": _divergence_summary(hist, spec, out),
         }
 
     if spec.learners:  # a joint study: one summary per learner's folder
@@ -510,6 +518,16 @@ def cmd_run(args) -> int:
         msg = summary(hist, args.out, spec)
     print(json.dumps(msg, indent=2, allow_nan=False))
     return 0
+
+
+def _divergence_summary(hist, spec, out) -> dict:
+    """The run summary's diverged rollouts (``analysis.divergence_totals``), at
+    the task parameters of the study's config."""
+    from aicsm_jax.analysis import divergence_totals
+    from aicsm_jax.study import load_config
+
+    taus = load_config(out)["tau_values"]
+    return divergence_totals(hist, spec.learner.n_rollouts, taus)
 
 
 def _loggers(args, spec):
@@ -872,6 +890,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument(
+        "--allow-divergence",
+        action="store_true",
+        help="go on where more than the share of one update's rollouts that "
+        'docs/design.md sets ("Diverged rollouts") diverged; by default the '
+        "study stops there",
+    )
     r.add_argument(
         "--log",
         action="append",

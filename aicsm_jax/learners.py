@@ -872,9 +872,7 @@ class Learner:
             return s.next_thetas, s.next_reward, s.next_diverged
 
         if self.n_par == 1:
-            thetas, reward, div = jax.lax.cond(
-                start | (u == 0), fresh, carried, None
-            )
+            thetas, reward, div = jax.lax.cond(start | (u == 0), fresh, carried, None)
             roll_idx = jnp.broadcast_to(task_idx, (N,))
             pw = policy_search.update(self.search_cfg, pw, thetas, reward)
 
@@ -992,9 +990,9 @@ class Learner:
             eisp=eisp,
             lr_params=jnp.stack([lr.a, lr.b, lr.c]),
             rollouts=new.rollouts,
-            diverged_power=jnp.zeros(K, jnp.int32).at[roll_idx].add(
-                div.astype(jnp.int32)
-            ),
+            diverged_power=jnp.zeros(K, jnp.int32)
+            .at[roll_idx]
+            .add(div.astype(jnp.int32)),
             diverged_eval=ev.diverged,
         )
         return new, rec

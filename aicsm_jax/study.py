@@ -31,8 +31,10 @@ lists the learners it ran with under ``joint``).
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import json
 import os
+import sys
 import time
 import zipfile
 from collections.abc import Callable
@@ -45,7 +47,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from aicsm_jax import batching, csm
+from aicsm_jax import analysis, batching, csm
 from aicsm_jax.io import FolderBusyError, FolderLock, remove_stale_tmp
 from aicsm_jax.io import write_json as _write_json
 from aicsm_jax.io import write_npz as _write_npz
@@ -85,6 +87,11 @@ class ResultsError(RuntimeError):
 
 class StudyBusyError(ResultsError, FolderBusyError):
     """Another study holds the output folder."""
+
+
+class DivergenceError(RuntimeError):
+    """More than ``analysis.MAX_DIVERGED_SHARE`` of one update's rollouts
+    diverged, and the study was not told to go on (``allow_divergence``)."""
 
 
 # -- running ---------------------------------------------------------------------
@@ -220,6 +227,7 @@ def _arrays_to_tree(template, arrays: dict):
     else:
         stored = names
         extra = sorted(k for k in arrays if k.startswith(_STATE) and k not in names)
+    arrays = _added_leaves(arrays, names, stored, leaves)
     missing = [n for n, k in zip(names, stored) if k not in arrays]
     if missing or extra:
         what = f"lacks {', '.join(missing)}" if missing else ""
@@ -246,6 +254,21 @@ def _arrays_to_tree(template, arrays: dict):
     return state
 
 
+# Leaves the learner state gained after checkpoints were first written; an
+# older checkpoint gets the value they had in effect then: no rollout carried
+# into the next update was flagged diverged (its flags were not kept).
+_ADDED_LEAVES = ("state.next_diverged",)
+
+
+def _added_leaves(arrays: dict, names: list, stored: list, leaves: list) -> dict:
+    """``arrays`` with the ``_ADDED_LEAVES`` an older checkpoint lacks, as zeros."""
+    out = dict(arrays)
+    for n, k, t in zip(names, stored, leaves):
+        if n in _ADDED_LEAVES and k not in out:
+            out[k] = np.zeros(t.shape, t.dtype)
+    return out
+
+
 def _db_thetas(state) -> np.ndarray:
     """The policies of the CSM database entries in use (valid ones)."""
     db = state.db
@@ -262,6 +285,7 @@ def run_study(
     callback: Callable[[int, dict], None] | None = None,
     force: bool = False,
     check_memory: bool = True,
+    allow_divergence: bool | None = None,
 ) -> dict:
     """Runs a study; returns the histories as numpy arrays (seeds first).
 
@@ -296,6 +320,11 @@ def run_study(
         (they are overwritten).
       check_memory: refuse, before anything runs, a study whose estimated
         memory (``estimate_bytes``) exceeds what the devices have.
+      allow_divergence: go on where more than
+        ``analysis.MAX_DIVERGED_SHARE`` of one update's rollouts diverged
+        (None: as ``allowing_divergence`` says, else False). Either way the
+        first update with a diverged rollout is warned of on stderr (one line)
+        and the histories count them (``diverged_power``, ``diverged_eval``).
 
     Raises:
       ValueError: settings that cannot run (seed outside [0, 2**32), a joint
@@ -303,6 +332,9 @@ def run_study(
       TaskError: a task that cannot be loaded or does not meet the protocol
         (``protocol.TaskTypeError`` is a TypeError, ``TaskValueError`` a
         ValueError), with the attribute and what was expected.
+      DivergenceError: more than ``analysis.MAX_DIVERGED_SHARE`` of one
+        update's rollouts diverged (the finished chunks, that one's too, are
+        written first), unless ``allow_divergence``.
       ResultsError: resuming a folder whose config differs or whose files are
         unreadable, from another study, or missing (unless ``force``); a study
         too large for memory; ``StudyBusyError`` if another study holds the
@@ -324,6 +356,9 @@ def run_study(
     report = StudyProgress(progress, spec.learner.n_updates, label)
     folders = [] if out is None else [out / n for n in parts]
     args = (out, resume, report, devices, callback, force, check_memory)
+    allow = _ALLOW_DIVERGENCE.set(
+        _ALLOW_DIVERGENCE.get() if allow_divergence is None else allow_divergence
+    )
     try:
         with contextlib.ExitStack() as locks:
             if not spec.learners:
@@ -336,7 +371,24 @@ def run_study(
     except FolderBusyError as e:
         raise StudyBusyError(str(e)) from None
     finally:
+        _ALLOW_DIVERGENCE.reset(allow)
         report.close()
+
+
+# Whether a study goes on past the divergence limit where its caller does not
+# say (``allowing_divergence``: the experiments' ``--allow-divergence``).
+_ALLOW_DIVERGENCE = contextvars.ContextVar("allow_divergence", default=False)
+
+
+@contextlib.contextmanager
+def allowing_divergence(allow: bool = True):
+    """Within the block, ``run_study`` calls that do not say otherwise go on
+    past the divergence limit (``allow_divergence``)."""
+    token = _ALLOW_DIVERGENCE.set(bool(allow))
+    try:
+        yield
+    finally:
+        _ALLOW_DIVERGENCE.reset(token)
 
 
 def _check_folder(out: Path | None, resume: bool, force: bool, report) -> None:
@@ -541,6 +593,71 @@ def _check_chunk(task, hist, done: int) -> None:  # done: before the chunk
             )
 
 
+def _check_divergence(spec, task, hists: dict, done: int, warned: set, report):
+    """Warns (one line on stderr) at the first update of each study in
+    ``hists`` ({folder name: chunk History}) with diverged rollouts; raises
+    DivergenceError where one update's share exceeds the limit, unless allowed.
+
+    ``done``: updates before the chunk.
+    """
+    allow = _ALLOW_DIVERGENCE.get()
+    n_roll = spec.learner.n_rollouts
+    for name, hist in hists.items():
+        d = analysis.diverged_per_update(
+            hist.diverged_power, hist.diverged_eval, n_roll
+        )
+        for j in np.flatnonzero(d["power"] + d["evaluation"]):
+            what = _diverged_line(spec, task, name, d, j, done)
+            if name not in warned:
+                warned.add(name)
+                _warn(
+                    report,
+                    f"warning: {what}; a diverged rollout (NaN or exploding "
+                    "physics) is scored as the worst result, so the study "
+                    "learns as if those policies had failed",
+                )
+            share = float(d["share"][j])
+            if share > analysis.MAX_DIVERGED_SHARE and not allow:
+                raise DivergenceError(
+                    f"{what}: {100 * share:.3g}% of the update's rollouts, more "
+                    f"than the {100 * analysis.MAX_DIVERGED_SHARE:g}% a study "
+                    'allows (docs/design.md, "Diverged rollouts"); the study '
+                    "stops (its finished chunks are kept); pass "
+                    "--allow-divergence (allow_divergence=True) to go on"
+                )
+
+
+def _diverged_line(spec, task, name: str, d: dict, j: int, done: int) -> str:
+    """``[task/name] n of m rollouts diverged at update u (...) at tau ...``."""
+    taus = np.asarray(task.tau_values)
+    per = d["per_tau"][j]
+    at = ", ".join(
+        f"{_tau_text(taus[k])} ({int(per[k])})" for k in np.flatnonzero(per)[:6]
+    )
+    more = f" and {np.count_nonzero(per) - 6} more" if np.count_nonzero(per) > 6 else ""
+    units = getattr(task, "units", "")
+    return (
+        f"[{spec.task_name}/{name}] {int(d['power'][j] + d['evaluation'][j])} of "
+        f"{d['rollouts']} rollouts diverged at update {done + j + 1} (PoWER "
+        f"{int(d['power'][j])}, evaluation {int(d['evaluation'][j])}) at task "
+        f"parameter {at}{more}{' ' + units if units else ''}"
+    )
+
+
+def _tau_text(tau) -> str:
+    t = np.atleast_1d(np.asarray(tau, float))
+    return f"{t[0]:g}" if t.size == 1 else "(" + ", ".join(f"{v:g}" for v in t) + ")"
+
+
+def _warn(report, text: str) -> None:
+    """A warning on stderr, above the progress bar where there is one; also
+    with ``progress=None``: a divergence is never silent."""
+    if report.mode == "bar":
+        report.note(text)
+    else:
+        print(text, file=sys.stderr, flush=True)
+
+
 def _histories(chunks: list[dict]) -> dict:
     return {k: np.concatenate([c[k] for c in chunks], axis=1) for k in History._fields}
 
@@ -568,6 +685,8 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
     report.start(done)
     state = runner.init(keys) if st.state is None else st.state
     st.level_config(learner, state, 0.0)
+    warned = set()
+    name = out.name if out is not None and out.name else spec.learner.learner
     while done < n_total:
         n = min(spec.chunk, n_total - done)
         t0 = time.perf_counter()
@@ -579,6 +698,7 @@ def _run_locked(spec, out, resume, report, devices, callback, force, check_memor
         done += n
         if out is not None:
             st.write(learner, state, done, time.perf_counter() - t_start)
+        _check_divergence(spec, task, {name: hist}, done - n, warned, report)
         report.chunk(done, n, update_metrics(hist, n - 1), time.perf_counter() - t0)
         if callback is not None:
             for j in range(n):
@@ -656,6 +776,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
         state = runner.pad(jax.tree.map(lambda *x: jnp.concatenate(x), *rows))
     for i, st in enumerate(studies.values()):
         st.level_config(learner, part(state, i), 0.0)
+    warned = set()
     while done < n_total:
         n = min(spec.chunk, n_total - done)
         t0 = time.perf_counter()
@@ -671,6 +792,7 @@ def _run_joint(spec, out, resume, report, devices, callback, force, check_memory
         if out is not None:
             for i, st in enumerate(studies.values()):
                 st.write(learner, part(state, i), done, time.perf_counter() - t_start)
+        _check_divergence(spec, task, hists, done - n, warned, report)
         report.chunk(done, n, update_metrics(hist, n - 1), time.perf_counter() - t0)
         if callback is not None:
             for j in range(n):
@@ -857,6 +979,22 @@ def _check_arrays(path: Path, arrays: dict, spec: StudySpec, need: int) -> None:
             )
 
 
+def _divergence_fields(arrays: dict) -> dict:
+    """Results written before divergence was recorded: the counts as zeros
+    (each seed, update and task parameter) and ``divergence_recorded`` False,
+    which the totals read as "not recorded" (``analysis.divergence_totals``)."""
+    keys = ("diverged_power", "diverged_eval")
+    if all(k in arrays for k in keys) or "reward_exp" not in arrays:
+        return {**arrays, "divergence_recorded": np.bool_(True)}
+    shape = np.shape(arrays["reward_exp"])
+    return {
+        **arrays,
+        "diverged_power": np.zeros(shape, np.int32),
+        "diverged_eval": np.zeros(shape, bool),
+        "divergence_recorded": np.bool_(False),
+    }
+
+
 def load_results(
     out_dir: str | os.PathLike,
     allow_incomplete: bool = False,
@@ -894,6 +1032,7 @@ def load_results(
             arrays = {k: z[k] for k in z.files}
     except (OSError, zipfile.BadZipFile, ValueError, EOFError) as e:
         raise ResultsError(f"{path} is unreadable or truncated: {e}") from e
+    arrays = _divergence_fields(arrays)
     missing = [k for k in (*History._fields, "format_version") if k not in arrays]
     if missing:
         raise ResultsError(f"{path} lacks {missing}: not an aicsm_jax results file")

@@ -216,6 +216,34 @@ def sentence(row: dict, n_updates: int | None = None) -> str:
     )
 
 
+def diverged_text(res: dict) -> str:
+    """The studies' diverged rollouts (result.json's ``divergence``) in words."""
+    div = res.get("divergence")
+    if not div:
+        return (
+            "not recorded (the run predates the count, or ran no study)"
+            if "studies" in res or div is None
+            else "none counted"
+        )
+    parts = []
+    for name, d in div.items():
+        if d.get("diverged") is None:
+            parts.append(f"{name}: not recorded")
+            continue
+        where = (
+            f", first at update {d['first_update']}, at tau "
+            + ", ".join(f"{t}" for t in d["taus"][:6])
+            if d["diverged"]
+            else ""
+        )
+        parts.append(
+            f"{name}: {d['diverged']:,} of {d['rollouts']:,} (PoWER "
+            f"{d['diverged_power']:,}, evaluation {d['diverged_eval']:,}; at most "
+            f"{_fmt(100 * d['max_update_share'], '%')} of one update's{where})"
+        )
+    return "; ".join(parts)
+
+
 def fresh_out(res: dict) -> str:
     """The record's single equivalent command, writing to ``runs/<run folder>``
     (ignored by git) instead of the folder it wrote, so that it recomputes
@@ -422,6 +450,7 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     f"{made['versions'].get('aicsm_jax')}."
                 ),
                 f"- Summary: {summary(res)}",
+                f"- Diverged rollouts: {diverged_text(res)}",
                 "",
             ]
             if task == "toy":

@@ -17,7 +17,7 @@ from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runne
 from aicsm_jax.experiments.common import COMMON, get_task
 from aicsm_jax.io import os_error_text
 from aicsm_jax.learners import PRESETS
-from aicsm_jax.study import ResultsError
+from aicsm_jax.study import DivergenceError, ResultsError, allowing_divergence
 from aicsm_jax.task_options import default_backend, task_arg
 from aicsm_jax.tasks import TASK_NAMES, TaskError
 from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
@@ -93,6 +93,13 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         "each experiment's own settings and variants go on top",
     )
     p.add_argument("--force", action="store_true", help="recompute finished results")
+    p.add_argument(
+        "--allow-divergence",
+        action="store_true",
+        help="go on where more than the share of one update's rollouts that "
+        'docs/design.md sets ("Diverged rollouts") diverged; by default a '
+        "study stops there",
+    )
     p.add_argument(
         "--reanalyse",
         action="store_true",
@@ -282,11 +289,12 @@ def main(args: argparse.Namespace) -> int:
             )
         return 0
     try:
-        for t in dict.fromkeys(args.task):
-            runner.run_shared_power(t, args)
-        for name, t in plan:
-            runner.run_experiment(name, t, args)
-    except (TaskError, ResultsError, ValueError, MemoryError) as e:
+        with allowing_divergence(getattr(args, "allow_divergence", False)):
+            for t in dict.fromkeys(args.task):
+                runner.run_shared_power(t, args)
+            for name, t in plan:
+                runner.run_experiment(name, t, args)
+    except (TaskError, ResultsError, DivergenceError, ValueError, MemoryError) as e:
         # a user task that cannot be loaded, a study refused (busy, another
         # study's files), settings that cannot run
         raise SystemExit(f"error: {e}") from None

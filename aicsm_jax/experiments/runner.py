@@ -32,7 +32,7 @@ from aicsm_jax.experiments.common import (
     write_json,
 )
 from aicsm_jax.experiments.power_runs import power_key, power_runs
-from aicsm_jax.experiments.studies import init_updates
+from aicsm_jax.experiments.studies import divergence_of, init_updates
 from aicsm_jax.power import default_n_best
 
 SCRIPT = ("python", "scripts/thesis_experiments.py")
@@ -378,6 +378,8 @@ def run_experiment(name: str, task_name: str, args) -> dict:
     t0 = time.perf_counter()
     body = e.run(task, o, out)
     wall = time.perf_counter() - t0
+    if "studies" in body:  # beside the success rates, what diverged
+        body["divergence"] = divergence_of(body["studies"])
     result = {
         "experiment": name,
         "thesis_section": e.section,

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from aicsm_jax import analysis
 from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs, task_source
@@ -25,6 +26,8 @@ HIST_KEYS = (
     "eisp",
     "lr_params",
     "rollouts",
+    "diverged_power",
+    "diverged_eval",
 )
 
 
@@ -132,6 +135,7 @@ def run_or_load(
             print(f"reusing seeds 0..{spec.n_seeds - 1}, updates 1..{n_upd} of {r}")
             out = {k: res[k][: spec.n_seeds, :n_upd] for k in HIST_KEYS}
             out["meta"], out["tau_values"] = res["meta"], res["tau_values"]
+            out["divergence_recorded"] = res["divergence_recorded"]
             out["reused_from"] = str(r)
             return out
     if (out_dir / "config.json").exists():
@@ -147,6 +151,17 @@ def run_or_load(
     else:
         study_mod.run_study(spec, out_dir)
     return study_mod.load_results(out_dir)
+
+
+def divergence_of(folders: dict) -> dict:
+    """Per study ({name: folder}), its diverged rollouts in total
+    (``analysis.divergence_totals``; None where they were not recorded)."""
+    out = {}
+    for name, folder in folders.items():
+        res = study_mod.load_results(folder, allow_incomplete=True)
+        n_rollouts = res["meta"]["spec"]["learner"]["n_rollouts"]
+        out[name] = analysis.divergence_totals(res, n_rollouts)
+    return out
 
 
 def rollouts_of(hist: dict) -> int:

@@ -1,0 +1,140 @@
+"""No divergence is silent: a user task whose physics returns NaN at one task
+parameter is counted per update, warned of and totalled (toy task, tiny
+sizes)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from aicsm_jax import cli
+from aicsm_jax.analysis import divergence_totals
+from aicsm_jax.learners import LearnerConfig
+from aicsm_jax.study import StudySpec, load_results, run_study
+
+CFG = LearnerConfig(
+    learner="random",
+    n_updates=4,
+    n_init_updates=2,
+    n_rollouts=4,
+    n_best=4,
+    gp_steps=10,
+    gp_restarts=1,
+)
+S, N = 2, CFG.n_rollouts
+
+# The user task as a module, for the command line's "module:factory".
+TASK_MODULE = '''
+import jax
+import jax.numpy as jnp
+
+from aicsm_jax.tasks import make_task as builtin
+from aicsm_jax.tasks.base import scored
+
+BAD_TAU = 43.0  # the last point of the toy grid, not tau0
+
+
+class NanAtOneTau:
+    """The toy task whose physics comes back NaN at BAD_TAU; scored as the
+    built-in tasks score their worlds (base.scored: worst rewards, diverged)."""
+
+    def __init__(self):
+        self._toy = toy = builtin("toy")
+        self.name, self.units, self.n_params = "nan_at_43", toy.units, toy.n_params
+        self.tau_values, self.tau0 = toy.tau_values, toy.tau0
+        self.tau_low, self.tau_high = toy.tau_low, toy.tau_high
+        self.demo_theta, self.exploration_std = toy.demo_theta, toy.exploration_std
+
+    def evaluate(self, thetas, taus):
+        r = self._toy.evaluate(thetas, taus)
+        d = jnp.where(jnp.abs(taus - BAD_TAU) < 1e-3, jnp.nan, r.distance)
+        sum_v = 10.0 * jnp.mean(jnp.abs(thetas), axis=-1)
+        false = jnp.zeros_like(r.success)
+        return jax.vmap(scored)(d, sum_v, false, ~false, r.success)
+
+
+def make_task():
+    return NanAtOneTau()
+'''
+
+
+@pytest.fixture()
+def nan_task(tmp_path, monkeypatch):
+    (tmp_path / "nan_task_mod.py").write_text(TASK_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    import nan_task_mod
+
+    return importlib.reload(nan_task_mod)
+
+
+def _warnings(err: str) -> list[str]:
+    return [line for line in err.splitlines() if "warning:" in line]
+
+
+def test_histories_count_every_diverged_rollout_where_it_diverged(
+    nan_task, tmp_path, capsys
+):
+    task = nan_task.make_task()
+    taus = np.asarray(task.tau_values)
+    K, bad = taus.size, int(np.argmin(np.abs(taus - nan_task.BAD_TAU)))
+    spec = StudySpec(task=task, learner=CFG, n_seeds=S, chunk=2)
+    hist = run_study(spec, tmp_path / "s", progress=None, allow_divergence=True)
+
+    # The evaluation diverges at the bad tau after every update, nowhere else.
+    want_eval = np.zeros((S, CFG.n_updates, K), bool)
+    want_eval[:, :, bad] = True
+    np.testing.assert_array_equal(hist["diverged_eval"], want_eval)
+    # Every PoWER rollout of an update practising the bad tau diverges.
+    practised = np.abs(hist["task"] - nan_task.BAD_TAU) < 1e-3  # (S, U)
+    want_power = np.zeros((S, CFG.n_updates, K), np.int32)
+    want_power[:, :, bad] = N * practised
+    np.testing.assert_array_equal(hist["diverged_power"], want_power)
+
+    # One warning line, at update 1: the two seeds' evaluations at 43 cm.
+    (line,) = _warnings(capsys.readouterr().err)
+    assert f"2 of {S * (N + K)} rollouts diverged at update 1" in line
+    assert "(PoWER 0, evaluation 2) at task parameter 43 (2) cm" in line
+    assert "scored as the worst result" in line
+
+    # The results on disk carry the same counts and the totals.
+    res = load_results(tmp_path / "s")
+    np.testing.assert_array_equal(res["diverged_power"], want_power)
+    tot = divergence_totals(res, N)
+    assert tot["diverged_eval"] == S * CFG.n_updates
+    assert tot["diverged_power"] == N * int(practised.sum())
+    assert tot["rollouts"] == S * CFG.n_updates * (N + K)
+    assert tot["first_update"] == 1 and tot["taus"] == [43.0]
+
+
+def test_joint_study_warns_per_learner_and_the_cli_reports_totals(
+    nan_task, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    argv = ["run", "--task", "nan_task_mod:make_task", "--seeds", str(S)]
+    argv += ["--updates", "4", "--init-updates", "2", "--rollouts", "4"]
+    argv += ["--n-best", "4", "--chunk", "2", "--gp-steps", "10"]
+    argv += ["--gp-restarts", "1", "--no-compile-cache", "--quiet"]
+    argv += ["--learner", "active,random"]
+    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    out, err = capsys.readouterr()
+    assert len(_warnings(err)) == 2  # one per learner, at its first divergence
+    summary = json.loads(out)
+    for name in ("active", "random"):
+        div = summary[name]["divergence"]
+        assert div["diverged_eval"] == S * CFG.n_updates and div["taus"] == [43.0]
+        assert div["first_update"] == 1 and div["max_update_share"] > 0
+        assert "final_success_rate_mean" in summary[name]
+
+
+def test_results_written_before_divergence_was_recorded_still_load(tmp_path):
+    spec = StudySpec(task="toy", learner=CFG, n_seeds=S, chunk=2)
+    run_study(spec, tmp_path / "s", progress=None)
+    path = tmp_path / "s" / "results.npz"
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if not k.startswith("diverged_")}
+    np.savez(path, **arrays)
+    res = load_results(tmp_path / "s")
+    assert not res["diverged_power"].any() and not res["divergence_recorded"]
+    assert divergence_totals(res, N)["diverged"] is None  # "not recorded"
