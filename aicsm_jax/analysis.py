@@ -104,9 +104,9 @@ def km_median(first: np.ndarray, budget: int) -> dict:
 
 
 # A study stops where more than this share of one update's rollouts (PoWER's
-# and the evaluation's, over all its seeds) diverged, unless told to go on.
-# 1.0: off (no share exceeds it) until docs/design.md sets it.
-MAX_DIVERGED_SHARE = 1.0
+# and the evaluation's, over all its seeds) diverged, unless told to go on
+# (docs/design.md, "Diverged rollouts", says how it was set).
+MAX_DIVERGED_SHARE = 0.01
 
 
 def diverged_per_update(diverged_power, diverged_eval, n_rollouts: int) -> dict:

@@ -57,6 +57,9 @@ def test_an_old_checkpoint_resumes_to_the_uninterrupted_run(
     spec = _spec()
     assert any("2/4 policy updates already done" in n for n in notes), notes
     for k in History._fields:
+        if k not in uninterrupted:  # recorded since (divergence): none on the toy
+            assert hist[k].shape == fresh[k].shape and not hist[k].any(), k
+            continue
         assert hist[k].shape == uninterrupted[k].shape == fresh[k].shape, k
         assert hist[k].shape[:2] == (2, 4), k
         # on this machine, as the uninterrupted run

@@ -1,6 +1,6 @@
 """No divergence is silent: a user task whose physics returns NaN at one task
-parameter is counted per update, warned of and totalled (toy task, tiny
-sizes)."""
+parameter is counted per update, warned of, totalled, and stops the study
+unless it is told to go on (toy task, tiny sizes)."""
 
 import json
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from aicsm_jax import cli
-from aicsm_jax.analysis import divergence_totals
+from aicsm_jax.analysis import MAX_DIVERGED_SHARE, divergence_totals
 from aicsm_jax.learners import LearnerConfig
-from aicsm_jax.study import StudySpec, load_results, run_study
+from aicsm_jax.study import DivergenceError, StudySpec, load_results, run_study
 
 CFG = LearnerConfig(
     learner="random",
@@ -108,6 +108,19 @@ def test_histories_count_every_diverged_rollout_where_it_diverged(
     assert tot["first_update"] == 1 and tot["taus"] == [43.0]
 
 
+def test_a_study_over_the_limit_stops_and_resumes_when_allowed(nan_task, tmp_path):
+    spec = StudySpec(task=nan_task.make_task(), learner=CFG, n_seeds=S, chunk=2)
+    assert 2 / (S * (N + 15)) > MAX_DIVERGED_SHARE  # the test's share is over it
+    with pytest.raises(DivergenceError, match=r"update 1 .*--allow-divergence"):
+        run_study(spec, tmp_path / "s", progress=None)
+    # The chunk that diverged was kept; going on resumes it.
+    assert json.loads((tmp_path / "s" / "config.json").read_text())["updates_done"] == 2
+    hist = run_study(
+        spec, tmp_path / "s", resume=True, progress=None, allow_divergence=True
+    )
+    assert hist["diverged_eval"].shape[1] == CFG.n_updates
+
+
 def test_joint_study_warns_per_learner_and_the_cli_reports_totals(
     nan_task, tmp_path, capsys, monkeypatch
 ):
@@ -117,9 +130,17 @@ def test_joint_study_warns_per_learner_and_the_cli_reports_totals(
     argv += ["--n-best", "4", "--chunk", "2", "--gp-steps", "10"]
     argv += ["--gp-restarts", "1", "--no-compile-cache", "--quiet"]
     argv += ["--learner", "active,random"]
-    assert cli.main([*argv, "--out", str(tmp_path / "b")]) == 0
+    # Without the flag: one warning per learner, then a one-line error.
+    with pytest.raises(SystemExit) as e:
+        cli.main([*argv, "--out", str(tmp_path / "a")])
+    msg = str(e.value.code)
+    assert msg.startswith("error: [nan_task_mod:make_task/") and "\n" not in msg
+    assert "diverged at update 1" in msg and "--allow-divergence" in msg
+    assert len(_warnings(capsys.readouterr().err)) == 1  # stopped at the first
+    # With it: the study ends; its summary gives the totals per learner.
+    assert cli.main([*argv, "--out", str(tmp_path / "b"), "--allow-divergence"]) == 0
     out, err = capsys.readouterr()
-    assert len(_warnings(err)) == 2  # one per learner, at its first divergence
+    assert len(_warnings(err)) == 2
     summary = json.loads(out)
     for name in ("active", "random"):
         div = summary[name]["divergence"]
