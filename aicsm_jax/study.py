@@ -622,8 +622,8 @@ def _check_divergence(spec, task, hists: dict, done: int, warned: set, report):
                     f"{what}: {100 * share:.3g}% of the update's rollouts, more "
                     f"than the {100 * analysis.MAX_DIVERGED_SHARE:g}% a study "
                     'allows (docs/design.md, "Diverged rollouts"); the study '
-                    "stops (its finished chunks are kept); pass "
-                    "--allow-divergence (allow_divergence=True) to go on"
+                    "stops (its finished chunks are kept); resume it with "
+                    "--resume --allow-divergence (allow_divergence=True) to go on"
                 )
 
 
