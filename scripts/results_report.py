@@ -231,15 +231,16 @@ def diverged_text(res: dict) -> str:
             parts.append(f"{name}: not recorded")
             continue
         where = (
-            f", first at update {d['first_update']}, at tau "
+            f"; first at update {d['first_update']}, at tau "
             + ", ".join(f"{t}" for t in d["taus"][:6])
+            + f"; at most {_fmt(100 * d['max_update_share'], '%')} of one "
+            "update's rollouts"
             if d["diverged"]
             else ""
         )
         parts.append(
             f"{name}: {d['diverged']:,} of {d['rollouts']:,} (PoWER "
-            f"{d['diverged_power']:,}, evaluation {d['diverged_eval']:,}; at most "
-            f"{_fmt(100 * d['max_update_share'], '%')} of one update's{where})"
+            f"{d['diverged_power']:,}, evaluation {d['diverged_eval']:,}{where})"
         )
     return "; ".join(parts)
 

@@ -159,3 +159,30 @@ def test_results_written_before_divergence_was_recorded_still_load(tmp_path):
     res = load_results(tmp_path / "s")
     assert not res["diverged_power"].any() and not res["divergence_recorded"]
     assert divergence_totals(res, N)["diverged"] is None  # "not recorded"
+
+
+def test_the_report_gives_the_totals_or_says_they_were_not_recorded():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "results_report.py"
+    spec = importlib.util.spec_from_file_location("results_report_div", path)
+    rr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rr)
+    d = {
+        "rollouts": 1900,
+        "diverged": 30,
+        "diverged_power": 22,
+        "diverged_eval": 8,
+        "max_update_share": 0.04,
+        "first_update": 3,
+        "taus": [43.0],
+    }
+    text = rr.diverged_text({"studies": {}, "divergence": {"active": d}})
+    assert text == (
+        "active: 30 of 1,900 (PoWER 22, evaluation 8; first at update 3, at "
+        "tau 43.0; at most 4 % of one update's rollouts)"
+    )
+    old = {"active": dict.fromkeys(d)}
+    assert rr.diverged_text({"divergence": old}) == "active: not recorded"
+    assert rr.diverged_text({"studies": {"a": "x"}}).startswith("not recorded")
