@@ -101,7 +101,9 @@ def run_all(out: Path) -> dict[str, dict]:
         res = json.loads((out / exp / "toy" / "result.json").read_text())
         # Recorded since the records were made (not in them): the toy task
         # never diverges, so every study's count is 0.
-        for name, d in res.pop("divergence", {}).items():
+        div = res.pop("divergence", {})
+        assert set(div) == set(res.get("studies", {})), (exp, sorted(div))
+        for name, d in div.items():
             assert d["diverged"] == 0 and d["rollouts"] > 0, (exp, name, d)
         rec = _strip(res, str(out))
         # The studies' histories too: the learners' own numbers per seed.
