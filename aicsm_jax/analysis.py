@@ -180,6 +180,30 @@ def divergence_totals(hist: dict, n_rollouts: int, tau_values=None) -> dict:
     }
 
 
+def power_divergence_totals(curves, n_rollouts: int, taus) -> dict:
+    """``divergence_totals`` of PoWER runs (``power_curves.PowerCurves`` with
+    leaves (U+1, S, T), T the task parameters ``taus``): per update each run's
+    ``n_rollouts`` and its mean policy's evaluation; the demonstration's
+    evaluation (index 0) is counted with update 1."""
+    ev = np.asarray(curves.diverged).astype(np.int64)  # (U+1, S, T)
+    pw = np.asarray(curves.diverged_rollouts, np.int64)
+    runs = ev.shape[1] * ev.shape[2]
+    per_update = ev[1:].sum(axis=(1, 2)) + pw[1:].sum(axis=(1, 2))
+    per_update[:1] += ev[0].sum()
+    share = per_update / (runs * (int(n_rollouts) + 1))
+    any_ = np.flatnonzero(per_update)
+    where = np.flatnonzero(ev.sum(axis=(0, 1)) + pw.sum(axis=(0, 1)))
+    return {
+        "rollouts": int(runs * (1 + per_update.size * (int(n_rollouts) + 1))),
+        "diverged": int(per_update.sum()),
+        "diverged_power": int(pw.sum()),
+        "diverged_eval": int(ev.sum()),
+        "max_update_share": float(share.max()) if share.size else 0.0,
+        "first_update": int(any_[0]) + 1 if any_.size else None,
+        "taus": np.asarray(taus)[where].tolist(),
+    }
+
+
 def _taus_at(idx: np.ndarray, tau_values, hist: dict) -> list:
     """The task parameters at grid indices ``idx`` (the indices without a grid)."""
     grid = hist.get("tau_values") if tau_values is None else tau_values

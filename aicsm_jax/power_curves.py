@@ -35,6 +35,7 @@ class PowerCurves(NamedTuple):
     success: Array  # (U+1, B) bool
     distance: Array  # (U+1, B) m
     diverged: Array  # (U+1, B) bool
+    diverged_rollouts: Array  # (U+1, B) int32 the update's diverged rollouts (0 at 0)
 
 
 def config(
@@ -109,9 +110,10 @@ def make_power_curves(
                 st, thetas, res.reward_exp.reshape(B, N)
             )
             theta = jax.vmap(policy_search.mean)(st)
-            return st, (theta, task.evaluate(theta, taus))
+            n_div = jnp.sum(res.diverged.reshape(B, N), axis=1, dtype=jnp.int32)
+            return st, (theta, task.evaluate(theta, taus), n_div)
 
-        _, (ths, evs) = jax.lax.scan(step, st, keys)
+        _, (ths, evs, n_divs) = jax.lax.scan(step, st, keys)
 
         def cat(first, rest):
             return jnp.concatenate([first[None], rest])
@@ -123,6 +125,7 @@ def make_power_curves(
             success=cat(ev0.success, evs.success),
             distance=cat(ev0.distance, evs.distance),
             diverged=cat(ev0.diverged, evs.diverged),
+            diverged_rollouts=cat(jnp.zeros(B, jnp.int32), n_divs),
         )
 
     return jax.jit(run)

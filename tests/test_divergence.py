@@ -186,3 +186,28 @@ def test_the_report_gives_the_totals_or_says_they_were_not_recorded():
     old = {"active": dict.fromkeys(d)}
     assert rr.diverged_text({"divergence": old}) == "active: not recorded"
     assert rr.diverged_text({"studies": {"a": "x"}}).startswith("not recorded")
+
+
+def test_power_runs_count_their_diverged_rollouts(nan_task):
+    import jax
+    import jax.numpy as jnp
+
+    from aicsm_jax import power_curves
+    from aicsm_jax.analysis import power_divergence_totals
+
+    task = nan_task.make_task()
+    U, n_roll, taus = 3, 4, np.array([float(task.tau0), nan_task.BAD_TAU], np.float32)
+    cfg = power_curves.config(task, U, n_roll, 2)
+    run = power_curves.make_power_curves(task, cfg)
+    keys = power_curves.fold_in_keys(jax.random.split(jax.random.PRNGKey(0), 2), U)
+    cur = run(keys, jnp.asarray(taus))
+    np.testing.assert_array_equal(cur.diverged_rollouts[1:], [[0, n_roll]] * U)
+    assert not np.asarray(cur.diverged_rollouts[0]).any()
+    # leaves (U+1, S, T) as the experiments hold them: one seed, two taus
+    cur = jax.tree.map(lambda x: np.asarray(x)[:, None], cur)
+    tot = power_divergence_totals(cur, n_roll, taus)
+    assert tot["diverged_power"] == U * n_roll
+    assert tot["diverged_eval"] == U + 1  # the demo and each mean policy at 43
+    assert tot["rollouts"] == 2 * (1 + U * (n_roll + 1))
+    assert tot["first_update"] == 1 and tot["taus"] == [43.0]
+    assert tot["max_update_share"] == (n_roll + 2) / (2 * (n_roll + 1))

@@ -102,7 +102,8 @@ def run_all(out: Path) -> dict[str, dict]:
         # Recorded since the records were made (not in them): the toy task
         # never diverges, so every study's count is 0.
         div = res.pop("divergence", {})
-        assert set(div) == set(res.get("studies", {})), (exp, sorted(div))
+        want = set(res.get("studies", {})) or {"power_runs"}  # a study or PoWER's
+        assert set(div) == want, (exp, sorted(div))
         for name, d in div.items():
             assert d["diverged"] == 0 and d["rollouts"] > 0, (exp, name, d)
         rec = _strip(res, str(out))

@@ -262,13 +262,16 @@ def staged_run(
     def run(task, o, out: Path) -> dict:
         c = compute(task, o, out)
         n = analyse(task, o, c)
-        return record(
+        rec = record(
             n,
             figures(task, o, c, n, out),
             claims(task, o, c, n),
             rollouts(c),
             None if studies is None else studies(c, out),
         )
+        if isinstance(c, dict) and "divergence" in c:  # runs that are no study
+            rec["divergence"] = c["divergence"]
+        return rec
 
     return run
 

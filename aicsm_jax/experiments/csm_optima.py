@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import csm
+from aicsm_jax import analysis, csm
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
@@ -144,6 +144,9 @@ def compute(task, o: Options, out: Path) -> dict:
         "fine": np.asarray(fine),
         "th_fine": np.asarray(th_f),
         "rollouts": rollouts + S * 3 * len(task.tau_values),
+        "divergence": {
+            "power_runs": analysis.power_divergence_totals(cur, int(o.rollouts), taus6)
+        },
     }
 
 

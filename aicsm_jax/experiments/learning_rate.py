@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import learning_rate
+from aicsm_jax import analysis, learning_rate
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
@@ -172,6 +172,9 @@ def compute(task, o: Options, out: Path) -> dict:
         "params": {"eq43": p43, "eq34": p34, "eq45": p45},
         "fitted": {"eq43": f43, "eq34": f34, "eq45": f45},
         "rollouts": rollouts,
+        "divergence": {
+            "power_runs": analysis.power_divergence_totals(cur, int(o.rollouts), taus)
+        },
     }
 
 

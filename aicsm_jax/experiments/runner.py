@@ -378,7 +378,7 @@ def run_experiment(name: str, task_name: str, args) -> dict:
     t0 = time.perf_counter()
     body = e.run(task, o, out)
     wall = time.perf_counter() - t0
-    if "studies" in body:  # beside the success rates, what diverged
+    if "studies" in body and "divergence" not in body:  # what diverged
         body["divergence"] = divergence_of(body["studies"])
     result = {
         "experiment": name,
