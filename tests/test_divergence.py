@@ -188,7 +188,7 @@ def test_the_report_gives_the_totals_or_says_they_were_not_recorded():
     assert rr.diverged_text({"studies": {"a": "x"}}).startswith("not recorded")
 
 
-def test_power_runs_count_their_diverged_rollouts(nan_task):
+def test_power_runs_count_their_diverged_rollouts(nan_task, capsys):
     import jax
     import jax.numpy as jnp
 
@@ -211,3 +211,10 @@ def test_power_runs_count_their_diverged_rollouts(nan_task):
     assert tot["rollouts"] == 2 * (1 + U * (n_roll + 1))
     assert tot["first_update"] == 1 and tot["taus"] == [43.0]
     assert tot["max_update_share"] == (n_roll + 2) / (2 * (n_roll + 1))
+    # the experiments' PoWER runs say so on stderr
+    from aicsm_jax.experiments.power_runs import _warn_divergence
+
+    _warn_divergence(task, cur, n_roll, taus)
+    (line,) = _warnings(capsys.readouterr().err)
+    assert "[nan_at_43/PoWER runs] 16 of 32 rollouts diverged" in line
+    assert "at task parameter 43 cm" in line

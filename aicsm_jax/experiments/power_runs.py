@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import power_curves
+from aicsm_jax import analysis, power_curves
 from aicsm_jax.experiments.common import grid_index, kwargs_key, task_kwargs
 from aicsm_jax.study import seed_keys
 
@@ -70,5 +72,22 @@ def power_runs(task, taus: np.ndarray, o) -> tuple[power_curves.PowerCurves, int
     cur = jax.tree.map(
         lambda x: np.asarray(x).reshape(x.shape[0], S, T, *x.shape[2:]), cur
     )
+    _warn_divergence(task, cur, N, taus)
     _CACHE[key] = (want, cur)
     return cur, rollouts
+
+
+def _warn_divergence(task, cur, n_rollouts: int, taus) -> None:
+    """One line on stderr where any of the runs' rollouts diverged."""
+    tot = analysis.power_divergence_totals(cur, n_rollouts, taus)
+    if tot["diverged"]:
+        at = ", ".join(f"{t:g}" for t in tot["taus"][:6])
+        print(
+            f"warning: [{task.name}/PoWER runs] {tot['diverged']:,} of "
+            f"{tot['rollouts']:,} rollouts diverged (PoWER {tot['diverged_power']:,}, "
+            f"mean policies {tot['diverged_eval']:,}), first at update "
+            f"{tot['first_update']}, at task parameter {at} {task.units}; a diverged "
+            "rollout (NaN or exploding physics) is scored as the worst result",
+            file=sys.stderr,
+            flush=True,
+        )
