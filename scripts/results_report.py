@@ -230,6 +230,35 @@ def sentence(row: dict, n_updates: int | None = None) -> str:
     )
 
 
+def diverged_text(res: dict) -> str:
+    """The studies' diverged rollouts (result.json's ``divergence``) in words."""
+    div = res.get("divergence")
+    if not div:
+        return (
+            "not recorded (the run predates the count, or ran no study)"
+            if "studies" in res or div is None
+            else "none counted"
+        )
+    parts = []
+    for name, d in div.items():
+        if d.get("diverged") is None:
+            parts.append(f"{name}: not recorded")
+            continue
+        where = (
+            f"; first at update {d['first_update']}, at tau "
+            + ", ".join(f"{t}" for t in d["taus"][:6])
+            + f"; at most {_fmt(100 * d['max_update_share'], '%')} of one "
+            "update's rollouts"
+            if d["diverged"]
+            else ""
+        )
+        parts.append(
+            f"{name}: {d['diverged']:,} of {d['rollouts']:,} (PoWER "
+            f"{d['diverged_power']:,}, evaluation {d['diverged_eval']:,}{where})"
+        )
+    return "; ".join(parts)
+
+
 def fresh_out(res: dict) -> str:
     """The record's single equivalent command, writing to ``runs/<run folder>``
     (ignored by git) instead of the folder it wrote, so that it recomputes
@@ -622,6 +651,7 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     f"{made['versions'].get('aicsm_jax')}."
                 ),
                 f"- Summary: {summary(res)}",
+                f"- Diverged rollouts: {diverged_text(res)}",
                 "",
             ]
             if task == "toy":
