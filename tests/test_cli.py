@@ -224,6 +224,9 @@ def test_run_summary_gives_the_kaplan_meier_median(
             success[i, t - 1 :] = 1.0
     hist = {"success_rate": success, "sp_exp": success}
     monkeypatch.setattr(study, "run_study", lambda *a, **k: hist)
+    # no study folder is written here; the divergence totals are
+    # tests/test_divergence.py's
+    monkeypatch.setattr(cli, "_divergence_summary", lambda *a: {})
     argv = [*TINY_RUN, "--out", str(tmp_path / "s"), "--no-compile-cache"]
     assert cli.main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
