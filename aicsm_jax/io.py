@@ -126,14 +126,22 @@ def stale_tmp_files(folder: str | os.PathLike, names: tuple[str, ...]) -> list[P
     return sorted(out)
 
 
-def remove_stale_tmp(folder: str | os.PathLike, names: tuple[str, ...]) -> list[Path]:
+def remove_stale_tmp(
+    folder: str | os.PathLike, names: tuple[str, ...], older_than: float | None = None
+) -> list[Path]:
     """Deletes ``stale_tmp_files(folder, names)``; returns them.
 
-    Only safe while no one else writes into the folder (hold its ``FolderLock``).
+    Only safe while no one else writes into the folder (hold its ``FolderLock``),
+    or with ``older_than`` (seconds since the file was last written): a writer
+    that has not touched its file for that long was killed.
     """
+    import time
+
     removed = []
     for p in stale_tmp_files(folder, names):
         try:
+            if older_than is not None and time.time() - p.lstat().st_mtime < older_than:
+                continue
             p.unlink()
             removed.append(p)
         except FileNotFoundError:
@@ -247,3 +255,157 @@ class FolderLock:
         if self._fd is not None:
             os.close(self._fd)  # closing the descriptor releases the flock
             self._fd = None
+
+
+# -- reading what a folder holds: regular files only, sizes bounded before reading
+class UnsafeFileError(ValueError):
+    """A file that is not a plain file, or holds more than it may."""
+
+
+def open_regular(path: str | os.PathLike, mode: str = "rb"):
+    """``path`` opened for reading if it is a regular file (a link to one too).
+
+    A FIFO, socket or device is refused without blocking (``O_NONBLOCK``: an
+    open of a FIFO with no writer would wait forever).
+
+    Raises:
+      UnsafeFileError: not a regular file. OSError: it cannot be opened.
+    """
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise UnsafeFileError(
+                f"{path} is not a regular file (a FIFO, socket, device or folder); "
+                "a study's files are plain files: remove it"
+            )
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, mode, encoding="utf-8" if "b" not in mode else None)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+MAX_JSON_DEPTH = 32
+
+
+def _depth(obj: Any, limit: int) -> int:
+    """The nesting depth of parsed JSON, up to ``limit + 1`` (then it stops)."""
+    stack, deepest = [(obj, 1)], 0
+    while stack:
+        o, d = stack.pop()
+        if isinstance(o, dict | list):
+            deepest = max(deepest, d)
+            if deepest > limit:
+                return deepest
+            stack.extend((v, d + 1) for v in (o.values() if isinstance(o, dict) else o))
+    return deepest
+
+
+def read_json(
+    path: str | os.PathLike, max_bytes: int, max_depth: int = MAX_JSON_DEPTH
+) -> Any:
+    """The JSON of a regular file of at most ``max_bytes`` bytes, nested at most
+    ``max_depth`` deep.
+
+    Raises:
+      UnsafeFileError: not a regular file, too large or too deep.
+      ValueError: not JSON (``json.JSONDecodeError``) or not UTF-8.
+      OSError: unreadable.
+    """
+    with open_regular(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > max_bytes:
+            raise UnsafeFileError(
+                f"{path} is {size / 2**20:.1f} MB; at most {max_bytes / 2**20:.0f} MB "
+                "is read: not a file this package wrote"
+            )
+        raw = f.read(max_bytes + 1)
+    try:
+        obj = json.loads(raw.decode("utf-8"))
+    except RecursionError:
+        obj = None
+        deep = True
+    else:
+        deep = _depth(obj, max_depth) > max_depth
+    if deep:
+        raise UnsafeFileError(
+            f"{path} nests deeper than {max_depth} levels: not a file this "
+            "package wrote"
+        )
+    return obj
+
+
+def read_npz(
+    path: str | os.PathLike, allowed: Callable[[str], bool] | None = None
+) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` file as this package writes them (``write_npz``:
+    stored, not compressed), each checked before it is read.
+
+    A member is refused when ``allowed(name)`` is False, when it is not a
+    ``.npy`` of plain numbers, text or booleans (no objects, never unpickled),
+    when it is compressed, or when its header declares more bytes than the
+    file holds (so nothing larger than the file is ever allocated).
+
+    Raises:
+      UnsafeFileError: one of those; ValueError / zipfile.BadZipFile /
+      EOFError: a damaged file; OSError: unreadable.
+    """
+    import zipfile
+
+    fmt = np.lib.format
+    out = {}
+    with open_regular(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        with zipfile.ZipFile(f) as z:
+            infos = z.infolist()
+            if len(infos) > 4096:
+                raise UnsafeFileError(f"{path} has {len(infos)} members: not ours")
+            for info in infos:
+                name = info.filename[:-4] if info.filename.endswith(".npy") else None
+                if name is None or (allowed is not None and not allowed(name)):
+                    raise UnsafeFileError(
+                        f"{path} holds an unknown member {info.filename!r}: not a "
+                        "file this package wrote (or one edited by hand)"
+                    )
+                if info.compress_type != zipfile.ZIP_STORED or info.file_size > size:
+                    raise UnsafeFileError(
+                        f"{path}: member {info.filename!r} is compressed or larger "
+                        f"({info.file_size:,d} bytes) than the file: not a file "
+                        "this package wrote"
+                    )
+                with z.open(info) as m:
+                    version = fmt.read_magic(m)
+                    read_header = (
+                        fmt.read_array_header_1_0
+                        if version == (1, 0)
+                        else fmt.read_array_header_2_0
+                    )
+                    shape, fortran, dtype = read_header(m)
+                    n = math.prod(shape) * dtype.itemsize
+                    if dtype.hasobject or dtype.kind not in "biufU":
+                        raise UnsafeFileError(
+                            f"{path}: member {name!r} holds {dtype} values; "
+                            "expected numbers, booleans or text"
+                        )
+                    if n > info.file_size:
+                        raise UnsafeFileError(
+                            f"{path}: member {name!r} declares shape {shape} "
+                            f"({n:,d} bytes) but holds {info.file_size:,d}: "
+                            "damaged or edited"
+                        )
+                    data = m.read(n)
+                    if len(data) != n:
+                        raise EOFError(f"{path}: member {name!r} is truncated")
+                    a = np.frombuffer(data, dtype).copy()
+                    out[name] = a.reshape(shape, order="F" if fortran else "C")
+    return out
+
+
+def path_component(name: str) -> str:
+    """``name`` (from data: a task's name) as one safe path component: every
+    character but letters, digits, ``.``, ``_`` and ``-`` becomes ``_``, and a
+    leading dot too (never ``..``, a hidden name or a separator)."""
+    s = re.sub(r"[^A-Za-z0-9._-]", "_", str(name))
+    s = re.sub(r"^\.", "_", s)
+    return s or "_"

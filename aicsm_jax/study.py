@@ -46,7 +46,14 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from aicsm_jax import batching, csm
-from aicsm_jax.io import FolderBusyError, FolderLock, remove_stale_tmp
+from aicsm_jax.io import (
+    FolderBusyError,
+    FolderLock,
+    UnsafeFileError,
+    read_json,
+    remove_stale_tmp,
+)
+from aicsm_jax.io import read_npz as _read_npz
 from aicsm_jax.io import write_json as _write_json
 from aicsm_jax.io import write_npz as _write_npz
 from aicsm_jax.learners import History, Learner
@@ -252,6 +259,38 @@ def _db_thetas(state) -> np.ndarray:
     return np.asarray(db.thetas)[np.asarray(db.valid).astype(bool)]
 
 
+def _check_folder_arg(out_dir, fn: str, none: bool = False) -> None:
+    ok = isinstance(out_dir, str | os.PathLike) or (none and out_dir is None)
+    if not ok or (out_dir is not None and not str(os.fspath(out_dir)).strip()):
+        raise TypeError(
+            f"{fn}: out_dir must name a folder (str or os.PathLike"
+            f"{' or None' if none else ''}), got {out_dir!r:.60}"
+        )
+
+
+def _check_call(spec, out_dir, **flags) -> None:
+    """run_study's arguments, by type (one line naming the argument)."""
+    if not isinstance(spec, StudySpec):
+        raise TypeError(
+            f"run_study: spec must be a StudySpec, got {type(spec).__name__}"
+            + (
+                " (StudySpec.from_json(d) reads a spec's JSON)"
+                if isinstance(spec, dict)
+                else ""
+            )
+        )
+    _check_folder_arg(out_dir, "run_study", none=True)
+    for k, v in flags.items():
+        if not isinstance(v, bool | np.bool_):
+            raise TypeError(f"run_study: {k} must be True or False, got {v!r:.60}")
+    if jax.config.jax_enable_x64:
+        raise ValueError(
+            "run_study: jax_enable_x64 is on; aicsm_jax runs in float32 (its "
+            "studies and fingerprints assume it): switch it off (unset "
+            "JAX_ENABLE_X64)"
+        )
+
+
 def run_study(
     spec: StudySpec,
     out_dir: str | os.PathLike | None = None,
@@ -311,6 +350,7 @@ def run_study(
       OSError: ``out_dir`` cannot be created or written (found before the
         study is built).
     """
+    _check_call(spec, out_dir, resume=resume, force=force)
     spec.check()
     out = Path(out_dir) if out_dir is not None else None
     # A single study is named by its folder where it has one (an ablation
@@ -425,6 +465,20 @@ class _Study:
             self.write(learner, state, self.done, seconds)
 
 
+def _checkpoint_member(name: str) -> bool:
+    return name.startswith((_STATE, _OLD_LEAF)) or name in (
+        "updates_done",
+        "fingerprint",
+    )
+
+
+# The members of results.npz (_results_arrays, _db_arrays); nothing else is read.
+RESULTS_MEMBERS = frozenset(
+    (*History._fields, "format_version", "fingerprint", "tau_values", "meta_json")
+    + (*DB_KEYS.values(), "db_mask")
+)
+
+
 def _open(spec, out, resume, force, report, task, template) -> _Study:
     """The meta of a study and, when resuming, its chunks and state."""
     fp = fingerprint(spec)
@@ -441,6 +495,7 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
         "versions": versions(),
         "device": device_info(),
         "tau_values": np.asarray(task.tau_values).tolist(),
+        "task_units": str(getattr(task, "units", "")),  # for labels, never code
         "updates_done": 0,
         "complete": False,
         "wall_time_s": 0.0,
@@ -476,10 +531,11 @@ def _open(spec, out, resume, force, report, task, template) -> _Study:
     n_total = spec.learner.n_updates
     if (out / "checkpoint.npz").exists():
         try:
-            with np.load(out / "checkpoint.npz") as ck:
-                arrays = dict(ck)
+            arrays = _read_npz(out / "checkpoint.npz", _checkpoint_member)
             done = arrays.pop("updates_done")
             ck_fp = arrays.pop("fingerprint", None)
+        except UnsafeFileError as e:
+            raise ResultsError(str(e)) from None
         except (OSError, zipfile.BadZipFile, KeyError, ValueError, EOFError) as e:
             raise ResultsError(f"{out}/checkpoint.npz is unreadable: {e}") from e
         ck_fp = None if ck_fp is None else str(ck_fp)
@@ -738,17 +794,14 @@ def _db_arrays(learner: Learner, state, n_seeds: int) -> dict:
 
 def load_config(out_dir: str | os.PathLike) -> dict:
     """Reads ``config.json`` of a study folder, with clear errors."""
+    _check_folder_arg(out_dir, "load_config")
     path = Path(out_dir) / "config.json"
-    if not path.is_file():
+    if not path.exists():
         raise ResultsError(f"no study in {out_dir}: {path.name} is missing")
-    try:
-        size = path.stat().st_size
-        if size > MAX_CONFIG_BYTES:
-            raise ResultsError(
-                f"{path} is {size / 2**20:.0f} MB; a study's config is at most "
-                f"{MAX_CONFIG_BYTES // 2**20} MB: not a study's config"
-            )
-        meta = json.loads(path.read_text(encoding="utf-8"))
+    try:  # a regular file, bounded in size and depth (io.read_json)
+        meta = read_json(path, MAX_CONFIG_BYTES)
+    except UnsafeFileError as e:
+        raise ResultsError(str(e)) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ResultsError(f"{path} is unreadable or truncated: {e}") from e
     if not isinstance(meta, dict):
@@ -782,6 +835,20 @@ def load_config(out_dir: str | os.PathLike) -> dict:
     if "fingerprint" in meta and not isinstance(meta["fingerprint"], str):
         raise ResultsError(
             f"{path} records fingerprint {meta['fingerprint']!r}; expected a string"
+        )
+    if "fingerprint" in meta and meta["fingerprint"] not in fingerprints_of(
+        meta["spec"]
+    ):  # the spec was edited (its learner, seed, ...) after it was written
+        raise ResultsError(
+            f"{path} has fingerprint {meta['fingerprint']} but its spec gives "
+            f"{fingerprint(spec)}: the file was edited by hand"
+        )
+    if not isinstance(meta.get("complete", False), bool) or (
+        meta.get("complete", False) and done != spec.learner.n_updates
+    ):
+        raise ResultsError(
+            f"{path} records complete {meta.get('complete')!r} with {done} of "
+            f"{spec.learner.n_updates} updates done: the file was damaged or edited"
         )
     return meta
 
@@ -857,6 +924,75 @@ def _check_arrays(path: Path, arrays: dict, spec: StudySpec, need: int) -> None:
             )
 
 
+def _check_grid(path: Path, arrays: dict, meta: dict, need: int) -> None:
+    """Refuses a task grid other than the config's, task parameters outside it,
+    and CSM databases of the wrong shape or with non-finite entries."""
+    S = StudySpec.from_json(meta["spec"]).n_seeds
+    try:
+        grid = np.asarray(meta.get("tau_values"), np.float64)
+    except (TypeError, ValueError):
+        grid = np.zeros(0)
+    if grid.ndim == 1:
+        grid = grid[:, None]
+    if grid.ndim != 2 or grid.size == 0 or not np.isfinite(grid).all():
+        raise ResultsError(
+            f"{path.parent}/config.json records no finite task grid (tau_values): "
+            "the file was damaged or edited"
+        )
+    tv = arrays.get("tau_values")
+    if tv is not None and (
+        tv.dtype.kind not in "fiu"
+        or tv.reshape(len(tv), -1).shape != grid.shape
+        or not np.allclose(tv.reshape(grid.shape), grid, rtol=0, atol=1e-4)
+    ):
+        raise ResultsError(
+            f"{path}: tau_values differ from config.json's task grid: the file was "
+            "damaged or edited"
+        )
+    lo, hi = grid.min(0) - 1e-4, grid.max(0) + 1e-4
+    t = np.asarray(arrays["task"][:, :need], np.float64)
+    t = t.reshape(*t.shape[:2], -1)
+    if t.size and (t.shape[2] != grid.shape[1] or ((t < lo) | (t > hi)).any()):
+        raise ResultsError(
+            f"{path}: task holds parameters outside the task's grid [{lo.min():g}, "
+            f"{hi.max():g}]: the file was damaged or edited"
+        )
+    db = [k for k in (*DB_KEYS.values(), "db_mask") if k in arrays]
+    if not db:
+        return
+    if len(db) != len(DB_KEYS) + 1:
+        raise ResultsError(f"{path} holds only some of the CSM database: {db}")
+    valid = arrays["db_valid"]
+    shapes_ok = (
+        valid.dtype == bool
+        and valid.ndim == 2
+        and valid.shape[0] == S
+        and all(arrays[k].shape[:2] == valid.shape for k in db)
+        and arrays["db_taus"].ndim == 3
+        and arrays["db_taus"].shape[2] == grid.shape[1]
+        and arrays["db_thetas"].ndim == 3
+        and all(arrays[k].dtype.kind in "fiub" for k in db)
+    )
+    if not shapes_ok:
+        raise ResultsError(
+            f"{path}: the CSM database (db_*) has shapes "
+            f"{[arrays[k].shape for k in db]}; expected ({S} seeds, capacity, ...): "
+            "the file was damaged or edited"
+        )
+    for k in ("db_taus", "db_thetas"):
+        if not np.isfinite(arrays[k][valid]).all():
+            raise ResultsError(
+                f"{path}: {k} holds NaN or inf in a valid entry; a study's CSM "
+                "database is finite: the file was damaged or edited"
+            )
+    taus = arrays["db_taus"][valid]
+    if ((taus < lo) | (taus > hi)).any():
+        raise ResultsError(
+            f"{path}: db_taus holds parameters outside the task's grid: the file "
+            "was damaged or edited"
+        )
+
+
 def load_results(
     out_dir: str | os.PathLike,
     allow_incomplete: bool = False,
@@ -883,15 +1019,17 @@ def load_results(
         another study or with fewer updates than the config records, or
         (unless ``allow_incomplete``) a study that has not finished.
     """
+    _check_folder_arg(out_dir, "load_results")
     meta = load_config(out_dir) if _meta is None else _meta
     if "fingerprint" not in meta:
         raise ResultsError(no_fingerprint(out_dir))
     path = Path(out_dir) / "results.npz"
-    if not path.is_file():
+    if not path.exists():  # anything else there is refused by _read_npz
         raise ResultsError(f"no results in {out_dir}: {path.name} is missing")
-    try:
-        with np.load(path) as z:
-            arrays = {k: z[k] for k in z.files}
+    try:  # known members only, each no larger than the file (io.read_npz)
+        arrays = _read_npz(path, RESULTS_MEMBERS.__contains__)
+    except UnsafeFileError as e:
+        raise ResultsError(str(e)) from None
     except (OSError, zipfile.BadZipFile, ValueError, EOFError) as e:
         raise ResultsError(f"{path} is unreadable or truncated: {e}") from e
     missing = [k for k in (*History._fields, "format_version") if k not in arrays]
@@ -910,6 +1048,7 @@ def load_results(
         )
     need = int(meta["updates_done"]) if _min_updates is None else _min_updates
     _check_arrays(path, arrays, StudySpec.from_json(meta["spec"]), need)
+    _check_grid(path, arrays, meta, need)
     if not allow_incomplete and not meta.get("complete", False):
         raise ResultsError(
             f"the study in {out_dir} is unfinished ({meta.get('updates_done')} updates "
