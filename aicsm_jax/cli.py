@@ -81,6 +81,23 @@ def _check_out(out: str | None, flag: str = "--out") -> None:
         _fail(f"{flag} must name a folder or file, got {out!r}")
 
 
+def _check_not_study_file(out: str | None, flag: str = "--out") -> None:
+    """Refuses an output file that is a study folder's own (its config,
+    checkpoint, results, lock or log): no command overwrites those."""
+    if out is None:
+        return
+    from aicsm_jax.io import FolderLock
+    from aicsm_jax.study import STUDY_FILES
+
+    path = Path(out)
+    own = (*STUDY_FILES, FolderLock.NAME, "log.csv")
+    if path.name in own and (path.parent / "config.json").exists():
+        _fail(
+            f"{flag} {out} is a file of the study in {path.parent}; name a file "
+            "outside its own (config.json, checkpoint.npz, results.npz, log.csv)"
+        )
+
+
 def _os_error(e: OSError) -> str:
     from aicsm_jax.io import os_error_text
 
@@ -373,11 +390,33 @@ def _pick_backend(args) -> None:
         return
     recorded = _recorded_backend(args.out) if getattr(args, "resume", False) else None
     if recorded is not None:
+        _check_recorded_task(args)
         args.backend = recorded
         return
     args.backend, note = default_backend(args.task)
     if note:
         print(note, file=sys.stderr)
+
+
+def _check_recorded_task(args) -> None:
+    """Refuses --resume of a folder that holds a study of another task (said
+    as such, before the recorded backend meets a task it does not fit)."""
+    from aicsm_jax.study import ResultsError, load_config
+
+    folders = [Path(args.out), *sorted(Path(args.out).glob("*/config.json"))]
+    for folder in folders:
+        folder = folder.parent if folder.name == "config.json" else folder
+        try:
+            task = load_config(folder)["spec"].get("task")
+        except ResultsError:
+            continue
+        if isinstance(task, str) and task != args.task:
+            _fail(
+                f"{folder} holds a study of another task ({task!r}, not "
+                f"{args.task!r}); resume it with --task {task} or choose another "
+                "folder"
+            )
+        return
 
 
 def _recorded_backend(out: str) -> str | None:
@@ -514,12 +553,12 @@ def cmd_run(args) -> int:
 
 def _loggers(args, spec):
     """The ``--log`` loggers of a study (a missing extra: one line, exit 1)."""
-    from aicsm_jax.loggers import Loggers, MissingExtraError
+    from aicsm_jax.loggers import LogFileError, Loggers, MissingExtraError
 
     try:
         names = [n for group in args.log for n in group]
         return Loggers.named(names, args.out, spec, resume=args.resume)
-    except MissingExtraError as e:
+    except (MissingExtraError, LogFileError) as e:
         _fail(str(e))
 
 
@@ -568,18 +607,26 @@ def cmd_plot(args) -> int:
 
 def _units(results: list[dict]) -> str | None:
     """The task parameter's unit of a user task's studies, for the figures'
-    labels (its factory is called once); None for a built-in task (plots knows
-    them) or a task object (it cannot be rebuilt)."""
+    labels: what the study recorded (``task_units`` of its config); None for
+    a built-in task (plots knows them) or a study that recorded none (its
+    factory is never imported to ask: a results folder runs no code)."""
     from aicsm_jax.tasks import TASK_NAMES, protocol
 
-    spec = results[0]["meta"]["spec"]
-    if not isinstance(spec["task"], str) or spec["task"] in TASK_NAMES:
+    meta = results[0]["meta"]
+    spec = meta["spec"]
+    if isinstance(spec["task"], str) and spec["task"] in TASK_NAMES:
         return None
-    try:
-        return str(protocol.from_factory(spec["task"], **spec["task_kwargs"]).units)
-    except (ValueError, TypeError) as e:
-        print(f"warning: no units for the labels ({e})", file=sys.stderr)
-        return None
+    if isinstance(meta.get("task_units"), str):
+        return meta["task_units"][:40]
+    if protocol.is_factory(spec["task"]):
+        # A results folder never runs code (tasks.load_recorded_task's gate):
+        # a user task's figures go without units rather than import its module.
+        print(
+            f"note: the labels carry no units: the study's task {spec['task']!r} "
+            "is user code, which plot does not import",
+            file=sys.stderr,
+        )
+    return None
 
 
 def cmd_export(args) -> int:
@@ -587,6 +634,7 @@ def cmd_export(args) -> int:
     from aicsm_jax.study import ResultsError, load_results
 
     _check_out(args.out)
+    _check_not_study_file(args.out)
     try:
         results = [load_results(d, allow_incomplete=args.partial) for d in args.dirs]
     except ResultsError as e:
@@ -658,6 +706,14 @@ def cmd_export_scene(args) -> int:
     if out.is_symlink() or out.is_dir():
         _fail(f"--out {args.out!r} is a link or a folder; name a new file")
     task = _make_task(args.task, _task_kwargs(args))
+    grid = np.asarray(task.tau_values)
+    dims = 1 if grid.ndim == 1 else grid.shape[1]
+    if len(args.tau) != dims:
+        _fail(
+            f"--tau takes {dims} number{'s' if dims > 1 else ''} for {args.task} "
+            f"(its task parameter has {dims} dimension{'s' if dims > 1 else ''}), "
+            f"got {len(args.tau)}: {args.tau}"
+        )
     tau = np.asarray(args.tau if len(args.tau) > 1 else args.tau[0], np.float32)
     try:
         from aicsm_jax.tasks.base import check_inputs
@@ -672,7 +728,10 @@ def cmd_export_scene(args) -> int:
     m = task.c_model(args.tau[0] if len(args.tau) == 1 else tuple(args.tau))
     buf = np.empty(mujoco.mj_sizeModel(m), np.uint8)
     mujoco.mj_saveModel(m, None, buf)
-    atomic_write(out, lambda f: f.write(buf.tobytes()), "wb")
+    try:
+        atomic_write(out, lambda f: f.write(buf.tobytes()), "wb")
+    except OSError as e:
+        _fail(f"cannot write --out {args.out}: {_os_error(e)}")
     print(
         json.dumps(
             {
@@ -992,6 +1051,7 @@ def main(argv=None) -> int:
     try:
         _DEFERRED[0] = True
         try:
+            _check_environment()
             parser = build_parser()
         finally:
             _DEFERRED[0] = False
@@ -1018,6 +1078,47 @@ def main(argv=None) -> int:
         print("interrupted", file=sys.stderr)
         return _interrupt_status()
     return rc
+
+
+# MuJoCo's accepted MUJOCO_GL values on Linux (mujoco/rendering/classic/gl_context)
+_MUJOCO_GL = ("", "egl", "osmesa", "glfw", "glx", "enable", "enabled", "on", "true")
+_MUJOCO_GL += ("1", "disable", "disabled", "off", "false", "0")
+_TRUE = ("1", "true", "yes", "on", "t", "y")
+
+
+def _check_environment() -> None:
+    """Refuses, in one line and before anything is written, environment
+    settings the package cannot run under: JAX_ENABLE_X64 (everything is
+    float32: the studies, their fingerprints and the compiled loops), an
+    invalid MUJOCO_GL (MuJoCo refuses to import), a JAX_PLATFORMS that JAX
+    cannot start (e.g. cuda on a machine without a GPU)."""
+    import os
+
+    x64 = os.environ.get("JAX_ENABLE_X64", "").strip().lower()
+    if x64 in _TRUE:
+        _fail(
+            f"JAX_ENABLE_X64={os.environ['JAX_ENABLE_X64']} is set; aicsm_jax runs "
+            "in float32 (its studies and fingerprints assume it): unset it"
+        )
+    gl = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if gl not in _MUJOCO_GL:
+        _fail(
+            f"MUJOCO_GL={os.environ['MUJOCO_GL']} is not a value MuJoCo accepts: "
+            "use egl, osmesa or glfw, or unset it"
+        )
+    platforms = os.environ.get("JAX_PLATFORMS", "").strip().lower()
+    if platforms and set(platforms.split(",")) - {"cpu"}:
+        import jax
+
+        try:
+            jax.devices()
+        except Exception as e:  # noqa: BLE001 - JAX raises many kinds here
+            why = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+            _fail(
+                f"JAX_PLATFORMS={os.environ['JAX_PLATFORMS']} but JAX cannot start "
+                f"it ({why}); unset JAX_PLATFORMS or set JAX_PLATFORMS=cpu on "
+                "this machine"
+            )
 
 
 def _ignore_signals() -> None:

@@ -341,18 +341,24 @@ def test_export_scene_writes_the_model_a_study_simulates(tmp_path, capsys):
     assert not (tmp_path / "x.mjb").exists() and not (tmp_path / "x.xml").exists()
 
 
-def test_plot_labels_a_user_task_with_the_units_of_its_factory(tmp_path, monkeypatch):
+def test_plot_labels_a_user_task_with_the_units_its_study_recorded(
+    tmp_path, monkeypatch
+):
     (tmp_path / "my_units_task.py").write_text(
         "from aicsm_jax.tasks.toy import ToyTask\n\n"
-        "def make():\n    t = ToyTask()\n    t.name, t.units = 'mine', 'rad'\n"
-        "    return t\n"
+        "def make():\n    open('IMPORTED', 'w')\n    t = ToyTask()\n"
+        "    t.name, t.units = 'mine', 'rad'\n    return t\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
 
-    def results(task):
-        return [{"meta": {"spec": {"task": task, "task_kwargs": {}}}}]
+    def results(task, **meta):
+        return [{"meta": {"spec": {"task": task, "task_kwargs": {}}, **meta}}]
 
-    assert cli._units(results("my_units_task:make")) == "rad"
+    # the unit the study recorded as it ran; the factory is never imported
+    assert cli._units(results("my_units_task:make", task_units="rad")) == "rad"
+    assert cli._units(results("my_units_task:make")) is None
+    assert not (tmp_path / "IMPORTED").exists()
     assert cli._units(results("ball_in_cup")) is None  # plots knows its own
     assert cli._units(results({"name": "obj", "type": "m.C"})) is None
 
