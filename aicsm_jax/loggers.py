@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, Protocol
 
-from aicsm_jax.io import write_text
+from aicsm_jax.io import UnsafeFileError, open_regular, write_text
 
 NAMES = ("csv", "tensorboard", "wandb")
 # The files each named logger writes, inside the study's folder.
@@ -35,6 +35,14 @@ TENSORBOARD_DIR = "tensorboard"
 
 class MissingExtraError(ImportError):
     """A logger whose optional package is not installed."""
+
+
+class LogFileError(ValueError):
+    """A ``log.csv`` to continue that is not one this package wrote."""
+
+
+# A log.csv larger than this is not a study's (a row per update, a few columns).
+MAX_LOG_BYTES = 256 * 2**20
 
 
 class Logger(Protocol):
@@ -79,12 +87,34 @@ class CSVLogger:
         self.path = Path(path)
         self.rows: dict[int, dict[str, float]] = {}
         self.columns: list[str] = []
-        if keep and self.path.exists():
-            with open(self.path, newline="") as f:
-                for row in csv.DictReader(f):
-                    u = int(row.pop("update"))
-                    self.rows[u] = {k: float(v) for k, v in row.items() if v != ""}
-                    self._add_columns(self.rows[u])
+        if keep and os.path.lexists(self.path):
+            self._read()
+
+    def _read(self) -> None:
+        """The rows of the log to continue; LogFileError for anything else (a
+        bad row, binary content, a folder or special file in its place)."""
+        bad = (
+            f"{self.path} is not a log this package wrote; move it away (or "
+            "remove it) to start the log afresh"
+        )
+        try:
+            with open_regular(self.path, "rb") as f:
+                if os.fstat(f.fileno()).st_size > MAX_LOG_BYTES:
+                    raise LogFileError(f"{bad}: it is too large")
+                text = f.read().decode("utf-8")
+            reader = csv.DictReader(io.StringIO(text, newline=""))
+            for i, row in enumerate(reader, start=2):
+                if None in row or None in row.values() or "update" not in row:
+                    raise LogFileError(f"{bad}: line {i} does not fit its header")
+                u = int(row.pop("update"))
+                self.rows[u] = {k: float(v) for k, v in row.items() if v != ""}
+                self._add_columns(self.rows[u])
+        except LogFileError:
+            raise
+        except UnsafeFileError as e:
+            raise LogFileError(f"{bad}: {e}") from None
+        except (OSError, ValueError, csv.Error) as e:  # UnicodeDecodeError too
+            raise LogFileError(f"{bad} ({type(e).__name__}: {e})") from None
 
     def _add_columns(self, row: dict) -> None:
         self.columns += [k for k in row if k not in self.columns]

@@ -113,6 +113,10 @@ def _check_formats(formats: Sequence[str] | str) -> tuple[str, ...]:
     return formats
 
 
+# A figure's temporary file untouched this long was left by a killed plot.
+STALE_TMP_S = 600.0
+
+
 def plot_studies(
     results: Sequence[dict],
     out_dir: str | Path,
@@ -145,6 +149,12 @@ def plot_studies(
     }
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    from aicsm_jax.io import remove_stale_tmp
+
+    # what a killed plot left (no folder lock here: a figure untouched for
+    # STALE_TMP_S is no running plot's)
+    names = tuple(f"{n}.{fmt}" for n in figures for fmt in formats)
+    remove_stale_tmp(out, names, older_than=STALE_TMP_S)
     paths = []
     for name, fig in figures.items():
         paths += save(fig, out, name, formats)

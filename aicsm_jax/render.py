@@ -360,8 +360,8 @@ def render_task(
 ) -> list[Path]:
     """Renders one rollout of a MuJoCo task to ``out`` and a .png filmstrip beside it.
 
-    ``out`` ending in .mp4 gives an MP4 (the ``video`` extra), anything else a
-    GIF (.gif is added where another suffix stands). The task provides
+    ``out`` ending in .mp4 gives an MP4 (the ``video`` extra), in .gif a GIF;
+    any other name is refused (ValueError), never changed. The task provides
     ``qpos_trajectory(theta, tau) -> (T, nq)`` (MuJoCo C) and ``c_model(tau)``
     or ``mj_model``; optional attributes ``qpos_dt`` (s between poses, default
     0.01), ``render_camera`` (a camera name; default the model's first camera,
@@ -372,8 +372,11 @@ def render_task(
       [video path, png path].
     """
     video = Path(out)
-    if video.suffix.lower() not in VIDEO_FORMATS:
-        video = video.with_suffix(".gif")
+    if video.suffix.lower() not in VIDEO_FORMATS:  # used as given, or refused
+        raise ValueError(
+            f"the video's file (--out) must end in {' or '.join(VIDEO_FORMATS)}, "
+            f"got {str(out)!r} (the filmstrip goes beside it as .png)"
+        )
     if n_frames < 1:
         raise ValueError(f"n_frames must be >= 1, got {n_frames}")
     model = task.c_model(tau) if hasattr(task, "c_model") else task.mj_model

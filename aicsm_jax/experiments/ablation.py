@@ -40,6 +40,7 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
+from aicsm_jax.io import path_component
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 
@@ -162,7 +163,7 @@ def folder(out: Path, v: str) -> Path:
 # ---------------------------------------------------------------- computation
 def compute(task, o: Options, out: Path) -> dict:
     """Every variant's study (run, resumed, loaded or reused), keyed by name."""
-    avr = out.parent.parent / "active-vs-random" / task.name
+    avr = out.parent.parent / "active-vs-random" / path_component(task.name)
     reuse = {BASELINE: [avr / "active"], "random": [avr / "random"]}
     res = {}
     for v in variants(o):
@@ -399,7 +400,8 @@ def choice_runs(task, o: Options, blocks, levels_list, out: Path) -> dict:
             spec = make_spec(task.name, cfgs[0], ob)
             if len(cfgs) > 1:
                 spec = dataclasses.replace(spec, learners=tuple(cfgs))
-            folder_g = out / task.name / f"seed{block}" / g.replace("=", "_")
+            folder_g = out / path_component(task.name) / f"seed{block}"
+            folder_g = folder_g / g.replace("=", "_")
             parts = list(spec.parts()) if len(cfgs) > 1 else [None]
             dirs = [folder_g if p is None else folder_g / p for p in parts]
             done = all(

@@ -21,6 +21,7 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
+from aicsm_jax.io import path_component
 from aicsm_jax.task_options import TaskOptions, task_kwargs
 from aicsm_jax.tasks import TASK_NAMES, load_task, protocol
 
@@ -92,6 +93,16 @@ def get_task(name: str, o: TaskOptions):
                     "task is; the experiments name studies and folders by a "
                     "task's name, so give it a name of its own"
                 )
+            clash = [
+                src
+                for n, src in _SOURCES.items()
+                if src != name and path_component(n) == path_component(task.name)
+            ]
+            if clash:
+                raise protocol.TaskValueError(
+                    f"the tasks of {clash[0]!r} and {name!r} have names that give "
+                    f"the same folder {path_component(task.name)!r}"
+                )
             if _SOURCES.setdefault(task.name, name) != name:
                 raise protocol.TaskValueError(
                     f"the tasks of {_SOURCES[task.name]!r} and {name!r} are both "
@@ -111,8 +122,9 @@ def task_source(task_name: str) -> str:
 def task_folder(name: str) -> str:
     """The folder ``OUT/<experiment>/<folder>`` of the ``--task`` value ``name``:
     the task's ``name`` (the built-in name, or a user task's once ``get_task``
-    has made it)."""
-    return _NAMES.get(name, name)
+    has made it), as one path component (``io.path_component``: a user task's
+    name is data, never a path)."""
+    return path_component(_NAMES.get(name, name))
 
 
 def steps_per_rollout(task) -> int:

@@ -34,6 +34,7 @@ from aicsm_jax.experiments.studies import (
     run_or_load,
     study_plan,
 )
+from aicsm_jax.io import path_component
 from aicsm_jax.learners import Learner
 from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 from aicsm_jax.study import seed_keys
@@ -88,7 +89,8 @@ def compute(task, o: Options, out: Path) -> dict:
         raise ValueError("reward-model reads eq. (34) parameters from the history")
     lrn = Learner(task, cfg)  # its GP, learning-rate and EISP settings
     S = int(o.seeds)
-    reuse = [out.parent.parent / "active-vs-random" / task.name / "active"]
+    avr = out.parent.parent / "active-vs-random" / path_component(task.name)
+    reuse = [avr / "active"]
     hist = run_or_load(make_spec(task.name, cfg, o), out / "study", reuse, True)
     u = n_before  # first update of the next block (0-based)
     r_now = np.asarray(hist["reward_lin"])[:, u - 1]  # (S, K)
