@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+from numbers import Integral, Real
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,36 @@ COLUMNS = (
 )
 
 
+def _check_results(results, fn: str) -> None:
+    """Raises TypeError unless ``results`` is ``load_results``'s dict (one line,
+    naming the function and the argument)."""
+    if type(results).__name__ == "DataFrame":
+        raise TypeError(
+            f"export.{fn}: results must be load_results(DIR)'s dict, got a DataFrame "
+            "(load_results(..., as_frame=True) holds the rows already: use "
+            "frame.to_csv(), or load without as_frame)"
+        )
+    need = ("meta", "reward_exp", "tau_values")
+    if not isinstance(results, dict):
+        raise TypeError(
+            f"export.{fn}: results must be load_results(DIR)'s dict, got "
+            f"{type(results).__name__}"
+        )
+    lacking = [k for k in need if k not in results]
+    if lacking:
+        raise TypeError(
+            f"export.{fn}: results must be load_results(DIR)'s dict; this one "
+            f"lacks {lacking}"
+        )
+
+
+def _check_path(path, fn: str) -> None:
+    if not isinstance(path, str | os.PathLike) or not str(path).strip():
+        raise TypeError(
+            f"export.{fn}: path must name a file (str or os.PathLike), got {path!r}"
+        )
+
+
 def _tau_dims(results: dict) -> int | None:
     """None for a scalar tau, else its number of components k."""
     taus = np.asarray(results["tau_values"])
@@ -61,6 +92,7 @@ def _tau_dims(results: dict) -> int | None:
 def columns(results: dict) -> tuple[str, ...]:
     """The column names of ``to_rows(results)``, in order: ``COLUMNS`` for a
     scalar tau; for k components, ``tau_j`` and ``task_practised_j`` instead."""
+    _check_results(results, "columns")
     k = _tau_dims(results)
     if k is None:
         return COLUMNS
@@ -79,7 +111,9 @@ def to_rows(results: dict) -> dict[str, np.ndarray]:
 
     Raises:
       ValueError: ``tau_values`` that do not match the grid of the rewards.
+      TypeError: ``results`` that is not ``load_results``'s dict.
     """
+    _check_results(results, "to_rows")
     meta = results["meta"]
     r_exp = np.asarray(results["reward_exp"])  # (S, U, K)
     S, U, K = r_exp.shape
@@ -122,6 +156,7 @@ def to_rows(results: dict) -> dict[str, np.ndarray]:
 
 def to_frame(results: dict):
     """``to_rows`` as a pandas DataFrame (pandas is imported only here)."""
+    _check_results(results, "to_frame")
     try:
         import pandas as pd
     except ImportError:
@@ -140,6 +175,7 @@ def _fmt(v) -> str:
 
 def to_csv(results: dict) -> str:
     """``to_rows`` as CSV text with a header line."""
+    _check_results(results, "to_csv")
     cols = to_rows(results)
     names = columns(results)
     buf = io.StringIO()
@@ -154,6 +190,7 @@ def write_csv(results: dict, path: str | os.PathLike) -> Path:
     """Writes ``to_csv(results)`` to ``path`` atomically; returns the path."""
     from aicsm_jax.io import write_text
 
+    _check_path(path, "write_csv")
     write_text(path, to_csv(results))
     return Path(path)
 
@@ -189,11 +226,18 @@ def csm_policy(
     from aicsm_jax.spec import DB_KEYS, StudySpec
     from aicsm_jax.tasks import load_recorded_task
 
+    _check_results(results, "csm_policy")
     missing = [k for k in DB_KEYS.values() if k not in results]
     if missing:
         raise ValueError(
             "this study's results.npz holds no CSM database (it was written by an "
             "older aicsm_jax); run the study again to render its skill"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, Integral):
+        raise TypeError(f"export.csm_policy: seed must be an integer, got {seed!r}")
+    if isinstance(tau, bool) or not isinstance(tau, Real) or not np.isfinite(tau):
+        raise TypeError(
+            f"export.csm_policy: tau must be a finite real number, got {tau!r}"
         )
     n_seeds = results["db_taus"].shape[0]
     if not 0 <= seed < n_seeds:
@@ -214,5 +258,12 @@ def csm_policy(
         count=jax.numpy.asarray(np.int32(results["db_stamp"][seed].max() + 1)),
     )
     model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
-    theta = csm.predict(learner.csm_cfg, model, np.float32(tau)[None])
-    return np.asarray(theta, np.float32)
+    theta = np.asarray(
+        csm.predict(learner.csm_cfg, model, np.float32(tau)[None]), np.float32
+    )
+    if not np.isfinite(theta).all():
+        raise ValueError(
+            f"the CSM of seed {seed} gives a non-finite policy at tau = {tau:g}: "
+            "its database (db_*) was damaged or edited"
+        )
+    return theta

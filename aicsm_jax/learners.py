@@ -395,7 +395,16 @@ class Learner:
     def __init__(
         self, task: Task, cfg: LearnerConfig, joint=(), fuse_physics: bool = True
     ):
+        if not isinstance(cfg, LearnerConfig):
+            raise TypeError(  # one line, naming the argument
+                f"Learner: cfg must be a LearnerConfig, got {type(cfg).__name__} "
+                f"{cfg!r:.60}"
+            )
         cfg.validate()
+        if isinstance(task, str):  # a task name, as run_study takes one
+            from aicsm_jax.tasks import load_task
+
+            task = load_task(task)
         self.task = task
         self.cfg = cfg
         self.fuse_physics = fuse_physics

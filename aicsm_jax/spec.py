@@ -150,6 +150,18 @@ class StudySpec:
                 f"got {self.seed}"
             )
         self._check_task()
+        for name, c in (("learner", self.learner),):
+            if not isinstance(c, LearnerConfig):
+                raise ValueError(  # noqa: TRY004 - check() raises ValueError
+                    f"StudySpec.{name} must be a LearnerConfig (e.g. "
+                    f"LearnerConfig(learner='active')), got {type(c).__name__} "
+                    f"{c!r:.60}"
+                )
+        if not isinstance(self.learners, tuple | list):
+            raise ValueError(  # noqa: TRY004
+                "StudySpec.learners must be a tuple of learner names or "
+                f"LearnerConfigs, got {type(self.learners).__name__}"
+            )
         self.learner.validate()
         for c in self.learners:
             if isinstance(c, LearnerConfig):

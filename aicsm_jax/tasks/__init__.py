@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from importlib import metadata
+from numbers import Real
 
 from aicsm_jax.tasks import protocol
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
@@ -63,8 +64,14 @@ def make_task(name: str, backend: str = "mjx", impl: str | None = None, **kwargs
     Raises:
       ValueError: for an unknown name, backend or impl.
     """
+    if not isinstance(name, str):
+        raise TypeError(f"make_task: name must be a task name (str), got {name!r:.60}")
     if backend not in ("mjx", "c"):
         raise ValueError(f"backend must be 'mjx' or 'c', got {backend!r}")
+    for k in ("horizon",):  # numbers a task takes (checked by range inside)
+        v = kwargs.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, Real)):
+            raise TypeError(f"make_task: {k} must be a number, got {v!r:.60}")
     if impl is not None:
         from aicsm_jax.tasks.scene import IMPLS, check_physics
 
