@@ -957,3 +957,466 @@ def _done(folder) -> int:
         ]
     except (OSError, ValueError, KeyError):
         return 0
+
+
+# == Trust, second pass: readers safe and strict, writes only where named ==========
+def _refit(d, spec_edit=None, meta_edit=None, arrays_edit=None):
+    """Edits a study copy's config (spec), then re-fingerprints config and
+    results consistently, so that only the edited content is wrong."""
+    from aicsm_jax.spec import fingerprint
+
+    meta = json.loads((d / "config.json").read_text())
+    if spec_edit:
+        spec_edit(meta["spec"])
+        meta["fingerprint"] = fingerprint(meta["spec"])
+    if meta_edit:
+        meta_edit(meta)
+    (d / "config.json").write_text(json.dumps(meta))
+    with np.load(d / "results.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["fingerprint"] = np.str_(meta["fingerprint"])
+    if arrays_edit:
+        arrays_edit(arrays)
+    np.savez(d / "results.npz", **arrays)
+    return d
+
+
+def _every_reader(d, tmp_path, capsys):
+    """Runs every subcommand that reads a study folder and every public loader
+    on ``d``; returns what each did (its one-line error, or 'ok')."""
+    from aicsm_jax import export, plots
+    from aicsm_jax.study import load_config
+
+    seen = {}
+    argvs = {
+        "plot": ["plot", str(d), "--out", str(tmp_path / "figs")],
+        "plot --partial": ["plot", str(d), "--partial", "--out", str(tmp_path / "f2")],
+        "export": ["export", str(d)],
+        "export --out": ["export", str(d), "--out", str(tmp_path / "x.csv")],
+        "render --study": ["render", "--study", str(d), "--tau", "35"]
+        + ["--out", str(tmp_path / "r.gif")],
+        "run --resume": ["run", *TOY, "--out", str(d), "--resume"],
+        "run --resume --force": ["run", *TOY, "--out", str(d), "--resume", "--force"],
+    }
+    for name, argv in argvs.items():
+        try:
+            seen[name] = cli.main(argv)
+        except SystemExit as e:
+            seen[name] = e.code
+        except Exception as e:  # noqa: BLE001 - recorded, asserted by the caller
+            seen[name] = e
+    loaders = {
+        "load_config": lambda: load_config(d),
+        "load_results": lambda: load_results(d, allow_incomplete=True),
+        "as_frame": lambda: load_results(d, allow_incomplete=True, as_frame=True),
+        "csm_policy": lambda: export.csm_policy(load_results(d), 0, 35.0),
+        "to_csv": lambda: export.to_csv(load_results(d)),
+        "from_json": lambda: StudySpec.from_json(load_config(d)["spec"]).check(),
+        "plot_studies": lambda: plots.plot_studies([load_results(d)], tmp_path / "p"),
+    }
+    for name, f in loaders.items():
+        try:
+            f()
+            seen[name] = "ok"
+        except Exception as e:  # noqa: BLE001
+            seen[name] = e
+    capsys.readouterr()
+    return seen
+
+
+# class 1: a reader runs code --------------------------------------------------------
+def test_a_planted_os_system_folder_runs_nothing_in_any_command_or_loader(
+    studies, tmp_path, capsys
+):
+    out, _, _, _ = studies
+    marker = tmp_path / "PWNED"
+
+    def plant(spec):
+        spec["task"] = "os:system"
+        spec["task_kwargs"] = {"command": f"touch {marker}"}
+
+    d = _refit(_copy(out, tmp_path / "evil"), spec_edit=plant)
+    seen = _every_reader(d, tmp_path, capsys)
+    assert not marker.exists(), seen
+    # and nothing crashed on the way: each refused in words or worked
+    assert not [k for k, v in seen.items() if isinstance(v, AttributeError | KeyError)]
+
+
+# class 2: written where the user did not say ----------------------------------------
+ESCAPE_MOD = """
+from aicsm_jax.tasks import make_task
+
+def make(**kw):
+    t = make_task("toy")
+    t.name = NAME
+    return t
+"""
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "/abs/escaped", ".."])
+def test_experiment_folders_of_a_user_tasks_name_stay_one_component(
+    name, tmp_path, monkeypatch
+):
+    from aicsm_jax.experiments import common
+    from aicsm_jax.task_options import TaskOptions
+
+    mod = f"trust_escape_{abs(hash(name))}"
+    (tmp_path / f"{mod}.py").write_text(ESCAPE_MOD.replace("NAME", repr(name)))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    common.get_task(f"{mod}:make", TaskOptions())
+    folder = common.task_folder(f"{mod}:make")
+    assert (
+        "/" not in folder and folder not in (".", "..") and not folder.startswith(".")
+    )
+    assert (tmp_path / "out" / "exp" / folder).resolve().parent == (
+        tmp_path / "out" / "exp"
+    ).resolve()
+
+
+def test_render_out_is_used_as_given_or_refused(tmp_path, capsys):
+    gif = tmp_path / "r2.gif"
+    gif.write_bytes(b"mine")
+    argv = ["render", "--task", "ball_in_cup", "--tau", "35"]
+    _one_line_error(capsys, [*argv, "--out", str(tmp_path / "r2.txt")], ".gif or .mp4")
+    assert gif.read_bytes() == b"mine" and not (tmp_path / "r2.png").exists()
+
+
+@pytest.mark.parametrize("name", ["results.npz", "config.json", "checkpoint.npz"])
+def test_export_never_overwrites_a_studys_own_files(name, studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    before = (d / name).read_bytes()
+    _one_line_error(capsys, ["export", str(d), "--out", str(d / name)], "a file of")
+    assert (d / name).read_bytes() == before
+
+
+# class 3: readers trust what they read ----------------------------------------------
+def _edit_learner_seed(meta):
+    meta["spec"]["seed"] = 5  # the fingerprint no longer matches
+
+
+def _shift_taus(a):
+    a["tau_values"] = a["tau_values"] + 100.0
+
+
+def _nan_db(a):
+    a["db_thetas"] = np.full_like(a["db_thetas"], np.nan)
+
+
+def _task_out_of_range(a):
+    a["task"] = a["task"] + 100.0
+
+
+@pytest.mark.parametrize(
+    "meta_edit, arrays_edit, match",
+    [
+        (_edit_learner_seed, None, "edited by hand"),
+        (lambda m: m["spec"]["learner"].update(n_rollouts=5), None, "edited by hand"),
+        (lambda m: m.update(updates_done=2, complete=True), None, "complete"),
+        (None, _shift_taus, "tau_values"),
+        (  # both grids shifted alike: the practised taus are then outside
+            lambda m: m.update(tau_values=[t + 100 for t in m["tau_values"]]),
+            _shift_taus,
+            "outside",
+        ),
+        (None, _task_out_of_range, "outside"),
+        (None, _nan_db, "NaN"),
+    ],
+    ids=["seed", "learner", "complete", "tau-grid", "config-grid", "task", "nan-db"],
+)
+def test_tampered_study_files_are_refused_by_every_reader(
+    meta_edit, arrays_edit, match, studies, tmp_path, capsys
+):
+    out, _, _, _ = studies
+    d = _refit(_copy(out, tmp_path / "d"), meta_edit=meta_edit, arrays_edit=arrays_edit)
+    with pytest.raises(ResultsError, match=match):
+        load_results(d, allow_incomplete=True)
+    _one_line_error(
+        capsys, ["plot", str(d), "--partial", "--out", str(tmp_path)], match
+    )
+    _one_line_error(capsys, ["export", str(d), "--partial"], match)
+
+
+# class 4: sizes from the file, not from the spec ------------------------------------
+def test_an_extra_deflated_member_is_refused_unread(studies, tmp_path):
+    import zipfile
+
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    with (
+        zipfile.ZipFile(d / "results.npz", "a", zipfile.ZIP_DEFLATED) as z,
+        z.open("bomb.npy", "w", force_zip64=True) as f,
+    ):
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": "<f8", "fortran_order": False, "shape": (2**23,)}
+        )
+        f.write(bytes(8 * 2**23))  # 64 MiB of zeros, a few kB deflated
+    with pytest.raises(ResultsError, match="unknown member 'bomb.npy'"):
+        load_results(d)
+
+
+def test_a_member_declaring_more_than_the_file_holds_is_refused(studies, tmp_path):
+    import zipfile
+
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    with np.load(d / "results.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays.pop("sp_exp")
+    np.savez(d / "results.npz", **arrays)
+    with (
+        zipfile.ZipFile(d / "results.npz", "a") as z,
+        z.open("sp_exp.npy", "w") as f,
+    ):
+        np.lib.format.write_array_header_2_0(
+            f, {"descr": "<f4", "fortran_order": False, "shape": (50_000_000_000,)}
+        )
+        f.write(bytes(64))
+    with pytest.raises(ResultsError, match="declares shape"):
+        load_results(d)
+
+
+def test_a_deeply_nested_config_is_one_line(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    (d / "config.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ResultsError, match="nests deeper"):
+        load_results(d)
+    _one_line_error(capsys, ["plot", str(d)], "nests deeper")
+
+
+# class 5: special files -------------------------------------------------------------
+def _unblock_fifo(path, stop):
+    """What keeps an old reader from hanging for ever: a writer that opens the
+    FIFO (without blocking) whenever a reader waits on it, then closes it."""
+    import os
+    import time
+
+    while not stop:
+        try:
+            os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
+        except OSError:
+            pass
+        time.sleep(0.2)
+
+
+@pytest.mark.parametrize("name", ["checkpoint.npz", "results.npz", "config.json"])
+def test_a_fifo_in_a_study_folder_is_refused_without_hanging(name, studies, tmp_path):
+    import os
+    import threading
+
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    (d / name).unlink()
+    os.mkfifo(d / name)
+    stop = []
+    threading.Thread(target=_unblock_fifo, args=(d / name, stop), daemon=True).start()
+    try:
+        with pytest.raises(ResultsError, match="not a regular file"):
+            run_study(SPEC, d, resume=True, progress=None)
+    finally:
+        stop.append(True)
+
+
+# class 6: environment mistakes --------------------------------------------------------
+@pytest.mark.parametrize(
+    "env, match",
+    [
+        ({"JAX_ENABLE_X64": "1"}, "JAX_ENABLE_X64"),
+        ({"MUJOCO_GL": "bogus"}, "MUJOCO_GL"),
+        ({"JAX_PLATFORMS": "cuda"}, "JAX_PLATFORMS"),
+    ],
+    ids=["x64", "mujoco-gl", "cuda"],
+)
+def test_environment_mistakes_are_one_line_and_leave_nothing(env, match, tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    if "JAX_PLATFORMS" in env:
+        import jax
+
+        if any(d.platform == "gpu" for d in jax.devices()):
+            pytest.skip("this machine has a GPU: JAX_PLATFORMS=cuda is right here")
+    out = tmp_path / "s"
+    r = subprocess.run(
+        [sys.executable, "-m", "aicsm_jax.cli", "run", *TOY, "--out", str(out)],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 1 and len(lines) == 1, r.stderr[-2000:]
+    assert lines[0].startswith("error: ") and match in lines[0], lines
+    assert not out.exists()  # nothing left that blocks the next run
+
+
+def test_run_study_refuses_x64_before_writing(tmp_path):
+    import jax
+
+    with jax.enable_x64(True), pytest.raises(ValueError, match="float32"):
+        run_study(SPEC, tmp_path / "s", progress=None)
+    assert not (tmp_path / "s").exists()
+
+
+# class 7: files of ours that break us -----------------------------------------------
+@pytest.mark.parametrize("kind", ["bad-row", "binary", "folder", "ragged"])
+def test_a_broken_log_csv_on_resume_is_one_line(kind, studies, tmp_path, capsys):
+    out, _, _, _ = studies
+    d = _copy(out, tmp_path / "d")
+    log = d / "log.csv"
+    if kind == "bad-row":
+        log.write_text("update,sp_exp\nabc,0.5\n")
+    elif kind == "binary":
+        log.write_bytes(b"\xff\xfe\x00\x81garbage")
+    elif kind == "ragged":
+        log.write_text("update,sp_exp\n1,0.5,7,8\n")
+    else:
+        log.mkdir()
+    _one_line_error(
+        capsys, ["run", *TOY, "--out", str(d), "--resume", "--log", "csv"], "log.csv"
+    )
+
+
+def test_export_scene_bad_out_and_tau_are_one_line(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    base = ["export-scene", "--task", "ball_in_cup"]
+    _one_line_error(
+        capsys,
+        [*base, "--tau", "35", "--out", str(tmp_path / "afile" / "x.mjb")],
+        "afile",
+    )
+    _one_line_error(
+        capsys,
+        [*base, "--tau", "35", "36", "--out", str(tmp_path / "x.mjb")],
+        "--tau takes 1 number",
+    )
+    assert not (tmp_path / "x.mjb").exists()
+
+
+def test_plot_removes_what_a_killed_plot_left(studies, tmp_path, capsys):
+    import os
+    import time
+
+    out, _, _, _ = studies
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    stale = figs / ".skill_performance.png.abcd1234.tmp"
+    fresh = figs / ".success_rate.png.efgh5678.tmp"  # a running plot's
+    for p in (stale, fresh):
+        p.write_bytes(b"half a png")
+    old = time.time() - 3600
+    os.utime(stale, (old, old))
+    cli.main(["plot", str(out), "--out", str(figs)])
+    assert not stale.exists() and fresh.exists()
+
+
+# class 8: the public API --------------------------------------------------------------
+def _api_cases(res):
+    from aicsm_jax import export
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.tasks import make_task
+
+    return {
+        "StudySpec.learner": (
+            lambda: StudySpec(task="toy", learner="active").check(),
+            ValueError,
+            "StudySpec.learner must be a LearnerConfig",
+        ),
+        "run_study.spec": (
+            lambda: run_study({"task": "toy"}),
+            TypeError,
+            "spec must be a StudySpec",
+        ),
+        "run_study.out_dir": (lambda: run_study(SPEC, 3), TypeError, "out_dir"),
+        "run_study.resume": (
+            lambda: run_study(SPEC, None, resume="yes"),
+            TypeError,
+            "resume",
+        ),
+        "Learner.cfg": (
+            lambda: Learner("toy", {"n_updates": 4}),
+            TypeError,
+            "cfg must be a LearnerConfig",
+        ),
+        "make_task.horizon": (
+            lambda: make_task("ball_in_cup", horizon="1"),
+            TypeError,
+            "horizon must be a number",
+        ),
+        "make_task.name": (lambda: make_task(3), TypeError, "name"),
+        "load_results.out_dir": (lambda: load_results(3), TypeError, "out_dir"),
+        "csm_policy.seed": (
+            lambda: export.csm_policy(res, 1.5, 35.0),
+            TypeError,
+            "seed must be an integer",
+        ),
+        "csm_policy.tau": (
+            lambda: export.csm_policy(res, 0, "35"),
+            TypeError,
+            "tau must be",
+        ),
+        "to_csv.results": (lambda: export.to_csv([]), TypeError, "results must be"),
+        "columns.results": (lambda: export.columns(3), TypeError, "results must be"),
+        "write_csv.path": (lambda: export.write_csv(res, 3), TypeError, "path"),
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "StudySpec.learner",
+        "run_study.spec",
+        "run_study.out_dir",
+        "run_study.resume",
+        "Learner.cfg",
+        "make_task.horizon",
+        "make_task.name",
+        "load_results.out_dir",
+        "csm_policy.seed",
+        "csm_policy.tau",
+        "to_csv.results",
+        "columns.results",
+        "write_csv.path",
+    ],
+)
+def test_public_api_types_are_checked_at_the_boundary(case, studies):
+    out, _, _, _ = studies
+    f, exc, match = _api_cases(load_results(out))[case]
+    with pytest.raises(exc, match=match) as e:
+        f()
+    assert "\n" not in str(e.value)
+
+
+def test_learner_takes_a_task_name_as_run_study_does():
+    from aicsm_jax.learners import Learner
+
+    assert Learner("toy", CFG).task.name == "toy"
+
+
+def test_export_of_a_data_frame_says_so(studies):
+    from aicsm_jax import export
+
+    out, _, _, _ = studies
+    frame = load_results(out, as_frame=True)
+    for f in (lambda: export.to_csv(frame), lambda: export.csm_policy(frame, 0, 35.0)):
+        with pytest.raises(TypeError, match="DataFrame"):
+            f()
+
+
+# class 9: misleading messages -------------------------------------------------------
+def test_resuming_another_tasks_folder_says_so(studies, tmp_path, capsys):
+    out, _, _, _ = studies
+
+    def as_ball_in_cup(spec):
+        spec["task"] = "ball_in_cup"
+        spec["task_kwargs"] = {"backend": "c"}
+
+    d = _refit(_copy(out, tmp_path / "bic"), spec_edit=as_ball_in_cup)
+    _one_line_error(
+        capsys,
+        ["run", *TOY, "--out", str(d), "--resume"],
+        "holds a study of another task",
+    )
