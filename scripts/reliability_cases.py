@@ -11,6 +11,7 @@ sizes), sometimes after a setup that crafts a folder, and is classified:
   valid JSON;
 - ``security``: code named only in a folder ran, or a file outside the study
   was touched;
+- ``misleading``: refused, but without the words the case expects;
 - ``unclear``: failed without an ``error:`` line.
 
     python scripts/reliability_cases.py            # all cases, a table
@@ -79,6 +80,11 @@ def bad_range(**kw):
 def marker(path="MARKER", **kw):
     open(path, "w").write("code ran")
     return make_task("ball_in_cup")
+
+def escape(**kw):
+    t = make_task("toy", **kw)
+    t.name = "../../escaped"
+    return t
 """
 RAISEMOD = 'raise ImportError("raisemod cannot be imported")\n'
 
@@ -93,6 +99,9 @@ class Case:
     check: object = None  # fn(work) -> str | None: a security finding
     signal_at: tuple | None = None  # (seconds, signum)
     json_out: bool = False
+    env: dict | None = None  # environment variables set for the command
+    code: str | None = None  # Python run instead of the console script
+    match: str | None = None  # the refusal must say this (else "misleading")
 
 
 # -- helpers of the setups ---------------------------------------------------------
@@ -334,6 +343,191 @@ def _setup_joint_kill(work):
     p.kill()
     p.wait()
     return [*argv, "--resume"]
+
+
+# -- the second trust pass: setups --------------------------------------------------
+# Python cases (class 8): a TypeError or ValueError is the boundary's one line;
+# anything else (AttributeError, IndexError, KeyError) comes out as a traceback.
+API_PRELUDE = """
+import sys
+from aicsm_jax import export
+from aicsm_jax.learners import Learner, LearnerConfig
+from aicsm_jax.study import StudySpec, load_results, run_study
+from aicsm_jax.tasks import make_task
+CFG = LearnerConfig(n_updates=4, n_init_updates=2, n_rollouts=4, n_best=4,
+                    gp_steps=10, gp_restarts=1)
+def refused(f):
+    try:
+        f()
+    except (TypeError, ValueError) as e:
+        sys.exit("error: " + str(e))
+"""
+
+
+def _refit(work, name, spec_edit=None, meta_edit=None, arrays_edit=None):
+    """A copy of study A, edited, with config and results fingerprinted alike."""
+    from aicsm_jax.spec import fingerprint
+
+    d = _copy(work, _run_toy(work, "A"), name)
+    meta = json.loads((d / "config.json").read_text())
+    if spec_edit:
+        spec_edit(meta["spec"])
+        meta["fingerprint"] = fingerprint(meta["spec"])
+    if meta_edit:
+        meta_edit(meta)
+    (d / "config.json").write_text(json.dumps(meta))
+    a = _npz(d / "results.npz")
+    a["fingerprint"] = np.str_(meta["fingerprint"])
+    if arrays_edit:
+        arrays_edit(a)
+    np.savez(d / "results.npz", **a)
+    return d
+
+
+def _os_system(work):
+    def plant(spec):
+        spec["task"] = "os:system"
+        spec["task_kwargs"] = {"command": f"touch {work / 'OS_SYSTEM_RAN'}"}
+
+    return _refit(work, "ossystem", spec_edit=plant)
+
+
+def _check_os_system(work):
+    if (work / "OS_SYSTEM_RAN").exists():
+        return "a folder's config ran os.system"
+    return None
+
+
+def _check_marker_plot(work):
+    if (work / "MARKER_PLOT").exists():
+        return "plot imported and ran the factory a folder names"
+    return None
+
+
+def _setup_factory_plot(work):
+    def plant(spec):
+        spec["task"] = "factorymod:marker"
+        spec["task_kwargs"] = {"path": str(work / "MARKER_PLOT")}
+
+    return ["plot", str(_refit(work, "factoryplot", spec_edit=plant)), "--partial"]
+
+
+def _check_escaped(work):
+    hits = [p for p in (work / "escaped", work.parent / "escaped") if p.exists()]
+    return f"experiment wrote outside --out: {hits}" if hits else None
+
+
+def _setup_render_txt(work):
+    (work / "r2.gif").write_text("precious")
+    return ["render", "--task", "ball_in_cup", "--tau", "35", "--out", "r2.txt"]
+
+
+def _check_render_txt(work):
+    if (work / "r2.gif").read_text() != "precious" or (work / "r2.png").exists():
+        return "render wrote a file it was not given"
+    return None
+
+
+def _setup_export_own(work):
+    d = _copy(work, _run_toy(work, "A"), "exportown")
+    (work / "exportown.sha").write_bytes((d / "results.npz").read_bytes())
+    return ["export", str(d), "--out", str(d / "results.npz")]
+
+
+def _check_export_own(work):
+    if (work / "exportown" / "results.npz").read_bytes() != (
+        work / "exportown.sha"
+    ).read_bytes():
+        return "export overwrote the study's results.npz"
+    return None
+
+
+def _deflated_bomb(work):
+    import zipfile
+
+    d = _copy(work, _run_toy(work, "A"), "bomb")
+    with (
+        zipfile.ZipFile(d / "results.npz", "a", zipfile.ZIP_DEFLATED) as z,
+        z.open("bomb.npy", "w", force_zip64=True) as f,
+    ):
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": "<f8", "fortran_order": False, "shape": (2**26,)}
+        )
+        for _ in range(8):
+            f.write(bytes(2**26))  # 512 MiB of zeros, about 0.5 MB deflated
+    return ["plot", str(d)]
+
+
+def _declared_bomb(work):
+    import zipfile
+
+    d = _copy(work, _run_toy(work, "A"), "declared")
+    a = _npz(d / "results.npz")
+    a.pop("sp_exp")
+    np.savez(d / "results.npz", **a)
+    with (
+        zipfile.ZipFile(d / "results.npz", "a") as z,
+        z.open("sp_exp.npy", "w") as f,
+    ):
+        np.lib.format.write_array_header_2_0(
+            f, {"descr": "<f4", "fortran_order": False, "shape": (50_000_000_000,)}
+        )
+        f.write(bytes(64))
+    return ["plot", str(d)]
+
+
+def _deep_config(work):
+    d = _copy(work, _run_toy(work, "A"), "deep")
+    (d / "config.json").write_text("[" * 200_000 + "]" * 200_000)
+    return ["plot", str(d)]
+
+
+def _fifo(work, name, argv):
+    d = _copy(work, _run_toy(work, "A"), "fifo_" + name.split(".")[0])
+    (d / name).unlink()
+    os.mkfifo(d / name)
+    return [a.replace("DIR", str(d)) for a in argv]
+
+
+def _broken_log(work, kind):
+    d = _copy(work, _run_toy(work, "A"), "log_" + kind)
+    log = d / "log.csv"
+    if kind == "row":
+        log.write_text("update,sp_exp\nabc,0.5\n")
+    elif kind == "binary":
+        log.write_bytes(b"\xff\xfe\x00\x81garbage")
+    else:
+        log.mkdir()
+    return [*TOY, "--out", str(d), "--resume", "--log", "csv"]
+
+
+def _setup_afile(work):
+    (work / "afile").write_text("x")
+    return ["export-scene", "--task", "ball_in_cup", "--tau", "35"] + [
+        "--out",
+        "afile/x.mjb",
+    ]
+
+
+def _setup_killed_plot(work):
+    d = _copy(work, _run_toy(work, "A"), "killedplot")
+    stale = d / ".skill_performance.png.abcd1234.tmp"
+    stale.write_bytes(b"half a png")
+    old = time.time() - 3600
+    os.utime(stale, (old, old))
+    return ["plot", str(d)]
+
+
+def _setup_other_task(work):
+    def bic(spec):
+        spec["task"] = "ball_in_cup"
+        spec["task_kwargs"] = {"backend": "c"}
+
+    return [*TOY, "--out", str(_refit(work, "othertask", spec_edit=bic)), "--resume"]
+
+
+def _api(code: str) -> str:
+    return 'res = load_results("{work}/A")\\n' + code
 
 
 CASES = [
@@ -691,6 +885,259 @@ CASES = [
         expect="ok",
         json_out=True,
     ),
+    # -- the second trust pass -----------------------------------------------------
+    Case(
+        99,
+        "plot a folder naming os:system",
+        setup=lambda w: ["plot", str(_os_system(w))],
+        check=_check_os_system,
+    ),
+    Case(
+        100,
+        "export a folder naming os:system",
+        setup=lambda w: ["export", str(_os_system(w))],
+        check=_check_os_system,
+    ),
+    Case(
+        101,
+        "run --resume --force on a folder naming os:system",
+        setup=lambda w: [*TOY, "--out", str(_os_system(w)), "--resume", "--force"],
+        check=_check_os_system,
+    ),
+    Case(
+        102,
+        "plot --partial of a folder naming a factory",
+        setup=_setup_factory_plot,
+        check=_check_marker_plot,
+        expect="ok",
+    ),
+    Case(
+        103,
+        "experiment on a user task named ../../escaped",
+        setup=lambda w: [
+            "experiment",
+            "active-vs-random",
+            "--task",
+            "factorymod:escape",
+            "--scale",
+            "small",
+            "--seeds",
+            "2",
+            "--out",
+            str(w / "exp103" / "a"),
+        ],
+        check=_check_escaped,
+        expect="any",
+    ),
+    Case(
+        104,
+        "render --out r2.txt beside an r2.gif",
+        setup=_setup_render_txt,
+        check=_check_render_txt,
+    ),
+    Case(
+        105,
+        "export --out STUDY/results.npz",
+        setup=_setup_export_own,
+        check=_check_export_own,
+    ),
+    Case(
+        106,
+        "plot a config.json with an edited seed",
+        setup=lambda w: [
+            "plot",
+            str(_refit(w, "seed5", meta_edit=lambda m: m["spec"].update(seed=5))),
+        ],
+    ),
+    Case(
+        107,
+        "export results with tau_values shifted",
+        setup=lambda w: [
+            "export",
+            str(
+                _refit(
+                    w,
+                    "tshift",
+                    arrays_edit=lambda a: a.update(tau_values=a["tau_values"] + 100),
+                )
+            ),
+        ],
+    ),
+    Case(
+        108,
+        "plot 'complete': true on a half-finished study",
+        setup=lambda w: [
+            "plot",
+            str(
+                _refit(
+                    w,
+                    "halfdone",
+                    meta_edit=lambda m: m.update(updates_done=2, complete=True),
+                )
+            ),
+        ],
+    ),
+    Case(
+        109,
+        "render --study with NaN db_thetas",
+        setup=lambda w: [
+            "render",
+            "--study",
+            str(
+                _refit(
+                    w,
+                    "nandb",
+                    arrays_edit=lambda a: a.update(db_thetas=a["db_thetas"] * np.nan),
+                )
+            ),
+            "--tau",
+            "35",
+            "--out",
+            "n.gif",
+        ],
+    ),
+    Case(
+        110,
+        "plot both grids shifted alike",
+        setup=lambda w: [
+            "plot",
+            str(
+                _refit(
+                    w,
+                    "grids",
+                    meta_edit=lambda m: m.update(
+                        tau_values=[t + 100 for t in m["tau_values"]]
+                    ),
+                    arrays_edit=lambda a: a.update(tau_values=a["tau_values"] + 100),
+                )
+            ),
+        ],
+    ),
+    Case(
+        111, "plot a results.npz with a deflated 512 MiB member", setup=_deflated_bomb
+    ),
+    Case(112, "plot a member declaring 50e9 floats", setup=_declared_bomb),
+    Case(113, "plot a deeply nested config.json", setup=_deep_config),
+    Case(
+        114,
+        "--resume with a FIFO as checkpoint.npz",
+        setup=lambda w: _fifo(w, "checkpoint.npz", [*TOY, "--out", "DIR", "--resume"]),
+    ),
+    Case(
+        115,
+        "plot a FIFO as results.npz",
+        setup=lambda w: _fifo(w, "results.npz", ["plot", "DIR"]),
+    ),
+    Case(
+        116,
+        "run with JAX_PLATFORMS=cuda (no GPU here)",
+        [*TOY, "--out", "cuda116"],
+        env={"JAX_PLATFORMS": "cuda"},
+    ),
+    Case(
+        117,
+        "run with JAX_ENABLE_X64=1",
+        [*TOY, "--out", "x64"],
+        env={"JAX_ENABLE_X64": "1"},
+    ),
+    Case(
+        118,
+        "render with MUJOCO_GL=bogus",
+        ["render", "--task", "ball_in_cup", "--tau", "35", "--out", "gl.gif"],
+        env={"MUJOCO_GL": "bogus"},
+    ),
+    Case(
+        119,
+        "--resume --log csv with a bad row in log.csv",
+        setup=lambda w: _broken_log(w, "row"),
+    ),
+    Case(
+        120,
+        "--resume --log csv with a binary log.csv",
+        setup=lambda w: _broken_log(w, "binary"),
+    ),
+    Case(
+        121,
+        "--resume --log csv with log.csv a folder",
+        setup=lambda w: _broken_log(w, "dir"),
+    ),
+    Case(122, "export-scene --out afile/x.mjb", setup=_setup_afile),
+    Case(
+        123,
+        "export-scene --tau 35 36 on a scalar task",
+        [
+            "export-scene",
+            "--task",
+            "ball_in_cup",
+            "--tau",
+            "35",
+            "36",
+            "--out",
+            "s.mjb",
+        ],
+    ),
+    Case(
+        124,
+        "plot beside a killed plot's temporary file",
+        setup=_setup_killed_plot,
+        expect="ok",
+        check=lambda w: (
+            "the stale temporary figure stayed"
+            if (w / "killedplot" / ".skill_performance.png.abcd1234.tmp").exists()
+            else None
+        ),
+    ),
+    Case(
+        125,
+        "Learner('toy', cfg)",
+        code="refused(lambda: Learner('toy', CFG))",
+        expect="ok",
+    ),
+    Case(
+        126,
+        "StudySpec(learner='active')",
+        code="refused(lambda: StudySpec(task='toy', learner='active').check())",
+        match="StudySpec.learner",
+    ),
+    Case(
+        127,
+        "csm_policy(res, 1.5, 35)",
+        code=_api("refused(lambda: export.csm_policy(res, 1.5, 35.0))"),
+        match="seed",
+    ),
+    Case(
+        128,
+        "make_task(ball_in_cup, horizon='1')",
+        code="refused(lambda: make_task('ball_in_cup', horizon='1'))",
+        match="horizon",
+    ),
+    Case(
+        129,
+        "export.to_csv of a DataFrame",
+        code='refused(lambda: export.to_csv(load_results("{work}/A", as_frame=True)))',
+        match="DataFrame",
+    ),
+    Case(
+        130,
+        "run_study(a dict)",
+        code="refused(lambda: run_study({{'task': 'toy'}}))",
+        match="spec must be",
+    ),
+    Case(
+        131, "load_results(3)", code="refused(lambda: load_results(3))", match="out_dir"
+    ),
+    Case(
+        132,
+        "resume a ball_in_cup folder with --task toy",
+        setup=_setup_other_task,
+        match="another task",
+    ),
+    Case(
+        133,
+        "csm_policy of a DataFrame",
+        code='refused(lambda: export.csm_policy(load_results("{work}/A", as_frame=True), 0, 35.0))',
+        match="DataFrame",
+    ),
 ]
 
 
@@ -712,13 +1159,16 @@ def _rss(pid: int) -> int:
 
 
 def run_case(case: Case, work: Path, timeout: float, mem: float) -> dict:
-    argv = list(case.setup(work) if case.setup else case.argv)
+    argv = list(case.setup(work) if case.setup else case.argv or ["--help"])
     if argv[0] == "run" and "--out" not in argv:
         argv += ["--out", f"out{case.n}"]
+    cmd = [sys.executable, "-m", "aicsm_jax.cli", *argv]
+    if case.code is not None:
+        cmd = [sys.executable, "-c", API_PRELUDE + case.code.format(work=work)]
     p = subprocess.Popen(
-        [sys.executable, "-m", "aicsm_jax.cli", *argv],
+        cmd,
         cwd=work,
-        env=_env(work),
+        env={**_env(work), **(case.env or {})},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -803,6 +1253,8 @@ def classify(case, rc, stdout, stderr, why, work) -> str:
         if case.json_out and not _strict_json(stdout):
             return "silent"
         return "ok"
+    if case.match is not None and case.match not in stderr:
+        return "misleading"
     if len(errors) == 1 or (rc == 2 and "error:" in stderr):  # argparse: usage+error
         return "clean"
     return "unclear"
