@@ -412,9 +412,9 @@ def _check_recorded_task(args) -> None:
             continue
         if isinstance(task, str) and task != args.task:
             _fail(
-                f"{folder} holds a study of another task ({task!r}, not "
-                f"{args.task!r}); resume it with --task {task} or choose another "
-                "folder"
+                f"{folder} holds a study of another task ({task!r:.80}, not "
+                f"{args.task!r}); resume it with that task's --task, or choose "
+                "another folder"
             )
         return
 

@@ -527,7 +527,7 @@ def _setup_other_task(work):
 
 
 def _api(code: str) -> str:
-    return 'res = load_results("{work}/A")\\n' + code
+    return 'res = load_results("{work}/A")\n' + code
 
 
 CASES = [
@@ -891,12 +891,14 @@ CASES = [
         "plot a folder naming os:system",
         setup=lambda w: ["plot", str(_os_system(w))],
         check=_check_os_system,
+        expect="ok",
     ),
     Case(
         100,
         "export a folder naming os:system",
         setup=lambda w: ["export", str(_os_system(w))],
         check=_check_os_system,
+        expect="ok",
     ),
     Case(
         101,
