@@ -40,6 +40,7 @@ from aicsm_jax.experiments.studies import (
     study_plan,
     success_stats,
 )
+from aicsm_jax.io import path_component
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.learners import LearnerConfig as _LearnerConfig
 
@@ -162,7 +163,7 @@ def folder(out: Path, v: str) -> Path:
 # ---------------------------------------------------------------- computation
 def compute(task, o: Options, out: Path) -> dict:
     """Every variant's study (run, resumed, loaded or reused), keyed by name."""
-    avr = out.parent.parent / "active-vs-random" / task.name
+    avr = out.parent.parent / "active-vs-random" / path_component(task.name)
     reuse = {BASELINE: [avr / "active"], "random": [avr / "random"]}
     res = {}
     for v in variants(o):
@@ -427,7 +428,8 @@ def group_runs(
     from aicsm_jax.spec import fingerprint
 
     spec = group_spec(task_name, o, block, members)
-    folder_g = out / task_name / f"seed{block}" / group.replace("=", "_")
+    folder_g = out / path_component(task_name) / f"seed{block}"
+    folder_g = folder_g / group.replace("=", "_")
     parts = list(spec.parts()) if spec.learners else [None]
     dirs = [folder_g if p is None else folder_g / p for p in parts]
     done = all(
