@@ -96,6 +96,17 @@ class GPConfig:
         Off in the learners: with it their EISP turned NaN after a few blocks
         on the toy task (cause not found yet), although the fit alone reached
         scikit-learn's optimum within 0.1 nats on 20 recorded reward vectors.
+      low_noise_restarts: n extra runs (Adam, and the polish if on) after
+        the ``n_restarts`` ones, each from their best point with the
+        log-noise lowered to ``j / n`` of the way to its lower bound, j = 1..n
+        (the last starts at the bound). Their best replaces the ordinary best
+        only when its evidence is higher by more than ``low_noise_gain`` nats,
+        so a fit the ordinary restarts already got right keeps its exact
+        parameters. They reach an optimum at (or near) the noise bound, a
+        mode of the evidence behind a dip that restarts spread around a
+        larger noise miss (docs/design.md, reward GP). Ignored when the noise
+        is fixed or absent; 0 (the default) for none.
+      low_noise_gain: see ``low_noise_restarts`` (nats, >= 0).
       fixed: names of ``GPParams`` fields that ``fit`` leaves at ``init``.
       *_bounds: (low, high) bounds of each log-parameter, as scikit-learn's
         default (1e-5, 1e5) in natural units.
@@ -114,6 +125,8 @@ class GPConfig:
     learning_rate: float = 0.1
     restart_spread: float = 2.0
     polish_steps: int = 0
+    low_noise_restarts: int = 0
+    low_noise_gain: float = 0.01
     fixed: tuple[str, ...] = ()
     amplitude_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
     lengthscale_bounds: tuple[float, float] = (-_LOG_1E5, _LOG_1E5)
@@ -130,6 +143,11 @@ class GPConfig:
             raise ValueError(f"exponent must be an int >= 1, got {self.exponent!r}")
         if self.polish_steps < 0:
             raise ValueError(f"polish_steps must be >= 0, got {self.polish_steps}")
+        if self.low_noise_restarts < 0 or not self.low_noise_gain >= 0:
+            raise ValueError(
+                "low_noise_restarts and low_noise_gain must be >= 0, got "
+                f"{self.low_noise_restarts} and {self.low_noise_gain}"
+            )
         if not (self.init_lengthscale > 0 and self.init_noise > 0):
             raise ValueError(
                 "init_lengthscale and init_noise must be > 0, got "
@@ -468,8 +486,23 @@ def fit(
         (_, _, best_p, best_v), _ = jax.lax.scan(step, carry, None, cfg.polish_steps)
         return best_p, best_v
 
-    best_ps, best_vs = jax.vmap(run)(starts)
-    if cfg.polish_steps > 0:
-        best_ps, best_vs = jax.vmap(polish)(best_ps, best_vs)
-    i = jnp.argmin(jnp.where(jnp.isfinite(best_vs), best_vs, jnp.inf))
-    return jax.tree.map(lambda a: a[i], best_ps)
+    def best_of(p0s: GPParams) -> tuple[GPParams, Array]:
+        best_ps, best_vs = jax.vmap(run)(p0s)
+        if cfg.polish_steps > 0:
+            best_ps, best_vs = jax.vmap(polish)(best_ps, best_vs)
+        vs = jnp.where(jnp.isfinite(best_vs), best_vs, jnp.inf)
+        i = jnp.argmin(vs)
+        return jax.tree.map(lambda a: a[i], best_ps), vs[i]
+
+    best_p, best_v = best_of(starts)
+    n_low = cfg.low_noise_restarts if free[_FIELDS.index("log_noise")] else 0
+    if n_low > 0:
+        frac = jnp.arange(1, n_low + 1, dtype=X.dtype) / n_low  # (n_low,)
+        lo = jnp.asarray(cfg.noise_bounds[0], X.dtype)
+        low_starts = jax.tree.map(
+            lambda a: jnp.broadcast_to(a, (n_low, *a.shape)), best_p
+        )._replace(log_noise=best_p.log_noise + frac * (lo - best_p.log_noise))
+        low_p, low_v = best_of(clip_params(cfg, low_starts))
+        take = low_v < best_v - cfg.low_noise_gain
+        best_p = jax.tree.map(lambda a, b: jnp.where(take, a, b), low_p, best_p)
+    return best_p

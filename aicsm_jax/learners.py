@@ -110,6 +110,10 @@ class LearnerConfig:
         normalised targets (with ``gp_normalize``).
       gp_polish_steps: L-BFGS steps after each restart's Adam run
         (``gp.GPConfig.polish_steps``); 0, see there.
+      gp_low_noise_restarts: extra reward-GP restarts started at low noise
+        (``gp.GPConfig.low_noise_restarts``), for an evidence optimum at the
+        noise bound that the ordinary restarts miss (docs/design.md); 0 =
+        none.
       gp_normalize: fit the reward GP to normalised rewards (zero mean, unit
         variance; scikit-learn's ``normalize_y``), docs/design.md.
       explore_bonus: active only: the pick maximises EISP + explore_bonus x
@@ -151,6 +155,7 @@ class LearnerConfig:
     gp_init_lengthscale: float = 0.3
     gp_init_noise: float = 0.1
     gp_polish_steps: int = 0
+    gp_low_noise_restarts: int = 0
     gp_normalize: bool = True
     explore_bonus: float = 0.0
     max_region_streak: int = 0
@@ -255,6 +260,7 @@ _NUMBER_RANGES = {
     "gp_init_lengthscale": (0.0, None, True),
     "gp_init_noise": (0.0, None, True),
     "gp_polish_steps": (0, None, False),
+    "gp_low_noise_restarts": (0, None, False),
     "explore_bonus": (0.0, None, False),
     "max_region_streak": (0, None, False),
     "n_parallel": (1, None, False),
@@ -1069,6 +1075,7 @@ def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
         n_restarts=cfg.gp_restarts,
         learning_rate=cfg.gp_learning_rate,
         polish_steps=cfg.gp_polish_steps,
+        low_noise_restarts=cfg.gp_low_noise_restarts,
     )
 
 

@@ -44,6 +44,7 @@ ADDED_FIELDS = {
     "max_region_streak": 0,
     "lr_refit": False,
     "n_parallel": 1,
+    "gp_low_noise_restarts": 0,
 }
 
 

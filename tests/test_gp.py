@@ -5,6 +5,7 @@ context), so it never leaks into other test files; ``test_x64_does_not_leak``
 checks that.
 """
 
+import dataclasses
 import warnings
 
 import jax
@@ -16,6 +17,7 @@ from sklearn.gaussian_process.kernels import RBF, DotProduct, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
 from aicsm_jax import gp
+from aicsm_jax.learners import LearnerConfig, reward_gp_config
 
 RTOL = 1e-6
 ALPHA = 1e-10  # scikit-learn's alpha == our jitter
@@ -403,3 +405,62 @@ def test_two_dimensional_reward_gp_fit_reaches_sklearn(x64):
     Xs = np.random.default_rng(6).uniform(-1.0, 1.0, (8, 2))
     mean, _ = gp.predict_batch(cfg, post, jnp.asarray(Xs))
     assert _rel(mean[:, 0], ref.predict(Xs)) < RTOL
+
+
+# An eq. (44) reward vector of a ball-in-a-cup study (the selection_all
+# ablation of the seed-3000 run, seed index 26, update 22) on its 15-point
+# task grid. scikit-learn's evidence optimum (normalize_y) has the noise at its
+# bound, 1e-5, behind a dip at a noise of about 3e-3 from a second mode near
+# 0.013, where every restart spread e^+-2 around the learners' noise of 0.1
+# ends: 0.16 nats short (docs/design.md, reward GP, third pass).
+_BOUND_NOISE_Y = np.array(
+    [-6.66603374, -6.89019156, -7.44592381, -4.92136145, -1.85851657,
+     -0.47169989, -0.37530836, -1.52850425, -2.69430923, -3.84702373,
+     -4.89410734, -5.58352804, -5.77314758, -5.34237766, -4.42338181]
+)  # fmt: skip
+# The learners' reward GP, as the default learner fits it.
+_REWARD_GP = reward_gp_config(LearnerConfig())
+
+
+def test_low_noise_restarts_reach_an_optimum_at_the_noise_bound():
+    """In float32, as the learners fit: the ordinary restarts miss the optimum
+    of ``_BOUND_NOISE_Y`` by more than 0.1 nats; four low-noise restarts reach
+    it within 0.1 nats, with the noise near its bound."""
+    x = np.linspace(-1.0, 1.0, 15)[:, None]
+    ref = GaussianProcessRegressor(
+        C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(1e-2, (1e-5, 1e5)),
+        alpha=_REWARD_GP.jitter,
+        normalize_y=True,
+        n_restarts_optimizer=20,
+        random_state=0,
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref.fit(x, _BOUND_NOISE_Y)
+    opt = ref.log_marginal_likelihood_value_
+    args = (
+        jnp.asarray(x, jnp.float32),
+        jnp.asarray(_BOUND_NOISE_Y[:, None], jnp.float32),
+        jnp.ones(15, bool),
+    )
+    key = jax.random.PRNGKey(0)
+    low = dataclasses.replace(_REWARD_GP, low_noise_restarts=4)
+    plain = gp.fit(key, _REWARD_GP, *args)
+    found = gp.fit(key, low, *args)
+    assert float(gp.log_marginal_likelihood(_REWARD_GP, plain, *args)) < opt - 0.1
+    assert float(gp.log_marginal_likelihood(low, found, *args)) > opt - 0.1
+    assert float(jnp.exp(found.log_noise)) < 1e-3
+
+
+def test_low_noise_restarts_keep_a_fit_that_was_right_bit_for_bit():
+    """Where the ordinary restarts already reach the optimum, the low-noise
+    ones gain less than ``low_noise_gain`` and the fit returns the very same
+    parameters (so the learners' histories do not move there)."""
+    X, Y = _data(seed=3, n=15, k=1)
+    args = jnp.asarray(X, jnp.float32), jnp.asarray(Y, jnp.float32), jnp.ones(15, bool)
+    low = dataclasses.replace(_REWARD_GP, low_noise_restarts=4)
+    for k in range(3):
+        key = jax.random.PRNGKey(k)
+        a, b = gp.fit(key, _REWARD_GP, *args), gp.fit(key, low, *args)
+        for f, u, v in zip(gp.GPParams._fields, a, b):
+            assert np.asarray(u).tobytes() == np.asarray(v).tobytes(), f

@@ -490,7 +490,13 @@ def test_default_spec_is_written_as_before():
     from aicsm_jax.spec import StudySpec
 
     spec = StudySpec(task="toy", learner=LearnerConfig()).to_json()
-    for name in ("explore_bonus", "max_region_streak", "lr_refit", "n_parallel"):
+    for name in (
+        "explore_bonus",
+        "max_region_streak",
+        "lr_refit",
+        "n_parallel",
+        "gp_low_noise_restarts",
+    ):
         assert name not in spec["learner"]
 
 
