@@ -407,8 +407,10 @@ def fit(
 
     Projected Adam (clipped to the bounds) for ``cfg.n_steps`` steps from
     ``cfg.n_restarts`` starts, vmapped; returns the best parameters seen on
-    any restart. Non-finite evidence (a failed Cholesky) never wins and its
-    gradient is dropped. Jittable and vmappable over a batch of problems.
+    any restart (then, with ``cfg.low_noise_restarts``, the low-noise runs
+    from that point, taken only when ``cfg.low_noise_gain`` nats better).
+    Non-finite evidence (a failed Cholesky) never wins and its gradient is
+    dropped. Jittable and vmappable over a batch of problems.
 
     Args:
       key: PRNG key for the restarts.

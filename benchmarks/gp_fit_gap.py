@@ -60,7 +60,11 @@ def _reference(x: np.ndarray, y: np.ndarray, jitter: float) -> float:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ref = GaussianProcessRegressor(
-            kern, alpha=jitter, normalize_y=True, n_restarts_optimizer=20, random_state=0
+            kern,
+            alpha=jitter,
+            normalize_y=True,
+            n_restarts_optimizer=20,
+            random_state=0,
         ).fit(x, y)
     return float(ref.log_marginal_likelihood_value_)
 
@@ -86,10 +90,14 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="also fit float32 with the default settings (column 'default')",
     )
-    ap.add_argument("--keys", type=int, default=1, help="keys per vector (i, i+1000, ...)")
+    ap.add_argument(
+        "--keys", type=int, default=1, help="keys per vector (i, i+1000, ...)"
+    )
     ap.add_argument("--time", action="store_true", help="also ms per fit")
     ap.add_argument(
-        "--no-f64", action="store_true", help="skip the float64 fit (optimum: scikit-learn's)"
+        "--no-f64",
+        action="store_true",
+        help="skip the float64 fit (optimum: scikit-learn's)",
     )
     ap.add_argument("--json", default=None, help="write the gaps here")
     a = ap.parse_args(argv)
@@ -118,7 +126,9 @@ def main(argv: list[str] | None = None) -> int:
             pb = fit_base(key, x32, y32, m) if a.baseline else p32
             with jax.enable_x64(True):
                 X, Y = jnp.asarray(x, jnp.float64), jnp.asarray(y[:, None], jnp.float64)
-                p32_64 = gp.GPParams(*(jnp.asarray(np.asarray(v), jnp.float64) for v in p32))
+                p32_64 = gp.GPParams(
+                    *(jnp.asarray(np.asarray(v), jnp.float64) for v in p32)
+                )
                 f32.append(float(lml(p32_64, X, Y, m)))
                 pb = gp.GPParams(*(jnp.asarray(np.asarray(v), jnp.float64) for v in pb))
                 f32_base.append(float(lml(pb, X, Y, m)))
@@ -156,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     if a.baseline:
         gb = np.array([max(r["gap_f32_default"]) for r in rows])
-        print(f"f32 with the default settings misses on {int(np.sum(gb >= 0.1))}, worst {gb.max():.4f}")
+        print(
+            f"f32 with the default settings misses on {int(np.sum(gb >= 0.1))}, worst {gb.max():.4f}"
+        )
     out = {"settings": over, "rows": rows}
     if a.time:
         tau, y = data[0]
@@ -175,8 +187,12 @@ def main(argv: list[str] | None = None) -> int:
                     t0 = time.perf_counter()
                     jax.block_until_ready(f(jax.random.PRNGKey(r), X=X, Y=Y, mask=m))
                     ts.append(time.perf_counter() - t0)
-                out.setdefault(f"ms_per_fit_{name}", []).append(1e3 * float(np.median(ts)))
-                print(f"{name}: {out[f'ms_per_fit_{name}'][-1]:.1f} ms per fit (K={len(y)})")
+                out.setdefault(f"ms_per_fit_{name}", []).append(
+                    1e3 * float(np.median(ts))
+                )
+                print(
+                    f"{name}: {out[f'ms_per_fit_{name}'][-1]:.1f} ms per fit (K={len(y)})"
+                )
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh)

@@ -275,23 +275,36 @@ REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
 # Drawn by scripts/record_reward_vectors.py (its provenance_json says from
 # where) after the fit's settings were chosen on REWARD_VECTORS.
 REWARD_VECTORS_CONFIRM = Path(__file__).parent / "data" / "reward_vectors_confirm.npz"
+# Drawn after gp_low_noise_restarts was chosen and committed, with a generator
+# seed from that commit's hash (docs/design.md, reward GP, third pass).
+REWARD_VECTORS_JUDGE = [
+    Path(__file__).parent / "data" / f"reward_vectors_judge{s}.npz"
+    for s in ("", "_ablation")
+]
 
 
 # The default suite checks the 40 vectors drawn after the choice; the 20 the
 # settings were chosen on (a weaker check of the same property, about 40 s on
 # 2 busy cores) run with -m slow.
 @pytest.mark.parametrize(
-    "path",
-    [pytest.param(REWARD_VECTORS, marks=pytest.mark.slow), REWARD_VECTORS_CONFIRM],
-    ids=["chosen_on", "confirm"],
+    "path, low_noise",
+    [
+        pytest.param(REWARD_VECTORS, 0, marks=pytest.mark.slow),
+        (REWARD_VECTORS_CONFIRM, 0),
+        *(pytest.param(p, 4, marks=pytest.mark.slow) for p in REWARD_VECTORS_JUDGE),
+    ],
+    ids=["chosen_on", "confirm", "judge_low_noise", "judge_ablation_low_noise"],
 )
-def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(path):
+def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(
+    path, low_noise
+):
     """The active learner's reward-GP fit (its default settings, float32, the
     inputs scaled to [-1, 1] as ``Learner._scaled`` does) against
     scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
     restarts) on eq. (44) reward vectors recorded from ball-in-a-cup and
     basketball studies: 20 on which the settings were chosen and 40 drawn
-    after the choice (docs/design.md)."""
+    after the choice (docs/design.md); and, with four low-noise restarts
+    (``gp_low_noise_restarts``), the 58 judging vectors of the third pass."""
     import warnings
 
     from sklearn.gaussian_process import GaussianProcessRegressor
@@ -301,14 +314,14 @@ def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(path):
     from aicsm_jax import gp
     from aicsm_jax.learners import reward_gp_config
 
-    cfg = reward_gp_config(LearnerConfig())
+    cfg = reward_gp_config(LearnerConfig(gp_low_noise_restarts=low_noise))
     fit = jax.jit(lambda k, x, y, m: gp.fit(k, cfg, x, y, m))
     lml = jax.jit(lambda p, x, y, m: gp.log_marginal_likelihood(cfg, p, x, y, m))
     gaps = []
     with np.load(path) as z:
         n = sum(k.startswith("y") for k in z.files)
         data = [(z[f"tau{i}"], z[f"y{i}"]) for i in range(n)]
-    assert n >= 20
+    assert n >= 18
     for i, (tau, y) in enumerate(data):
         x = (2.0 * (tau - tau.min()) / (tau.max() - tau.min()) - 1.0)[:, None]
         kern = C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(
