@@ -178,6 +178,15 @@ TABLE = {
             "default": 0,
         },
         {
+            "name": "gp_low_noise_restarts",
+            "kind": "int",
+            "doc": "extra reward-GP restarts started at low noise "
+            "(``gp.GPConfig.low_noise_restarts``), for an evidence "
+            "optimum at the noise bound that the ordinary restarts "
+            "miss (docs/design.md); 0 = none.",
+            "default": 0,
+        },
+        {
             "name": "gp_normalize",
             "kind": "bool",
             "doc": "fit the reward GP to normalised rewards (zero mean, "
