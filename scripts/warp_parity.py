@@ -37,6 +37,11 @@ and a 1,250-step run then takes 15-60 s, depending on the load. The section
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # one line, not a traceback, without the dependencies
+    import _deps
+
+    _deps.check()
+
 import argparse
 import copy
 import json

@@ -545,7 +545,7 @@ def test_a_chunk_with_bad_rewards_stops_the_study_with_the_tasks_name():
     toy = make_task("toy")
     K = len(toy.tau_values)
     ok = np.full((2, 2, K), 0.5, np.float32)
-    hist = History(*[ok] * 9)._replace(reward_lin=-ok)
+    hist = History(*[ok] * len(History._fields))._replace(reward_lin=-ok)
     _check_chunk(toy, hist, 4)
     bad = ok.copy()
     bad[1, 1, 3] = np.nan
