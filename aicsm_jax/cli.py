@@ -1074,10 +1074,13 @@ def main(argv=None) -> int:
     _catch_signals()
     args = None
     try:
-        parsed = build_parser().parse_args(argv)  # --help exits here: no JAX
+        # A signal while parsing (a task flag's check may import JAX) or while
+        # the extensions are imported is only remembered, then stops the
+        # command once they are in: interrupting an import can crash it.
         _DEFERRED[0] = True
         try:
-            _check_environment()  # before MuJoCo or JAX is imported
+            parsed = build_parser().parse_args(argv)  # --help exits here: no JAX
+            _check_environment()  # before the command's MuJoCo or JAX
             for name in _EXTENSIONS.get(command, ("jax", "mujoco")):
                 importlib.import_module(name)
         finally:
