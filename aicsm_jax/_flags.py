@@ -1,4 +1,4 @@
-"""What the console script's parsers need, without importing JAX.
+"""The one flag generator: dataclass fields -> argparse flags, without JAX.
 
 ``run``'s flags are the fields of ``LearnerConfig`` and an experiment's flags the
 fields of its options dataclass; both live in modules that import JAX, scipy and
@@ -11,6 +11,11 @@ experiment or a physics setting, write the table again:
     python -m aicsm_jax.experiments.flag_table
 
 tests/test_cli.py fails while the stored table and the modules differ.
+
+``add_dataclass_flags`` turns a dataclass's rows of the table into flags (its
+docstring's ``Attributes:`` give the help, ``docstring_attributes``); every
+parser of the package (``aicsm-jax run``, the experiments' subcommands, the
+scripts) builds its dataclass flags here.
 """
 
 from __future__ import annotations
@@ -91,3 +96,71 @@ def derived_defaults() -> dict:
             lambda a: default_n_best(a.n_rollouts),
         )
     }
+
+
+# -- dataclass fields as flags ----------------------------------------------------
+def _plain(text: str) -> str:
+    return text.replace("``", "").replace("%", "%%")
+
+
+def add_dataclass_flags(
+    parser, name: str, rows: list[dict], legacy=None, several=()
+) -> list[str]:
+    """Adds one flag per field of a dataclass, from its rows of the flag table
+    (this module's ``table``: kind, choices, docstring, default), helped by its
+    docstring, defaults shown; returns the fields.
+
+    ``--field-name`` for every field (``legacy`` maps a field to an older flag
+    that is kept as well); Literal types give choices, bools a
+    ``--x/--no-x`` pair. A row with ``shown`` has a default that follows other
+    flags (``derived_defaults``): it parses to None. A field in ``several``
+    with choices takes a comma-separated list of them and parses to a tuple
+    (its default too).
+    """
+    legacy = legacy or {}
+    group = parser.add_argument_group(f"{name} (every field)")
+    names = []
+    for row in rows:
+        field = row["name"]
+        flags = [f"--{field.replace('_', '-')}"]
+        if field in legacy:
+            flags.insert(0, legacy[field])
+        kw: dict = {"dest": field}
+        if row["kind"] == "choices":
+            kw["choices"] = list(row["choices"])
+            kw["type"] = str
+        elif row["kind"] == "bool":
+            kw["action"] = argparse.BooleanOptionalAction
+        else:
+            kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
+            kw["metavar"] = row["kind"].upper()
+        if "shown" in row:
+            shown = row["shown"]
+            kw["default"] = None
+        else:
+            shown = row["default"]
+            kw["default"] = row["default"]
+        kw["help"] = f"{_plain(row['doc'])} (default: {shown})"
+        if "choices" in kw and "metavar" not in kw:
+            kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
+        if field in several and "choices" in kw:
+            kw["type"] = comma_list(flags[-1], kw.pop("choices"))
+            kw["metavar"] += "[,...]"
+        group.add_argument(*flags, **kw)
+        names.append(field)
+    return names
+
+
+def comma_list(flag: str, choices: list):
+    """An argparse type: ``a,b`` -> ``("a", "b")``, each one of ``choices``."""
+
+    def parse(text: str) -> tuple:
+        items = tuple(x.strip() for x in str(text).split(","))
+        bad = [x for x in items if x not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f"{flag} takes one or more of {choices}, comma-separated; got {text!r}"
+            )
+        return items
+
+    return parse

@@ -94,8 +94,8 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 def test_graph_sees_function_level_and_submodule_imports():
     """The reader sees what the circle check depends on (guards the reader)."""
     graph = import_graph()
-    # cli imports its subcommands' modules inside functions only
-    assert "aicsm_jax.study" in graph["aicsm_jax.cli"]
+    # the console's commands import their modules inside functions only
+    assert "aicsm_jax.study" in graph["aicsm_jax.console.cmd_run"]
     # `from aicsm_jax import csm` is an edge to the submodule, not the package
     assert "aicsm_jax.csm" in graph["aicsm_jax.study"]
     # a package's __init__ imports what it re-exports
@@ -120,11 +120,18 @@ def test_layers():
         if module.startswith(pkg + "tasks"):
             bad = targets & {pkg + "learners", pkg + "study", pkg + "spec"}
             assert not bad, f"{module} imports {bad}"
-        # only the console script reaches into experiments/, for its subcommand
+        # only the console's parser reaches into experiments/, for its subcommand
         if not module.startswith(pkg + "experiments"):
             bad = {t for t in targets if t.startswith(pkg + "experiments")}
-            assert bad <= (
-                {pkg + "experiments.cli"} if module == pkg + "cli" else set()
-            )
+            allowed = {pkg + "experiments.cli"}
+            assert bad <= (allowed if module == pkg + "console.parser" else set())
     assert not graph[pkg + "tasks.protocol"] - {pkg + "_types"}
+    # the console sits on top: only the console imports its modules
+    console = {pkg + "cli", pkg + "console"} | {
+        m for m in graph if m.startswith(pkg + "console.")
+    }
+    for module, targets in graph.items():
+        if module not in console:
+            assert not targets & console, f"{module} imports {targets & console}"
+    assert not graph[pkg + "console"], "console/__init__ stays empty"
     assert pkg + "cli" not in set().union(*graph.values())

@@ -374,14 +374,15 @@ def test_factorial_and_grouping_follow_the_design():
 
 def test_preset_on_the_run_command(monkeypatch):
     from aicsm_jax import cli, learners
+    from aicsm_jax.console import options
 
     monkeypatch.setitem(learners.PRESETS, "test", {"c_d": -0.01, "delta": 4})
     p = cli.build_parser()
-    thesis = cli._learner_config(
+    thesis = options.learner_config(
         p.parse_args(["run", "--out", "x", "--preset", "thesis"])
     )
     assert thesis == LearnerConfig()
-    got = cli._learner_config(
+    got = options.learner_config(
         p.parse_args(["run", "--out", "x", "--preset", "test", "--delta", "3"])
     )
     assert (got.c_d, got.delta) == (-0.01, 3)  # a flag given overrides the preset

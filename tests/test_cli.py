@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from aicsm_jax import cli
+from aicsm_jax.console import cmd_results, cmd_run, options
 from aicsm_jax.learners import LearnerConfig
 
 TINY_RUN = ["run", "--task", "toy", "--seeds", "1", "--updates", "2"]
@@ -172,7 +173,7 @@ def test_flags_map_onto_the_config_and_old_names_still_work():
         + ["--sigma-decay", "0.9", "--fit-csm-hyper", "--lr-model", "logistic"]
         + ["--selection", "all", "--n-init-updates", "3"]
     )
-    cfg = cli._learner_config(args)
+    cfg = options.learner_config(args)
     want = LearnerConfig(
         n_updates=12,
         n_init_updates=3,
@@ -185,7 +186,7 @@ def test_flags_map_onto_the_config_and_old_names_still_work():
         csm_selection="all",
     )
     assert cfg == want
-    defaults = cli._learner_config(parser.parse_args(["run", "--out", "x"]))
+    defaults = options.learner_config(parser.parse_args(["run", "--out", "x"]))
     assert defaults == LearnerConfig()
 
 
@@ -226,7 +227,7 @@ def test_run_summary_gives_the_kaplan_meier_median(
     monkeypatch.setattr(study, "run_study", lambda *a, **k: hist)
     # no study folder is written here; the divergence totals are
     # tests/test_divergence.py's
-    monkeypatch.setattr(cli, "_divergence_summary", lambda *a: {})
+    monkeypatch.setattr(cmd_run, "_divergence_summary", lambda *a: {})
     argv = [*TINY_RUN, "--out", str(tmp_path / "s"), "--no-compile-cache"]
     assert cli.main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
@@ -351,14 +352,14 @@ def test_task_flags_become_make_task_kwargs_through_the_one_helper():
         + ["--physics", "fast", "--out", "x"]
     )
     fast = PHYSICS_PRESETS["fast"]
-    assert cli._task_kwargs(a) == {"horizon": 0.5, "backend": "c", "physics": fast}
+    assert options.task_kwargs(a) == {"horizon": 0.5, "backend": "c", "physics": fast}
     a = p.parse_args(["rollout", "--task", "basketball", "--tau", "180"])
-    assert cli._task_kwargs(a) == {}  # the default physics is the scene's own
+    assert options.task_kwargs(a) == {}  # the default physics is the scene's own
     a = p.parse_args(["rollout", "--task", "toy", "--tau", "35"])
-    assert cli._task_kwargs(a) == {}  # the toy task's defaults, as before
+    assert options.task_kwargs(a) == {}  # the toy task's defaults, as before
     assert task_kwargs("toy", TaskOptions()) == {"n_params": 4, "tau0": 35.0}
     a = p.parse_args(["rollout", "--task", "toy", "--tau", "35", "--backend", "c"])
-    assert cli._task_kwargs(a) == {"backend": "c"}  # make_task refuses it
+    assert options.task_kwargs(a) == {"backend": "c"}  # make_task refuses it
 
 
 def test_learner_flag_takes_several_learners_for_a_joint_study(tmp_path, capsys):
@@ -429,11 +430,11 @@ def test_plot_labels_a_user_task_with_the_units_its_study_recorded(
         return [{"meta": {"spec": {"task": task, "task_kwargs": {}}, **meta}}]
 
     # the unit the study recorded as it ran; the factory is never imported
-    assert cli._units(results("my_units_task:make", task_units="rad")) == "rad"
-    assert cli._units(results("my_units_task:make")) is None
+    assert cmd_results._units(results("my_units_task:make", task_units="rad")) == "rad"
+    assert cmd_results._units(results("my_units_task:make")) is None
     assert not (tmp_path / "IMPORTED").exists()
-    assert cli._units(results("ball_in_cup")) is None  # plots knows its own
-    assert cli._units(results({"name": "obj", "type": "m.C"})) is None
+    assert cmd_results._units(results("ball_in_cup")) is None  # plots knows its own
+    assert cmd_results._units(results({"name": "obj", "type": "m.C"})) is None
 
 
 def test_resume_without_backend_keeps_the_backend_the_study_ran_with(
@@ -451,10 +452,10 @@ def test_resume_without_backend_keeps_the_backend_the_study_ran_with(
     monkeypatch.setattr(jax, "default_backend", lambda: "cpu")
     argv = ["run", "--task", "ball_in_cup", "--out", str(tmp_path)]
     args = cli.build_parser().parse_args([*argv, "--resume"])
-    cli._pick_backend(args)
+    options.pick_backend(args)
     assert args.backend == "mjx"
     args = cli.build_parser().parse_args(argv)  # a new study: the CPU default
-    cli._pick_backend(args)
+    options.pick_backend(args)
     assert args.backend == "c"
 
 

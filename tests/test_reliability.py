@@ -716,6 +716,7 @@ def test_sigterm_and_ctrl_c_give_the_resume_hint(
     name, studies, tmp_path, capsys, monkeypatch
 ):
     import signal
+    import sys
 
     out, _, _, _ = studies
     d = _copy(out, tmp_path / "d")
@@ -726,11 +727,16 @@ def test_sigterm_and_ctrl_c_give_the_resume_hint(
     np.savez(d / "checkpoint.npz", **ck)
     signum = getattr(signal, name)
     _signal_at_advance(monkeypatch, signum)
+    # once stopped, main ignores further signals: put back the handlers found
+    found = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    hook = sys.unraisablehook
     try:
         with pytest.raises(SystemExit) as e:
             cli.main(["run", *TOY, "--out", str(d), "--resume"])
     finally:
-        cli._restore_signals()
+        for s, handler in found.items():
+            signal.signal(s, handler)
+        sys.unraisablehook = hook
     assert e.value.code == 128 + signum
     err = capsys.readouterr().err
     assert "Traceback" not in err and "--resume" in err and "2 of 4" in err
