@@ -64,21 +64,21 @@ try:
 except ModuleNotFoundError:  # run from a checkout without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, cli, runner
+from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, command, runner
 
 __all__ = ["EXPERIMENTS", "REGISTRY", "build_parser", "main", "runner"]
 
 
 def build_parser():
     """The parser of this script (the same subcommands as ``aicsm-jax experiment``)."""
-    return cli.build_parser("thesis_experiments.py")
+    return command.build_parser("thesis_experiments.py")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv, args.prog = argv, runner.SCRIPT
-    return cli.main(args)
+    return command.main(args)
 
 
 if __name__ == "__main__":

@@ -123,7 +123,7 @@ def test_layers():
         # only the console's parser reaches into experiments/, for its subcommand
         if not module.startswith(pkg + "experiments"):
             bad = {t for t in targets if t.startswith(pkg + "experiments")}
-            allowed = {pkg + "experiments.cli"}
+            allowed = {pkg + "experiments.command"}
             assert bad <= (allowed if module == pkg + "console.parser" else set())
     assert not graph[pkg + "tasks.protocol"] - {pkg + "_types"}
     # the console sits on top: only the console imports its modules

@@ -392,7 +392,7 @@ def test_preset_on_the_run_command(monkeypatch):
 
 def test_preset_on_the_experiments(monkeypatch):
     from aicsm_jax import learners
-    from aicsm_jax.experiments import cli as ecli
+    from aicsm_jax.experiments import command as ecli
     from aicsm_jax.experiments import runner
     from aicsm_jax.experiments.studies import learner_config
 

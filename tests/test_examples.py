@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from aicsm_jax import cli, export
-from aicsm_jax.experiments import cli as experiments_cli
+from aicsm_jax.experiments import command as experiments_command
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import (
     ResultsError,
@@ -127,7 +127,7 @@ def test_resume_refuses_the_example_with_other_settings(study):
 def test_the_parsers_take_the_factory():
     args = cli.build_parser().parse_args(["run", "--task", FACTORY, "--out", "x"])
     assert args.task == FACTORY
-    p = experiments_cli.build_parser()
+    p = experiments_command.build_parser()
     assert p.parse_args(["active-vs-random", "--task", FACTORY]).task == [FACTORY]
 
 

@@ -225,7 +225,7 @@ def test_ablation_variants_pair_each_es_with_its_power_counterpart():
 
 
 def test_ablation_runs_power_vs_es_at_toy_size(tmp_path):
-    from aicsm_jax.experiments import cli as xcli
+    from aicsm_jax.experiments import command as xcli
     from aicsm_jax.study import load_config
 
     argv = ["ablation", "--task", "toy", "--scale", "small", "--seeds", "2"]

@@ -93,10 +93,10 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     _add_export_scene(sub)
     _add_render(sub)
     if only in (None, "experiment"):
-        from aicsm_jax.experiments import cli as experiments_cli
+        from aicsm_jax.experiments import command as experiments_command
 
         # aicsm-jax experiment NAME ...
-        experiments_cli.add_parser(sub, COMMANDS["experiment"])
+        experiments_command.add_parser(sub, COMMANDS["experiment"])
     else:
         sub.add_parser("experiment", help=COMMANDS["experiment"])
     return p

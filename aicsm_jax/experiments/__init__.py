@@ -46,7 +46,7 @@ def _registry() -> dict[str, Experiment]:
 
 def __getattr__(name: str):
     """``REGISTRY``, ``EXPERIMENTS`` and ``Experiment`` are made on first use, so
-    that importing ``aicsm_jax.experiments.cli`` (the parser) imports no
+    that importing ``aicsm_jax.experiments.command`` (the parser) imports no
     experiment module, nor JAX."""
     if name == "REGISTRY":
         value = _registry()
