@@ -23,6 +23,16 @@ from __future__ import annotations
 import argparse
 import re
 
+# LearnerConfig fields whose flags predate the generated ones: the old name is
+# kept (and shown first), the field's own name works too.
+LEARNER_LEGACY_FLAGS = {
+    "n_updates": "--updates",
+    "n_init_updates": "--init-updates",
+    "n_rollouts": "--rollouts",
+    "csm_kernel": "--kernel",
+    "csm_selection": "--selection",
+}
+
 
 def table() -> dict:
     """The stored table (imports nothing heavy)."""
@@ -46,6 +56,16 @@ def preset_arg(text: str) -> str:
             f"invalid choice: {text!r} (choose from {', '.join(sorted(PRESETS))})"
         )
     return text
+
+
+def flag_error(msg: str, fields) -> str:
+    """A dataclass's refusal in the console's words: the field of ``fields``
+    it starts with (``horizon must be ...``) becomes its flag (``--horizon
+    must be ...``); another message is left as it is."""
+    field, _, rest = msg.partition(" ")
+    if field in fields and rest:
+        return f"--{field.replace('_', '-')} {rest}"
+    return msg
 
 
 def docstring_attributes(cls) -> dict[str, str]:
@@ -104,7 +124,15 @@ def _plain(text: str) -> str:
 
 
 def add_dataclass_flags(
-    parser, name: str, rows: list[dict], legacy=None, several=()
+    parser,
+    name: str,
+    rows: list[dict],
+    legacy=None,
+    several=(),
+    *,
+    only=None,
+    given=None,
+    types=None,
 ) -> list[str]:
     """Adds one flag per field of a dataclass, from its rows of the flag table
     (this module's ``table``: kind, choices, docstring, default), helped by its
@@ -116,39 +144,60 @@ def add_dataclass_flags(
     flags (``derived_defaults``): it parses to None. A field in ``several``
     with choices takes a comma-separated list of them and parses to a tuple
     (its default too).
+
+    Args:
+      only: the fields to add, in the rows' order (default: every one).
+      given: field -> (parsed default, shown default) where a flag not given
+        parses to something else than the field's default (e.g. None: the
+        command, or an experiment's preset, decides).
+      types: field -> (argparse type, metavar) in place of the row's kind
+        (e.g. ``preset_arg``, which imports the presets only when given).
     """
-    legacy = legacy or {}
-    group = parser.add_argument_group(f"{name} (every field)")
+    legacy, given, types = legacy or {}, given or {}, types or {}
+    title = f"{name} (every field)" if only is None else name
+    group = parser.add_argument_group(title)
     names = []
     for row in rows:
         field = row["name"]
+        if only is not None and field not in only:
+            continue
         flags = [f"--{field.replace('_', '-')}"]
         if field in legacy:
             flags.insert(0, legacy[field])
-        kw: dict = {"dest": field}
-        if row["kind"] == "choices":
-            kw["choices"] = list(row["choices"])
-            kw["type"] = str
-        elif row["kind"] == "bool":
-            kw["action"] = argparse.BooleanOptionalAction
-        else:
-            kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
-            kw["metavar"] = row["kind"].upper()
-        if "shown" in row:
-            shown = row["shown"]
-            kw["default"] = None
-        else:
-            shown = row["default"]
-            kw["default"] = row["default"]
-        kw["help"] = f"{_plain(row['doc'])} (default: {shown})"
-        if "choices" in kw and "metavar" not in kw:
-            kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
+        kw = _flag_kwargs(row, given.get(field), types.get(field))
         if field in several and "choices" in kw:
             kw["type"] = comma_list(flags[-1], kw.pop("choices"))
             kw["metavar"] += "[,...]"
         group.add_argument(*flags, **kw)
         names.append(field)
     return names
+
+
+def _flag_kwargs(row: dict, given: tuple | None, typed: tuple | None) -> dict:
+    """``add_argument``'s keywords of one row (see ``add_dataclass_flags``)."""
+    kw: dict = {"dest": row["name"]}
+    if typed is not None:
+        kw["type"], kw["metavar"] = typed
+    elif row["kind"] == "choices":
+        kw["choices"] = list(row["choices"])
+        kw["type"] = str
+    elif row["kind"] == "bool":
+        kw["action"] = argparse.BooleanOptionalAction
+    else:
+        kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
+        kw["metavar"] = row["kind"].upper()
+    if given is not None:
+        kw["default"], shown = given
+    elif "shown" in row:
+        shown = row["shown"]
+        kw["default"] = None
+    else:
+        shown = row["default"]
+        kw["default"] = row["default"]
+    kw["help"] = f"{_plain(row['doc'])} (default: {shown})"
+    if "choices" in kw and "metavar" not in kw:
+        kw["metavar"] = "{" + ",".join(map(str, kw["choices"])) + "}"
+    return kw
 
 
 def comma_list(flag: str, choices: list):

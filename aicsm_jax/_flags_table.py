@@ -1,4 +1,4 @@
-"""Written by python -m aicsm_jax._flags (see there); do not edit."""
+"""Written by python -m aicsm_jax.experiments.flag_table; do not edit."""
 
 TABLE = {
     "learner_config": [
@@ -229,6 +229,71 @@ TABLE = {
             "history's ``task`` records the first pick (1 = the "
             "thesis).",
             "default": 1,
+        },
+    ],
+    "task_options": [
+        {
+            "name": "seed",
+            "kind": "int",
+            "doc": "base seed, in [0, 2**32); seed i's key is "
+            "fold_in(PRNGKey(seed), i).",
+            "default": 0,
+        },
+        {
+            "name": "horizon",
+            "kind": "float",
+            "doc": "episode length, seconds (None: the task's own).",
+            "default": None,
+        },
+        {
+            "name": "batch_mode",
+            "kind": "choices",
+            "choices": ["auto", "vmap", "map"],
+            "doc": "worlds per device: vmap (GPU, and with --backend c), "
+            "map (CPU) or auto.",
+            "default": "auto",
+        },
+        {
+            "name": "backend",
+            "kind": "choices",
+            "choices": ["mjx", "c"],
+            "doc": "physics: MJX (fast on a GPU) or MuJoCo C through a "
+            "callback (fast on a CPU).",
+            "default": "mjx",
+        },
+        {
+            "name": "physics",
+            "kind": "choices",
+            "choices": ["default", "fast", "it1", "warp"],
+            "doc": "solver settings of the scene (docs/scenes.md): a "
+            "``scene.PHYSICS_PRESETS`` name or a dict of "
+            "``PHYSICS_KEYS`` overrides (None: the scene files' "
+            "own).",
+            "default": None,
+        },
+        {
+            "name": "impl",
+            "kind": "choices",
+            "choices": ["jax", "warp"],
+            "doc": "MJX's implementation: jax (MJX-JAX) or warp (MuJoCo "
+            "Warp, NVIDIA GPUs, pip install -e '.[warp]') (None: "
+            "jax).",
+            "default": None,
+        },
+        {
+            "name": "toy_params",
+            "kind": "int",
+            "doc": "policy size of the toy task (None: its default).",
+            "default": 4,
+        },
+        {
+            "name": "preset",
+            "kind": "str",
+            "doc": "the learners' named preset (``LearnerConfig.preset``, "
+            "docs/design.md; None: the defaults); the experiment's "
+            "own settings (rollouts, Delta, ...) and variants go on "
+            "top.",
+            "default": None,
         },
     ],
     "learner_presets": ["thesis"],

@@ -14,24 +14,62 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
+from typing import Literal
+
+BatchMode = Literal["auto", "vmap", "map"]
+Backend = Literal["mjx", "c"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class TaskOptions:
-    """Options of every experiment: the task and how its physics runs."""
+    """Options of every experiment: the task and how its physics runs.
 
-    seed: int = 0  # base seed; seed i's key is fold_in(PRNGKey(seed), i)
-    horizon: float | None = None  # episode length, s (task default if None)
-    batch_mode: str = "auto"  # worlds per device: vmap, map or auto
-    backend: str = "mjx"  # physics: "mjx" or "c" (MuJoCo C through a callback)
-    # solver settings: a scene.PHYSICS_PRESETS name or a dict of PHYSICS_KEYS
-    # overrides (None: the scene files' own)
+    Their flags (``--seed``, ``--horizon``, ...) are made from these fields and
+    this docstring by ``aicsm_jax._flags``, for ``aicsm-jax run`` and the
+    experiments alike.
+
+    Attributes:
+      seed: base seed, in [0, 2**32); seed i's key is fold_in(PRNGKey(seed), i).
+      horizon: episode length, seconds (None: the task's own).
+      batch_mode: worlds per device: vmap (GPU, and with --backend c), map
+        (CPU) or auto.
+      backend: physics: MJX (fast on a GPU) or MuJoCo C through a callback
+        (fast on a CPU).
+      physics: solver settings of the scene (docs/scenes.md): a
+        ``scene.PHYSICS_PRESETS`` name or a dict of ``PHYSICS_KEYS`` overrides
+        (None: the scene files' own).
+      impl: MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA
+        GPUs, pip install -e '.[warp]') (None: jax).
+      toy_params: policy size of the toy task (None: its default).
+      preset: the learners' named preset (``LearnerConfig.preset``,
+        docs/design.md; None: the defaults); the experiment's own settings
+        (rollouts, Delta, ...) and variants go on top.
+    """
+
+    seed: int = 0
+    horizon: float | None = None
+    batch_mode: BatchMode = "auto"
+    backend: Backend = "mjx"
     physics: str | dict | None = None
-    impl: str | None = None  # MJX's implementation: "jax" or "warp" (None: jax)
-    toy_params: int | None = 4  # policy size of the toy task (None: its default)
-    # the learners' named preset (LearnerConfig.preset; None: the defaults); the
-    # experiment's own settings (rollouts, Delta, ...) and variants go on top
+    impl: str | None = None
+    toy_params: int | None = 4
     preset: str | None = None
+
+    def __post_init__(self) -> None:
+        check_numbers(self)
+
+
+def check_numbers(o: TaskOptions) -> None:
+    """Raises ValueError, naming the field, for a seed outside 32 bits, a
+    horizon that is not a finite number > 0 or a toy size outside [1, 2**31):
+    the one check of these numbers, whether they come from flags or code."""
+    if not 0 <= o.seed < 2**32:
+        raise ValueError(f"seed must lie in [0, 2**32 - 1], got {o.seed}")
+    if o.horizon is not None and not (math.isfinite(o.horizon) and o.horizon > 0):
+        raise ValueError(f"horizon must be a finite number > 0, got {o.horizon}")
+    if o.toy_params is not None and not 1 <= o.toy_params < 2**31:
+        raise ValueError(f"toy_params must lie in [1, 2**31 - 1], got {o.toy_params}")
 
 
 def task_kwargs(name: str, o) -> dict:

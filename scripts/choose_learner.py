@@ -37,16 +37,14 @@ from pathlib import Path
 from aicsm_jax.experiments import ablation
 from aicsm_jax.experiments import choice_stages as cs
 from aicsm_jax.io import write_json, write_text
-from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.study import ResultsError
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def parse(argv=None):
-    import argparse
+    from aicsm_jax import _flags
 
-    d = LearnerConfig()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--stage", type=int, choices=[1, 2])
@@ -70,14 +68,28 @@ def parse(argv=None):
     p.add_argument("--cache-dir", default=None, help="XLA compilation cache")
     # the design's settings; other values only for a toy-size check
     p.add_argument("--task", nargs="+", default=list(cs.TASKS))
-    p.add_argument("--seeds", type=int, default=100, help="seeds per block")
-    p.add_argument("--updates", type=int, default=40)
-    p.add_argument("--init-updates", type=int, default=None)
-    p.add_argument("--rollouts", type=int, default=10)
-    p.add_argument("--gp-steps", type=int, default=d.gp_steps)
-    p.add_argument("--gp-restarts", type=int, default=d.gp_restarts)
+    p.add_argument(
+        "--seeds",
+        "--n-seeds",
+        dest="seeds",
+        type=int,
+        default=100,
+        help="seeds per block (StudySpec.n_seeds)",
+    )
+    # the learner's and the task's quantities: their flags, help and aliases
+    # from the one generator (aicsm_jax._flags), the design's defaults
+    _flags.add_dataclass_flags(
+        p,
+        "LearnerConfig",
+        _flags.table()["learner_config"],
+        _flags.LEARNER_LEGACY_FLAGS,
+        only=("n_updates", "n_init_updates", "n_rollouts", "gp_steps", "gp_restarts"),
+        given={"n_init_updates": (None, "the task's, 6 / 5")},
+    )
     p.add_argument("--chunk", type=int, default=None, help="updates per checkpoint")
-    p.add_argument("--toy-params", type=int, default=4)
+    _flags.add_dataclass_flags(
+        p, "TaskOptions", _flags.table()["task_options"], only=("toy_params",)
+    )
     p.add_argument(
         "--factors",
         nargs="+",
@@ -89,7 +101,7 @@ def parse(argv=None):
 
 
 def settings_of(a, confirm: bool) -> dict:
-    per = {t: {"seeds": a.seeds, "updates": a.updates} for t in a.task}
+    per = {t: {"seeds": a.seeds, "updates": a.n_updates} for t in a.task}
     tasks = list(a.task)
     if confirm and "toy" not in tasks:  # a toy-size check runs the toy task alone
         for t, kw in cs.CONFIRM_EXTRA.items():
@@ -99,9 +111,9 @@ def settings_of(a, confirm: bool) -> dict:
     return {
         "tasks": tasks,
         "per_task": per,
-        "init_updates": a.init_updates,
+        "init_updates": a.n_init_updates,
         "delta": 2,
-        "rollouts": a.rollouts,
+        "rollouts": a.n_rollouts,
         "gp_steps": a.gp_steps,
         "gp_restarts": a.gp_restarts,
         "chunk": a.chunk,
@@ -135,7 +147,7 @@ def merged(a, plan: dict, folder: Path, name: str) -> tuple[dict, dict]:
 def stage1_outcome(a) -> tuple[dict, dict, dict]:
     """Stage 1's plan (as run), table and screening, from its summaries."""
     plan, data = merged(a, plan_of(a, 1), Path(a.stage1 or a.summaries), "stage1")
-    table = ablation.outcome_table(data, a.updates)
+    table = ablation.outcome_table(data, a.n_updates)
     return plan, table, cs.screen(table, cs.stage1_levels(a.factors))
 
 
@@ -262,7 +274,7 @@ def decide(a, plan: dict, name: str) -> None:
         )
     elif plan["stage"] == 2:
         plan, data = merged(a, plan, folder, name)
-        table = ablation.outcome_table(data, a.updates)
+        table = ablation.outcome_table(data, a.n_updates)
         decision = ablation.choose(table)
         md = ablation.choice_markdown(table, decision)
         tail = decision["why"]

@@ -118,24 +118,44 @@ def run(physics: str, out: str, n_seeds: int, updates: int) -> None:
     run_study(spec, out, progress=lambda line: print(line, flush=True))
 
 
+def _add_seeds(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--seeds",
+        "--n-seeds",
+        dest="seeds",
+        type=int,
+        default=N_SEEDS,
+        help=f"seeds compared (StudySpec.n_seeds) (default: {N_SEEDS})",
+    )
+
+
 def main(argv=None) -> int:
+    from aicsm_jax import _flags
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run the candidate study here")
     r.add_argument("--physics", required=True, help="preset name or JSON overrides")
     r.add_argument("--out", required=True)
-    r.add_argument("--seeds", type=int, default=N_SEEDS)
-    r.add_argument("--updates", type=int, default=UPDATES)
+    _add_seeds(r)
+    _flags.add_dataclass_flags(  # the learner's --updates, by the one generator
+        r,
+        "LearnerConfig",
+        _flags.table()["learner_config"],
+        _flags.LEARNER_LEGACY_FLAGS,
+        only=("n_updates",),
+        given={"n_updates": (UPDATES, UPDATES)},
+    )
     c = sub.add_parser("compare", help="apply the criterion")
     c.add_argument("--reference", required=True, help="a finished study folder")
     c.add_argument("--candidate", required=True, help="a finished study folder")
-    c.add_argument("--seeds", type=int, default=N_SEEDS)
+    _add_seeds(c)
     c.add_argument("--json", default=None, help="write the verdict here too")
     a = p.parse_args(argv)
     if a.cmd == "run":
-        if a.seeds < 2 or a.updates < 1:
+        if a.seeds < 2 or a.n_updates < 1:
             p.error("--seeds must be >= 2 and --updates >= 1")
-        run(a.physics, a.out, a.seeds, a.updates)
+        run(a.physics, a.out, a.seeds, a.n_updates)
         return 0
     res = compare(a.reference, a.candidate, a.seeds)
     for key in ("sp_exp", "success_rate"):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from aicsm_jax._cache import compile_cache
 from aicsm_jax.console import options
-from aicsm_jax.console.errors import check_out, fail, number_flags, os_error
+from aicsm_jax.console.errors import check_out, fail, os_error
 from aicsm_jax.console.signals import Signals
 
 
@@ -20,7 +20,7 @@ def cmd_run(args) -> int:
     from aicsm_jax.tasks import TaskError
 
     check_out(args.out)
-    number_flags(args, {"horizon": ("--horizon", 0.0, True)})
+    options.check_task_flags(args)
     options.pick_backend(args)
     try:
         cfg = options.learner_config(args)

@@ -20,7 +20,7 @@ def cmd_rollout(args) -> int:
     from aicsm_jax.machine import check_rollout
     from aicsm_jax.tasks import base, protocol
 
-    number_flags(args, {"horizon": ("--horizon", 0.0, True)})
+    options.check_task_flags(args)
     options.pick_backend(args)
     task = options.make_task(args.task, options.task_kwargs(args))
     theta = options.load_policy(task, args.policy)
@@ -97,9 +97,8 @@ def cmd_render(args) -> int:
     if args.frames < 1:
         fail(f"--frames must be >= 1, got {args.frames}")
     check_out(args.out)
-    number_flags(
-        args, {"horizon": ("--horizon", 0.0, True), "tau": ("--tau", None, False)}
-    )
+    options.check_task_flags(args, ("horizon",))
+    number_flags(args, {"tau": ("--tau", None, False)})
     if (args.study is None) == (args.task is None):
         fail("give --task (with --policy) or --study (with --seed)")
     if args.allow_code and args.study is None:

@@ -48,6 +48,8 @@ def apply_preset(args) -> None:
 
 
 def learner_config(args):
+    """The ``LearnerConfig`` of ``run``'s flags: the --preset's values under
+    the flags given, derived defaults (``n_best``) filled in."""
     from aicsm_jax.learners import LearnerConfig
 
     apply_preset(args)
@@ -63,18 +65,40 @@ def learner_config(args):
     return LearnerConfig(**kw)
 
 
+def check_task_flags(args, names: tuple[str, ...] | None = None) -> None:
+    """Refuses, in one line naming the flag, task flags that ``TaskOptions``
+    refuses (its ``check_numbers``: the one place these numbers are checked).
+
+    Args:
+      names: the TaskOptions fields that are task flags of this command
+        (default: every one it has).
+    """
+    from aicsm_jax.task_options import TaskOptions
+
+    fields = [f.name for f in dataclasses.fields(TaskOptions)]
+    given = {
+        name: getattr(args, name)
+        for name in (fields if names is None else names)
+        if getattr(args, name, None) is not None
+    }
+    try:
+        TaskOptions(**given)
+    except ValueError as e:
+        fail(_flags.flag_error(str(e), fields))
+
+
 def task_kwargs(args) -> dict:
     """``make_task`` keyword arguments of the task flags, by the one helper."""
     from aicsm_jax import task_options
 
-    fields = dataclasses.fields(
-        task_options.TaskOptions
-    )  # a flag not given keeps its default
-    names = [f.name for f in fields if getattr(args, f.name, None) is not None]
-    # toy_params=None: the toy task's own default, as studies made before
-    o = task_options.TaskOptions(
-        toy_params=None, **{k: getattr(args, k) for k in names}
-    )
+    # the fields that reach make_task; a flag not given keeps its default
+    fields = ("horizon", "backend", "physics", "impl", "toy_params")
+    given = {k: getattr(args, k) for k in fields if getattr(args, k, None) is not None}
+    try:
+        # toy_params=None: the toy task's own default, as studies made before
+        o = task_options.TaskOptions(**{"toy_params": None, **given})
+    except ValueError as e:
+        fail(_flags.flag_error(str(e), fields))
     try:
         return task_options.task_kwargs(args.task, o)
     except ValueError as e:

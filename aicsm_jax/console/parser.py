@@ -34,21 +34,6 @@ TAU_HELP = (
 HORIZON_HELP = "episode length, seconds (default: the task's own)"
 STUDY_DIRS_HELP = "study folders, the --out of aicsm-jax run (one or more)"
 
-BACKEND_HELP = (
-    "physics: MJX (fast on a GPU) or MuJoCo C (fast on a CPU) (default: mjx "
-    "where JAX sees a GPU, c on a machine without one)"
-)
-
-# LearnerConfig fields whose flags predate the generated ones: the old name is
-# kept (and shown first), the field's own name works too.
-LEGACY_FLAGS = {
-    "n_updates": "--updates",
-    "n_init_updates": "--init-updates",
-    "n_rollouts": "--rollouts",
-    "csm_kernel": "--kernel",
-    "csm_selection": "--selection",
-}
-
 # Why MJX-Warp is opt-in (docs/design.md, "MJX's two implementations").
 WARP_NOTE = (
     "note: --impl warp is not the default: MJX-Warp passes the parity tests on "
@@ -102,19 +87,26 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
-def _add_physics_flag(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--physics",
-        choices=_flags.table()["physics_presets"],
-        default=None,
-        help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
-    )
-    p.add_argument(
-        "--impl",
-        choices=_flags.table()["impls"],
-        default=None,
-        help="MJX's implementation: jax (MJX-JAX) or warp (MuJoCo Warp, NVIDIA "
-        "GPUs, pip install -e '.[warp]') (default: jax)",
+# TaskOptions flags not given parse to None: the command decides (the machine's
+# backend, the task's horizon, the scene's solver settings).
+_TASK_NOT_GIVEN = {
+    "horizon": (None, "the task's own"),
+    "batch_mode": (None, "vmap with --backend c, else auto"),
+    "backend": (None, "mjx where JAX sees a GPU, c on a machine without one"),
+    "physics": (None, "the scene's"),
+    "impl": (None, "jax"),
+}
+
+
+def _add_task_flags(p: argparse.ArgumentParser, only: tuple[str, ...]) -> None:
+    """The ``TaskOptions`` flags ``only`` names, through the one generator (the
+    experiments' parser makes the same flags from the same rows)."""
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=only,
+        given=_TASK_NOT_GIVEN,
     )
 
 
@@ -132,22 +124,18 @@ def _add_run(sub) -> None:
         metavar="TASK",
         help=f"{TASK_HELP} (default: ball_in_cup)",
     )
-    r.add_argument("--seeds", type=int, default=2, help="independent runs (default: 2)")
     r.add_argument(
-        "--seed", type=int, default=0, help="base seed, in [0, 2**32) (default: 0)"
+        "--seeds",
+        "--n-seeds",
+        dest="seeds",
+        type=int,
+        default=2,
+        help="independent runs (StudySpec.n_seeds) (default: 2)",
     )
-    r.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
     r.add_argument(
         "--chunk", type=int, default=5, help="updates per checkpoint (default: 5)"
     )
-    r.add_argument(
-        "--batch-mode",
-        choices=["auto", "vmap", "map"],
-        default=None,
-        help="seeds per device: vmap (GPU, and with --backend c), map (CPU)",
-    )
-    r.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
-    _add_physics_flag(r)
+    _add_task_flags(r, ("seed", "horizon", "batch_mode", "backend", "physics", "impl"))
     _add_run_output(r)
     _add_run_learner(r)
     r.set_defaults(fn=cmd_run)
@@ -196,7 +184,7 @@ def _add_run_learner(r: argparse.ArgumentParser) -> None:
         r,
         "LearnerConfig",
         _flags.table()["learner_config"],
-        LEGACY_FLAGS,
+        _flags.LEARNER_LEGACY_FLAGS,
         several=("learner",),
     )
     r.add_argument(
@@ -261,9 +249,7 @@ def _add_rollout(sub) -> None:
         help="'demo' (the task's demonstration) or a .npy file of the policy's "
         "parameters (default: demo)",
     )
-    ro.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
-    ro.add_argument("--backend", choices=["mjx", "c"], default=None, help=BACKEND_HELP)
-    _add_physics_flag(ro)
+    _add_task_flags(ro, ("horizon", "backend", "physics", "impl"))
     ro.set_defaults(fn=cmd_rollout)
 
 
@@ -288,8 +274,7 @@ def _add_export_scene(sub) -> None:
         required=True,
         help=f"{TAU_HELP}; several for a task of several parameters",
     )
-    es.add_argument("--horizon", type=float, default=None, help=HORIZON_HELP)
-    _add_physics_flag(es)
+    _add_task_flags(es, ("horizon", "physics", "impl"))
     es.add_argument("--out", required=True, help="the .mjb file")
     es.set_defaults(fn=cmd_export_scene, backend="c")
 

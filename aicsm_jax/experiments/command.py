@@ -10,12 +10,13 @@ The parser reads them from the flag table (``aicsm_jax._flags``), so parsing and
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 
 from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
-from aicsm_jax.task_options import default_backend, task_arg
+from aicsm_jax.task_options import TaskOptions, default_backend, task_arg
 
 _TABLE = _flags.table()
 # Where experiments write unless --out names a folder: one of the user's, beside
@@ -43,7 +44,24 @@ HELPS = {
 }
 
 
+# TaskOptions flags not given parse to None: the --scale preset's value stays
+# (runner.resolve_options); the help shows the presets' own.
+_NOT_GIVEN = {
+    "seed": (None, 0),
+    "horizon": (None, "the task's own"),
+    "batch_mode": (None, "auto"),
+    "backend": (None, "mjx"),
+    "physics": (None, "the scene's"),
+    "impl": (None, "jax"),
+    "toy_params": (None, "the preset's"),
+    "preset": (None, "none, the defaults"),
+}
+
+
 def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
+    """Every experiment's flags: which tasks, how large, where, the task options
+    (``TaskOptions``, through the one generator), what to do, then the
+    experiment's own (``all``: ``--every-task`` instead)."""
     p.add_argument(
         "--task",
         nargs="+",
@@ -67,44 +85,33 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         help=f"output folder, a folder of yours (default: {DEFAULT_OUT}; the "
         "repository's committed results/ is written only when named)",
     )
-    p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
-    p.add_argument("--horizon", type=float, default=None, help="episode length, s")
-    p.add_argument(
-        "--batch-mode",
-        choices=["auto", "vmap", "map"],
-        default=None,
-        help="worlds per device: vmap (GPU, and with --backend c), map (CPU) "
-        "(default: auto)",
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _TABLE["task_options"],
+        given=_NOT_GIVEN,
+        types={"preset": (_flags.preset_arg, _flags.preset_metavar())},
     )
-    p.add_argument(
-        "--backend",
-        choices=["mjx", "c"],
-        default=None,
-        help="physics: MJX (GPU) or MuJoCo C through a callback (CPU)",
-    )
-    p.add_argument(
-        "--physics",
-        choices=_TABLE["physics_presets"],
-        default=None,
-        help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
-    )
-    p.add_argument(
-        "--impl",
-        choices=_TABLE["impls"],
-        default=None,
-        help="MJX's implementation: jax or warp (MuJoCo Warp, NVIDIA GPUs)",
-    )
-    p.add_argument(
-        "--toy-params", type=int, default=None, help="policy size of the toy task"
-    )
-    p.add_argument(
-        "--preset",
-        type=_flags.preset_arg,
-        metavar=_flags.preset_metavar(),
-        default=None,
-        help="the learners' named preset (LearnerConfig.preset, docs/design.md); "
-        "each experiment's own settings and variants go on top",
-    )
+    _add_actions(p)
+    _add_time_model(p)
+    if name is None:
+        first_only = [
+            n for n, e in _TABLE["experiments"].items() if e["first_task_only"]
+        ]
+        p.add_argument(
+            "--every-task",
+            action="store_true",
+            help="also run the experiments that all runs on the first --task only "
+            f"(those the thesis ran on ball-in-a-cup alone: {', '.join(first_only)}) "
+            "on every task",
+        )
+        return
+    _add_own(p, name)
+
+
+def _add_actions(p: argparse.ArgumentParser) -> None:
+    """What to do with the runs: recompute, go on past divergence, re-analyse,
+    only plan; the compilation cache."""
     p.add_argument("--force", action="store_true", help="recompute finished results")
     p.add_argument(
         "--allow-divergence",
@@ -134,37 +141,43 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
         action="store_true",
         help="do not keep compiled programs on disk",
     )
+
+
+def _add_time_model(p: argparse.ArgumentParser) -> None:
+    """``--dry-run``'s time model (``runner.STEP_MS`` and friends)."""
+    model = _TABLE["time_model"]
     p.add_argument(
         "--step-ms",
         type=float,
-        default=_TABLE["time_model"]["step_ms"],
+        default=model["step_ms"],
         help="--dry-run time model of MJX: ms per physics step of a small batch",
     )
     p.add_argument(
         "--world-us",
         type=float,
-        default=_TABLE["time_model"]["world_us"],
+        default=model["world_us"],
         help="--dry-run time model of MJX: extra us per step per world in a batch",
     )
     p.add_argument(
         "--c-step-us",
         type=float,
-        default=_TABLE["time_model"]["c_step_us"],
+        default=model["c_step_us"],
         help="--dry-run time model of --backend c: us per physics step and world",
     )
-    if name is None:
-        p.add_argument(
-            "--every-task",
-            action="store_true",
-            help="also run the experiments that all runs on the first --task only "
-            "(those the thesis ran on ball-in-a-cup alone: "
-            + ", ".join(
-                n for n, e in _TABLE["experiments"].items() if e["first_task_only"]
-            )
-            + ") on every task",
-        )
-        return
-    p.add_argument("--seeds", type=int, default=None, help=HELPS["seeds"])
+
+
+def _add_own(p: argparse.ArgumentParser, name: str) -> None:
+    """The fields of experiment ``name``'s options beyond ``TaskOptions``; not
+    given, each keeps the ``--scale`` preset's value. ``--seeds`` is also
+    ``--n-seeds`` (``aicsm-jax run``'s and ``StudySpec.n_seeds``' quantity)."""
+    p.add_argument(
+        "--seeds",
+        "--n-seeds",
+        dest="seeds",
+        type=int,
+        default=None,
+        help=HELPS["seeds"],
+    )
     for field, kind in _TABLE["experiments"][name]["fields"]:
         if field == "seeds":
             continue
@@ -208,24 +221,29 @@ def add_parser(subparsers, help: str) -> None:
 
 
 def check_numbers(args: argparse.Namespace) -> None:
-    """Exits with one line for a numeric flag out of its range or not finite."""
+    """Exits with one line for a numeric flag out of its range or not finite.
+
+    The task options' numbers (``--seed``, ``--horizon``, ``--toy-params``) are
+    checked by ``TaskOptions`` itself; the time model's and the experiment's
+    own counts here, before any experiment module is imported.
+    """
 
     def fail(msg: str):
         raise SystemExit(f"error: {msg}")
 
     if not str(args.out).strip():
         fail(f"--out must name a folder, got {args.out!r}")
-    if args.seed is not None and not 0 <= args.seed < 2**32:
-        fail(f"--seed must lie in [0, 2**32 - 1], got {args.seed}")
+    fields = [f.name for f in dataclasses.fields(TaskOptions)]
+    given = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
+    try:
+        TaskOptions(**given)
+    except ValueError as e:
+        fail(_flags.flag_error(str(e), fields))
     for name in ("step_ms", "world_us", "c_step_us"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):
             fail(f"--{name.replace('_', '-')} must be a finite number >= 0, got {v}")
-    if args.horizon is not None and not (
-        math.isfinite(args.horizon) and args.horizon > 0
-    ):
-        fail(f"--horizon must be a finite number > 0, got {args.horizon}")
-    ints = ["toy_params", "seeds"]
+    ints = ["seeds"]
     if args.exp != "all":
         fields = _TABLE["experiments"][args.exp]["fields"]
         ints += [name for name, kind in fields if kind != "variants"]
