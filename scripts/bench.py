@@ -21,6 +21,7 @@ import json
 import os
 import sys
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -37,7 +38,7 @@ from aicsm_jax.study import (
     seed_keys,
     versions,
 )
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import inspect, make_task
 from aicsm_jax.tasks.c_rollout import cpu_cores
 from aicsm_jax.tasks.scene import PHYSICS_PRESETS, check_physics
 
@@ -92,19 +93,20 @@ def bench_sim(
         # runs it.
         # Warm-up on every tau of the grid (so the timed runs build nothing).
         grid = np.asarray(task.tau_values, np.float32)
-        task.simulate_c(
+        inspect.simulate_c(
+            task,
             np.broadcast_to(thetas[:1], (grid.size, task.n_params)),
             grid,
             n_threads=threads,
         )
-        ctrl, _, _ = task.controls(thetas)
+        ctrl, _, _ = inspect.controls(task, thetas)
         t0 = time.perf_counter()
-        task._c_rollout().run(ctrl, taus, threads)
+        inspect.c_rollout(task).run(ctrl, taus, threads)
         c_time = time.perf_counter() - t0
         c_path_time = float("nan")
         if c_path:
             t0 = time.perf_counter()
-            task.simulate_c(thetas, taus, n_threads=threads)
+            inspect.simulate_c(task, thetas, taus, n_threads=threads)
             c_path_time = time.perf_counter() - t0
         c_sps = B * n_steps / c_time
         row = {
@@ -125,7 +127,8 @@ def bench_sim(
             on_row(out)
         print(
             f"  sim {task_name} B={B:6d}: MJX {mjx_sps / 1e6:7.3f} M steps/s, "
-            f"C({threads} thr) {c_sps / 1e6:6.3f} M steps/s, ratio {mjx_sps / c_sps:6.2f}",
+            f"C({threads} thr) {c_sps / 1e6:6.3f} M steps/s, "
+            f"ratio {mjx_sps / c_sps:6.2f}",
             flush=True,
         )
     return out
@@ -198,7 +201,8 @@ def bench_study(
                 on_row(rows)
             print(
                 f"  study {task_name}/{lrn} seeds={n:5d}: {wall:8.1f} s "
-                f"({wall / n * 1e3:8.1f} ms/seed), final SP {rows[-1]['final_sp_exp']:.3f}",
+                f"({wall / n * 1e3:8.1f} ms/seed), "
+                f"final SP {rows[-1]['final_sp_exp']:.3f}",
                 flush=True,
             )
     return rows
@@ -232,8 +236,7 @@ def bench_study_joint(
         idx = jnp.repeat(jnp.arange(2, dtype=jnp.int32), n)
         init = jax.jit(lambda k, i: batching.batch_map(lambda a: lrn.init(*a), (k, i)))
         state = init(jnp.concatenate([keys, keys]), idx)
-        progs, hists, chunk_s = {}, [], []
-        done = 0
+        progs, hists, chunk_s, done = {}, [], [], 0
         while done < updates:
             m = min(c, updates - done)
             if m not in progs:
@@ -312,27 +315,20 @@ def bench_profile(
     """Times a block of active-learner updates and its pieces (see
     ``aicsm_jax.benchmark.profile_update``)."""
     task = make_task(task_name, backend=backend, **_task_kwargs(horizon, physics or {}))
-    rows = benchmark.profile_update(task, n_seeds, backend)
+    r = benchmark.profile_update(task, n_seeds, backend)
     print(
-        "  profile {} ({}, {} seeds), per update: whole {:.3f} s, rollouts {:.3f} s, "
-        "GP+EISP {:.3f} s, CSM {:.3f} s, GP+EISP share {:.1f}%, model share "
-        "{:.1f}%".format(
-            task_name,
-            backend,
-            n_seeds,
-            rows["whole_update_s"],
-            rows["rollouts_s"],
-            rows["reward_gp_and_eisp_s"],
-            rows["csm_fit_predict_s"],
-            100 * rows["gp_eisp_share"],
-            100 * rows["model_share"],
-        ),
+        f"  profile {task_name} ({backend}, {n_seeds} seeds), per update: whole "
+        f"{r['whole_update_s']:.3f} s, rollouts {r['rollouts_s']:.3f} s, GP+EISP "
+        f"{r['reward_gp_and_eisp_s']:.3f} s, CSM {r['csm_fit_predict_s']:.3f} s, "
+        f"GP+EISP share {100 * r['gp_eisp_share']:.1f}%, model share "
+        f"{100 * r['model_share']:.1f}%",
         flush=True,
     )
-    return rows
+    return r
 
 
-def main(argv=None) -> int:
+def _parser() -> argparse.ArgumentParser:
+    """The flags of ``main`` (module doc)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="tiny CPU run (< 2 min)")
     p.add_argument("--out", default=None, help="JSON file for the raw results")
@@ -361,8 +357,7 @@ def main(argv=None) -> int:
         "--physics",
         default="default",
         help=f"solver settings of the scenes: {sorted(PHYSICS_PRESETS)} or a JSON "
-        "object "
-        "of overrides (MJX and MuJoCo C alike)",
+        "object of overrides (MJX and MuJoCo C alike)",
     )
     p.add_argument(
         "--no-c-path",
@@ -394,28 +389,56 @@ def main(argv=None) -> int:
         help="seeds of the profile (with --quick: 2 seeds of the toy task, and "
         "--profile-backend is not used)",
     )
-    args = p.parse_args(argv)
+    return p
+
+
+class _Sizes(NamedTuple):
+    """How big a run is."""
+
+    tasks: list
+    batches: list
+    seeds: list
+    updates: int
+    horizon: float | None
+    model: tuple  # bench_model's seeds, gp_steps, restarts
+    prof_seeds: int
+    repeat: int
+    toy: bool  # the profile and the studies run the toy task
+
+
+def _sizes(a) -> _Sizes:
+    """``--quick`` is CI-sized: the MJX scene at a tiny batch and horizon, the
+    learner parts on the toy task (MJX learners compile for minutes on a CPU)."""
+    tasks = a.tasks.split(",")
+    if a.quick:
+        return _Sizes(tasks[:1], [4], [2], 8, 0.2, (16, 30, 1), 2, 1, True)
+    batches = [int(b) for b in a.batches.split(",")]
+    seeds = [int(s) for s in a.study_seeds.split(",")]
+    z = (a.updates, a.horizon, (256, 100, 2), a.profile_seeds, a.repeat, False)
+    return _Sizes(tasks, batches, seeds, *z)
+
+
+def _run_studies(a, z: _Sizes, physics: dict, on_rows) -> None:
+    """One joint program (``--study-joint``, on ``--study-backend``) or one MJX
+    study per learner; the toy task's defaults with ``--quick``."""
+    head = ("toy" if z.toy else z.tasks[0], z.seeds, z.updates)
+    head += (None if z.toy else z.horizon,)
+    phys, backend = ({}, "mjx") if z.toy else (physics, a.study_backend)
+    if a.study_joint:
+        bench_study_joint(*head, phys, a.study_chunk, on_rows, backend)
+        return
+    learners = tuple(a.study_learners.split(","))
+    bench_study(*head, learners, a.study_out, phys, a.study_chunk, on_rows)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     physics = _physics(args.physics)
     if args.compile_cache:
         jax.config.update("jax_compilation_cache_dir", args.compile_cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
     parts = set(args.parts.split(","))
-    tasks = args.tasks.split(",")
-    prof_task = study_task = None
-    if args.quick:
-        # CI-sized: the MJX scene at a tiny batch and horizon; the learner parts
-        # on the analytic toy task (compiling MJX learners takes minutes on a CPU).
-        batches, seeds, updates, horizon = [4], [2], 8, 0.2
-        model_seeds, gp_steps, restarts, prof_seeds, repeat = 16, 30, 1, 2, 1
-        tasks = tasks[:1]
-        prof_task = study_task = "toy"
-    else:
-        batches = [int(b) for b in args.batches.split(",")]
-        seeds = [int(s) for s in args.study_seeds.split(",")]
-        updates, horizon = args.updates, args.horizon
-        model_seeds, gp_steps, restarts = 256, 100, 2
-        prof_seeds = args.profile_seeds
-        repeat = args.repeat
+    z = _sizes(args)
     report = {
         "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
         "versions": versions(),
@@ -433,25 +456,25 @@ def main(argv=None) -> int:
 
     print(f"device: {report['device']}", flush=True)
     if "sim" in parts:
-        report["sim"] = []
-        for t in tasks:
+        report["sim"], c_path = [], not args.no_c_path
+        for t in z.tasks:
             report["sim"].append({"task": t, "rows": []})
 
             def on_row(res):
                 report["sim"][-1] = res
                 save()
 
-            bench_sim(t, batches, horizon, repeat, physics, not args.no_c_path, on_row)
+            bench_sim(t, z.batches, z.horizon, z.repeat, physics, c_path, on_row)
     if "model" in parts:
-        report["model"] = bench_model(model_seeds, gp_steps, restarts)
+        report["model"] = bench_model(*z.model)
         save()
     if "profile" in parts:
         report["profile"] = bench_profile(
-            prof_task or tasks[0],
-            prof_seeds,
-            None if prof_task else horizon,
-            "mjx" if prof_task else args.profile_backend,
-            {} if prof_task else physics,
+            "toy" if z.toy else z.tasks[0],
+            z.prof_seeds,
+            None if z.toy else z.horizon,
+            "mjx" if z.toy else args.profile_backend,
+            {} if z.toy else physics,
         )
         save()
     if "study" in parts:
@@ -461,30 +484,7 @@ def main(argv=None) -> int:
             report["study"] = rows
             save()
 
-        if args.study_joint:
-            bench_study_joint(
-                study_task or tasks[0],
-                seeds,
-                updates,
-                None if study_task else horizon,
-                {} if study_task else physics,
-                args.study_chunk,
-                on_rows,
-                "mjx" if study_task else args.study_backend,
-            )
-        else:
-            bench_study(
-                study_task or tasks[0],
-                seeds,
-                updates,
-                None if study_task else horizon,
-                tuple(args.study_learners.split(",")),
-                args.study_out,
-                {} if study_task else physics,
-                args.study_chunk,
-                on_rows,
-                "mjx" if study_task else args.study_backend,
-            )
+        _run_studies(args, z, physics, on_rows)
     save()
     print(f"total {report['total_s']:.1f} s", flush=True)
     return 0

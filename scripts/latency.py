@@ -7,13 +7,14 @@ Each configuration (``CONFIGS``: a physics setting plus the XLA flags it needs,
 which JAX reads once per process) runs in its own subprocess, so one that fails
 or hangs costs only its own time limit. Every configuration times the physics
 stage alone on the same prepared controls: the demo policy plus exploration
-noise at random task parameters, planned once, then ``ArmTask.physics_mjx``
-(jitted) or ``ArmTask.physics_c`` (``mujoco.rollout`` on one thread per core).
-A row gives the first call (compile included), the median of ``--repeat`` timed
-calls, ms per batched step (the median over the rollout's physics steps) and
-ns per world-step. Each configuration writes ``<out>/lat_<name>.json`` after
-every row, so a run cut short keeps what it measured; ``<out>/latency.json``
-merges them. A benchmark, not a test: nothing here asserts a speed.
+noise at random task parameters, planned once, then
+``tasks.inspect.physics_mjx`` (jitted) or ``tasks.inspect.physics_c``
+(``mujoco.rollout`` on one thread per core). A row gives the first call
+(compile included), the median of ``--repeat`` timed calls, ms per batched step
+(the median over the rollout's physics steps) and ns per world-step. Each
+configuration writes ``<out>/lat_<name>.json`` after every row, so a run cut
+short keeps what it measured; ``<out>/latency.json`` merges them. A benchmark,
+not a test: nothing here asserts a speed.
 """
 
 from __future__ import annotations
@@ -61,6 +62,36 @@ def _rows_path(out: Path, name: str) -> Path:
     return out / f"lat_{name}.json"
 
 
+def _physics_call(task, phys, ctrl, taus):
+    """The timed call on prepared inputs: ``phys`` (the jitted MJX stage) on
+    device arrays, or with ``phys`` None the MuJoCo C stage on numpy ones."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from aicsm_jax.tasks import inspect
+
+    if phys is None:
+        ctrl_np, taus_np = np.asarray(ctrl, float), np.asarray(taus)
+        return lambda: inspect.physics_c(task, ctrl_np, taus_np)
+    ctrl_j, taus_j = jax.block_until_ready((ctrl, jnp.asarray(taus)))
+    return lambda: jax.block_until_ready(phys(ctrl_j, taus_j))
+
+
+def _timed(call, repeat: int) -> tuple:
+    """(the first call's s, compile included; ``repeat`` timed calls' s; the
+    last call's output)."""
+    t0 = time.perf_counter()
+    out = call()
+    first = time.perf_counter() - t0
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = call()
+        times.append(time.perf_counter() - t0)
+    return first, times, out
+
+
 def worker(a) -> None:
     """Times one configuration at every batch size (this process's XLA flags)."""
     import jax
@@ -69,7 +100,7 @@ def worker(a) -> None:
 
     from aicsm_jax.io import write_json
     from aicsm_jax.study import device_info, versions
-    from aicsm_jax.tasks import make_task
+    from aicsm_jax.tasks import inspect, make_task
     from aicsm_jax.tasks.c_rollout import cpu_cores
 
     physics, xla = CONFIGS[a.worker]
@@ -95,7 +126,9 @@ def worker(a) -> None:
     write_json(path, rec)
     rng = np.random.default_rng(0)
     plan = jax.jit(jax.vmap(task.plan))
-    phys = None if a.worker == "c" else jax.jit(task.physics_mjx)
+    phys = None
+    if a.worker != "c":
+        phys = jax.jit(lambda u, t: inspect.physics_mjx(task, u, t))
     deadline = time.monotonic() + a.budget_s
     for B in a.batches:
         if time.monotonic() > deadline:
@@ -108,25 +141,7 @@ def worker(a) -> None:
             * task.exploration_std()[None]
         )
         ctrl = plan(jnp.asarray(thetas)).ctrl
-        if phys is None:
-            ctrl_np, taus_np = np.asarray(ctrl, float), np.asarray(taus)
-
-            def call():
-                return task.physics_c(ctrl_np, taus_np)
-        else:
-            ctrl_j, taus_j = jax.block_until_ready((ctrl, jnp.asarray(taus)))
-
-            def call():
-                return jax.block_until_ready(phys(ctrl_j, taus_j))
-
-        t0 = time.perf_counter()
-        out = call()
-        first = time.perf_counter() - t0
-        times = []
-        for _ in range(a.repeat):
-            t0 = time.perf_counter()
-            out = call()
-            times.append(time.perf_counter() - t0)
+        first, times, out = _timed(_physics_call(task, phys, ctrl, taus), a.repeat)
         med = float(np.median(times))
         qpos = np.asarray(out.qpos)
         row = {
@@ -142,7 +157,8 @@ def worker(a) -> None:
         rec["rows"].append(row)
         write_json(path, rec)
         print(
-            f"{a.worker:>20s} {B:>6d} worlds: {row['ms_per_batched_step']:8.4f} ms/step "
+            f"{a.worker:>20s} {B:>6d} worlds: "
+            f"{row['ms_per_batched_step']:8.4f} ms/step "
             f"{row['steps_per_s'] / 1e6:7.2f} M steps/s (first {first:.1f} s)",
             flush=True,
         )

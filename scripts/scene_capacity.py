@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from aicsm_jax.io import write_json
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import inspect, make_task
 
 
 def capacity(task_name: str, n_policies: int, seed: int = 0) -> dict:
@@ -38,14 +38,17 @@ def capacity(task_name: str, n_policies: int, seed: int = 0) -> dict:
         * task.exploration_std()[None]
     )
     thetas[0] = task.demo_theta()
-    ctrl = task.controls(thetas)[0]
+    ctrl = inspect.controls(task, thetas)[0]
     max_con = max_efc = 0
     worlds_with_contact = 0
     for b, tau in enumerate(taus):
         m = task.c_model(float(tau))
         d = mujoco.MjData(m)
         mujoco.mj_setState(
-            m, d, task.initial_state_c(float(tau)), mujoco.mjtState.mjSTATE_FULLPHYSICS
+            m,
+            d,
+            inspect.initial_state_c(task, float(tau)),
+            mujoco.mjtState.mjSTATE_FULLPHYSICS,
         )
         touched = False
         for u in ctrl[b]:

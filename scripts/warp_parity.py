@@ -50,6 +50,7 @@ import time
 import mujoco
 import numpy as np
 
+from aicsm_jax.tasks import inspect
 from aicsm_jax.tasks.ball_in_cup import BallInCup
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -57,10 +58,11 @@ THRESHOLDS = (1e-6, 1e-4, 1e-3, 5e-3)
 
 
 def setup(tau: float):
-    """The task, its C model for tau, the initial full-physics state and ctrl (T, nu)."""
+    """The task, its C model for tau, the initial full-physics state and ctrl
+    (T, nu)."""
     task = BallInCup(batch_mode="map")
-    ctrl = task.controls(task.demo_theta()[None])[0][0]
-    return task, task.c_model(tau), task.initial_state_c(tau), ctrl
+    ctrl = inspect.controls(task, task.demo_theta()[None])[0][0]
+    return task, task.c_model(tau), inspect.initial_state_c(task, tau), ctrl
 
 
 def _ball_geom(m):
@@ -90,6 +92,26 @@ def run_c(m, state0, ctrl, n_substeps, perturb=None, round32=False):
     return np.array(sens), np.array(ncon), np.array(niter)
 
 
+def _warp_model(m, opt, warmstart):
+    """MuJoCo Warp's model of m on the current Warp device, with ``opt`` and
+    ``warmstart`` as ``run_warp`` takes them and overflow warnings off."""
+    import mujoco.mjx.third_party.mujoco_warp as mjw
+    import warp as wp
+
+    mw = mjw.put_model(m)
+    opt = {"tolerance": m.opt.tolerance, **(opt or {})}
+    if not warmstart:
+        opt["disableflags"] = int(m.opt.disableflags) | int(mjw.DisableBit.WARMSTART)
+    for k, v in opt.items():
+        cur = getattr(mw.opt, k)
+        if isinstance(cur, wp.array):
+            cur.fill_(v)
+        else:
+            setattr(mw.opt, k, type(cur)(v))
+    mw.opt.warn_overflow = 0
+    return mw
+
+
 def run_warp(m, state0, ctrl, n_substeps, device="cpu", opt=None, warmstart=True):
     """MuJoCo Warp (one world): sensordata per control step, and per physics
     step the contact count, solver iterations and overflow bits.
@@ -106,19 +128,7 @@ def run_warp(m, state0, ctrl, n_substeps, device="cpu", opt=None, warmstart=True
     d = mujoco.MjData(m)
     mujoco.mj_setState(m, d, state0, FULL)
     with wp.ScopedDevice(device):
-        mw = mjw.put_model(m)
-        opt = {"tolerance": m.opt.tolerance, **(opt or {})}
-        if not warmstart:
-            opt["disableflags"] = int(m.opt.disableflags) | int(
-                mjw.DisableBit.WARMSTART
-            )
-        for k, v in opt.items():
-            cur = getattr(mw.opt, k)
-            if isinstance(cur, wp.array):
-                cur.fill_(v)
-            else:
-                setattr(mw.opt, k, type(cur)(v))
-        mw.opt.warn_overflow = 0
+        mw = _warp_model(m, opt, warmstart)
         dw = mjw.put_data(m, d, nconmax=16, njmax=64)
         sens, ncon, niter, bits = [], [], [], []
         for u in ctrl:
@@ -164,11 +174,13 @@ def run_mjx_warp(m, state0, ctrl, n_substeps, cold_start=True):
 
 def run_mjx_jax(task, tau):
     """MJX-JAX (the task's own path), sensordata per control step."""
-    return task.trajectory_mjx(task.demo_theta(), tau)["sensordata"].astype(float)
+    sens = inspect.trajectory_mjx(task, task.demo_theta(), tau)["sensordata"]
+    return sens.astype(float)
 
 
 def deviation(sens, sens_c, n_half):
-    """The parity test's measure: max ball and rim deviation (m), first 0.5 s and all."""
+    """The parity test's measure: max ball and rim deviation (m), over the first
+    0.5 s and over the whole episode."""
     ball = np.linalg.norm(sens[:, 0:3] - sens_c[:, 0:3], axis=1)
     rim = np.linalg.norm(sens[:, 3:6] - sens_c[:, 3:6], axis=1)
     first = {
@@ -208,19 +220,7 @@ def warp_one_step(m, d, device="cpu", opt=None, warmstart=True):
     import warp as wp
 
     with wp.ScopedDevice(device):
-        mw = mjw.put_model(m)
-        opt = {"tolerance": m.opt.tolerance, **(opt or {})}
-        if not warmstart:
-            opt["disableflags"] = int(m.opt.disableflags) | int(
-                mjw.DisableBit.WARMSTART
-            )
-        for k, v in opt.items():
-            cur = getattr(mw.opt, k)
-            if isinstance(cur, wp.array):
-                cur.fill_(v)
-            else:
-                setattr(mw.opt, k, type(cur)(v))
-        mw.opt.warn_overflow = 0
+        mw = _warp_model(m, opt, warmstart)
         dw = mjw.put_data(m, d, nconmax=16, njmax=64)
         mjw.step(mw, dw)
         return (
@@ -348,11 +348,13 @@ def noisy_policies(n, seed, max_contact):
         task.demo_theta()[None]
         + scale * rng.normal(size=(n, task.n_params)) * task.exploration_std()[None]
     ).astype(np.float32)
-    ctrls = task.controls(thetas)[0]
+    ctrls = inspect.controls(task, thetas)[0]
     picked = []
-    for tau, ctrl in zip(taus, ctrls):
+    for tau, ctrl in zip(taus, ctrls, strict=True):
         m = task.c_model(float(tau))
-        _, ncon, _ = run_c(m, task.initial_state_c(float(tau)), ctrl, task.n_substeps)
+        _, ncon, _ = run_c(
+            m, inspect.initial_state_c(task, float(tau)), ctrl, task.n_substeps
+        )
         if (ncon > 0).any():
             picked.append((float(tau), ctrl))
         if len(picked) == max_contact:
@@ -426,7 +428,16 @@ def one_tau(
     return out
 
 
-def main():
+def _dump(out: dict, path: str | None) -> None:
+    """Writes ``out`` to ``path`` (if given), after every run: a run cut short
+    keeps what it measured."""
+    if path:
+        with open(path, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+def _parser() -> argparse.ArgumentParser:
+    """The flags of ``main`` (module doc)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--taus", type=float, nargs="+", default=[37.0])
     p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0")
@@ -469,7 +480,11 @@ def main():
     p.add_argument("--max-contact", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None)
-    a = p.parse_args()
+    return p
+
+
+def main():
+    a = _parser().parse_args()
     if a.step is not None:
         tau = a.taus[0]
         out = {
@@ -479,9 +494,7 @@ def main():
             "iterations": iteration_table(tau, a.step, a.device),
             "scan": step_scan(tau, a.step - 18, a.step + 24, a.device),
         }
-        if a.out:
-            with open(a.out, "w") as f:
-                json.dump(out, f, indent=1)
+        _dump(out, a.out)
         return
     if a.noisy:
         out = {"device": a.device, "mujoco": mujoco.__version__, "noisy": []}
@@ -493,9 +506,7 @@ def main():
                     **one_tau(tau, a.device, a.variants, False, False, False, ctrl),
                 }
             )
-            if a.out:
-                with open(a.out, "w") as f:
-                    json.dump(out, f, indent=1)
+            _dump(out, a.out)
         return
     out = {"device": a.device, "mujoco": mujoco.__version__, "taus": {}}
     for tau in a.taus:
@@ -510,9 +521,7 @@ def main():
             with_mjx_warp=a.mjx_warp,
         )
         print(f"{tau:g} cm: {time.time() - t0:.0f} s", flush=True)
-        if a.out:
-            with open(a.out, "w") as f:
-                json.dump(out, f, indent=1)
+        _dump(out, a.out)
 
 
 if __name__ == "__main__":

@@ -127,4 +127,12 @@ def test_layers():
                 {pkg + "experiments.cli"} if module == pkg + "cli" else set()
             )
     assert not graph[pkg + "tasks.protocol"] - {pkg + "_types"}
+    # a task's config holds checked values: it builds no task, runs no physics
+    assert graph[pkg + "tasks.config"] <= {pkg + "batching", pkg + "tasks.scene"}
+    # the tools' entry points into a task's physics take a task; they build none
+    assert graph[pkg + "tasks.inspect"] <= {
+        pkg + "_types",
+        pkg + "tasks.base",
+        pkg + "tasks.physics",
+    }
     assert pkg + "cli" not in set().union(*graph.values())

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from aicsm_jax import power
-from aicsm_jax.tasks import ball_in_cup, base
+from aicsm_jax.tasks import ball_in_cup, base, inspect
 from aicsm_jax.tasks.ball_in_cup import (
     CUP_DEPTH,
     MAX_JOINT_SPEED,
@@ -311,7 +311,7 @@ def test_demo_catches_at_tau0_and_is_smooth_in_tau(full_task):
 
 def test_cup_follows_the_plan(full_task):
     theta = full_task.demo_theta()
-    out = full_task.simulate_c(theta, 35.0)
+    out = inspect.simulate_c(full_task, theta, 35.0)
     plan = np.asarray(full_task.cup_plan(jnp.asarray(theta)))
     rim = out["sensordata"][0, :, 3:6][:, [0, 2]]
     assert np.max(np.linalg.norm(rim - plan, axis=1)) < 0.03
@@ -336,7 +336,9 @@ def test_power_learns_a_string_length_the_demo_misses(full_task):
     for it in range(11):
         means = np.stack([np.asarray(s.theta) for s in states])
         ok = np.asarray(full_task.rollout_c(means, np.full(n_seeds, tau)).success)
-        first = [f if f is not None or not o else it for f, o in zip(first, ok)]
+        first = [
+            f if f is not None or not o else it for f, o in zip(first, ok, strict=True)
+        ]
         if all(f is not None for f in first):
             break
         samples = []
@@ -349,10 +351,10 @@ def test_power_learns_a_string_length_the_demo_misses(full_task):
         ret = np.asarray(res.reward_exp).reshape(n_seeds, n_rollouts)
         states = [
             power.update(cfg, s, jnp.asarray(x), jnp.asarray(r))
-            for s, x, r in zip(states, samples, ret)
+            for s, x, r in zip(states, samples, ret, strict=True)
         ]
     assert first[0] is not None and first[1] is not None, first
-    assert 1 <= min(first) and max(first) <= 10
+    assert min(first) >= 1 and max(first) <= 10
 
 
 def _load_script(name):

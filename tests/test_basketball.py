@@ -2,8 +2,9 @@
 
 One compiled MJX call (``evaluate_record``: the info and the recorded
 trajectory of 13 worlds over the default 2 s: the throw and the ball's flight
-through the hoop plane, rim bounces included) is shared by the module; it runs twice (the demo at every tau, then bad policies),
-so the file compiles MJX once (about 15 s on a 2-core CPU).
+through the hoop plane, rim bounces included) is shared by the module; it runs
+twice (the demo at every tau, then bad policies), so the file compiles MJX once
+(about 15 s on a 2-core CPU).
 """
 
 import jax
@@ -12,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from aicsm_jax.tasks import base, basketball
+from aicsm_jax.tasks import base, basketball, inspect
 from aicsm_jax.tasks.basketball import Basketball
 
 HORIZON = basketball.HORIZON  # s: the demo's ball crosses at about 1.37 s
@@ -279,7 +280,7 @@ def test_mjx_matches_mujoco_c_over_the_throw(task, demo_run):
     info, qpos = demo_run
     k = int(np.nonzero(task.tau_values == task.tau0)[0][0])
     q_mjx = qpos[k]
-    q_c = task.simulate_c(task.demo_theta(), task.tau0)["qpos"][0]
+    q_c = inspect.simulate_c(task, task.demo_theta(), task.tau0)["qpos"][0]
     n = round(1.0 / basketball.CONTROL_DT)
     m = task.mj_model
     d = mujoco.MjData(m)
@@ -365,7 +366,9 @@ def test_vmap_and_map_batching_agree():
         thetas = jnp.tile(jnp.asarray(t.demo_theta()), (2, 1))
         info, traj = jax.jit(t.evaluate_record)(thetas, taus)
         out[mode] = (jax.tree.map(np.asarray, info), np.asarray(traj.qpos))
-    for a, b in zip(jax.tree.leaves(out["vmap"]), jax.tree.leaves(out["map"])):
+    for a, b in zip(
+        jax.tree.leaves(out["vmap"]), jax.tree.leaves(out["map"]), strict=True
+    ):
         np.testing.assert_allclose(a.astype(float), b.astype(float), atol=1e-5)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aicsm_jax.learners import Learner, LearnerConfig
-from aicsm_jax.tasks import make_task
+from aicsm_jax.tasks import inspect, make_task
 
 
 @pytest.fixture(scope="module", params=["ball_in_cup", "basketball"])
@@ -26,7 +26,7 @@ def test_evaluate_matches_rollout_c_eager_jit_vmap(ctask):
     got = jax.jit(ctask.evaluate)(jnp.asarray(th), jnp.asarray(taus))
     # Same physics; the plan and the score are traced into the calling program,
     # so floats agree to rounding and the booleans exactly.
-    for f, a, b in zip(ref._fields, got, ref):
+    for f, a, b in zip(ref._fields, got, ref, strict=True):
         if np.asarray(b).dtype == bool:
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=f)
         else:
@@ -49,7 +49,8 @@ def test_the_physics_callback_calls_no_jax(ctask):
 
     task = make_task(ctask.name, horizon=0.3)  # fresh: no cached models or states
     taus = task.tau_values[:3]
-    ctrl, _, _ = task.controls(np.broadcast_to(task.demo_theta(), (3, task.n_params)))
+    thetas = np.broadcast_to(task.demo_theta(), (3, task.n_params))
+    ctrl, _, _ = inspect.controls(task, thetas)
     calls = []
 
     def profile(frame, event, arg):
@@ -63,7 +64,7 @@ def test_the_physics_callback_calls_no_jax(ctask):
 
     sys.setprofile(profile)
     try:
-        out = task.physics_c(ctrl, taus)
+        out = inspect.physics_c(task, ctrl, taus)
     finally:
         sys.setprofile(None)
     assert not calls, f"JAX called inside the physics callback: {calls[:5]}"
@@ -135,17 +136,17 @@ def test_cached_pool_and_states_give_the_fresh_rollout_in_any_order(ctask):
         + rng.normal(size=(5, task.n_params)).astype(np.float32)
         * task.exploration_std()[None]
     )
-    ctrl, _, _ = task.controls(th)
+    ctrl, _, _ = inspect.controls(task, th)
     models = [task.c_model(t) for t in taus]
     sub = task.n_substeps
     fresh, _ = mj_rollout.rollout(
         models,
         [mujoco.MjData(models[0]) for _ in range(2)],
-        np.stack([task.initial_state_c(t) for t in taus]),
+        np.stack([inspect.initial_state_c(task, t) for t in taus]),
         np.repeat(ctrl, sub, axis=1),
     )
     fresh = fresh[:, sub - 1 :: sub]
-    cr = task._c_rollout()
+    cr = inspect.c_rollout(task)
     a, _ = cr.run(ctrl, taus, 2)
     b, _ = cr.run(ctrl[::-1], taus[::-1], 2)
     c, _ = cr.run(ctrl, taus, 1)

@@ -13,12 +13,12 @@ MuJoCo C's physics. The same tolerances hold for every one.
 
 Tolerance: 1 mm over the first 0.5 s (the ball swings on a taut string, no
 contact) and 5 mm over the whole 2.5 s episode (string slack and taut again,
-ball-cup contacts: the demo catches at 35 cm). The difference is float32 rounding (about 1e-7 m
-on positions of order 1 m) carried by the dynamics; measured on a 2-core x86
-CPU it stayed below 1e-5 m for the whole episode, so the bounds leave two
-orders of magnitude for other CPUs and XLA versions while staying far below
-what the reward resolves (the cup's 4.5 cm inner radius, the ball's 2 cm
-radius).
+ball-cup contacts: the demo catches at 35 cm). The difference is float32
+rounding (about 1e-7 m on positions of order 1 m) carried by the dynamics;
+measured on a 2-core x86 CPU it stayed below 1e-5 m for the whole episode, so
+the bounds leave two orders of magnitude for other CPUs and XLA versions
+while staying far below what the reward resolves (the cup's 4.5 cm inner
+radius, the ball's 2 cm radius).
 """
 
 import jax.numpy as jnp
@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from aicsm_jax.tasks import inspect
 from aicsm_jax.tasks.ball_in_cup import BallInCup
 from aicsm_jax.tasks.physics import Trajectory
 
@@ -52,9 +53,9 @@ def _c_trajectory(task, theta, tau):
     m = task.c_model(tau)
     d = mujoco.MjData(m)
     mujoco.mj_setState(
-        m, d, task.initial_state_c(tau), mujoco.mjtState.mjSTATE_FULLPHYSICS
+        m, d, inspect.initial_state_c(task, tau), mujoco.mjtState.mjSTATE_FULLPHYSICS
     )
-    ctrl = task.controls(theta)[0][0]
+    ctrl = inspect.controls(task, theta)[0][0]
     rows = []
     for u in ctrl:
         d.ctrl[:] = u
@@ -65,7 +66,7 @@ def _c_trajectory(task, theta, tau):
 
 
 def test_options_are_identical(task):
-    mx = task._mjx.model
+    mx = inspect.mjx_model(task)
     for tau in TAUS:
         opt = task.c_model(tau).opt
         assert float(mx.opt.timestep) == pytest.approx(opt.timestep, rel=1e-6)
@@ -83,7 +84,7 @@ def test_options_are_identical(task):
 def test_mjx_matches_mujoco_c(task, tau):
     theta = task.demo_theta()
     sens_c = _c_trajectory(task, theta, tau)
-    sens_x = task.trajectory_mjx(theta, tau)["sensordata"]
+    sens_x = inspect.trajectory_mjx(task, theta, tau)["sensordata"]
     assert sens_x.shape == sens_c.shape == (task.n_control, 9)
     ball = np.linalg.norm(sens_x[:, 0:3] - sens_c[:, 0:3], axis=1)
     rim = np.linalg.norm(sens_x[:, 3:6] - sens_c[:, 3:6], axis=1)
@@ -98,7 +99,7 @@ def test_episode_rewards_agree(task):
     """Rewards scored from the MJX trajectories agree with the MuJoCo C rollouts."""
     thetas = np.tile(task.demo_theta(), (len(TAUS), 1))
     c = task.rollout_info_c(thetas, TAUS)
-    runs = [task.trajectory_mjx(thetas[0], tau) for tau in TAUS]
+    runs = [inspect.trajectory_mjx(task, thetas[0], tau) for tau in TAUS]
     traj = Trajectory(
         *(jnp.asarray(np.stack([r[k] for r in runs])) for k in Trajectory._fields)
     )

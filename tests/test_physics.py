@@ -52,7 +52,7 @@ def test_a_bit_of_a_later_release_counts_as_broken():
 
 
 def test_the_masks_split_the_enum_exactly():
-    assert LIMIT == int(O.ITERATIONS | O.LS_ITERATIONS)
+    assert int(O.ITERATIONS | O.LS_ITERATIONS) == LIMIT
     assert (int(O.ALL) & BROKEN) == int(O.ALL) & ~LIMIT
     assert (BROKEN & LIMIT) == 0
 
@@ -60,12 +60,12 @@ def test_the_masks_split_the_enum_exactly():
 def test_the_verdict_batches_and_jits_like_the_rollout_uses_it():
     """At 37 cm the probe on an H200 saw only bit 512 (ITERATIONS), on 754 of
     1,250 steps: a batch of such words must give no broken world."""
-    bits = jnp.array(
-        [0, 512, 1024, 1536, 1, 512 | 8, 4, 2048], dtype=jnp.int32
-    )
+    bits = jnp.array([0, 512, 1024, 1536, 1, 512 | 8, 4, 2048], dtype=jnp.int32)
     want = np.array([False, False, False, False, True, True, True, True])
     eager = np.asarray(physics.warp_world_broken(bits, BROKEN))
-    jitted = np.asarray(jax.jit(physics.warp_world_broken, static_argnums=1)(bits, BROKEN))
+    jitted = np.asarray(
+        jax.jit(physics.warp_world_broken, static_argnums=1)(bits, BROKEN)
+    )
     np.testing.assert_array_equal(eager, want)
     np.testing.assert_array_equal(jitted, want)
 

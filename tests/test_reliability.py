@@ -148,17 +148,17 @@ def test_resume_without_checkpoint_is_refused_unless_forced(studies, tmp_path):
 
 # 6 ----------------------------------------------------------------------------------
 def test_c_model_cache_is_bounded():
-    from aicsm_jax.tasks import make_task
+    from aicsm_jax.tasks import inspect, make_task
 
     task = make_task("ball_in_cup", horizon=0.1)
-    task._c_models.maxsize = 3
-    sim = task._c_rollout()
+    inspect.c_models(task).maxsize = 3
+    sim = inspect.c_rollout(task)
     sim._state0.maxsize = 3
     for tau in np.linspace(29.0, 43.0, 8):
         task.c_model(tau)
         sim.state0(tau)
     # the three most recently used are kept
-    assert set(task._c_models) == set(sim._state0) == {39.0, 41.0, 43.0}
+    assert set(inspect.c_models(task)) == set(sim._state0) == {39.0, 41.0, 43.0}
     m = task.c_model(43.0)  # a hit keeps the same model
     assert task.c_model(43.0) is m
 

@@ -1,5 +1,9 @@
 """Tasks: MuJoCo MJX scenes (ball-in-a-cup, basketball) and an analytic toy task.
 
+Each built-in task's module holds its knobs as a frozen config dataclass with
+``default_config()``; ``load(name, config, overrides)`` builds one (the
+registry), ``make_task(name, **kwargs)`` is ``load`` with keyword overrides.
+
 Any object that meets the ``Task`` protocol is a task too (``protocol``):
 ``load_task`` takes a built-in name, ``"package.module:factory"`` or an object.
 """
@@ -7,8 +11,9 @@ Any object that meets the ``Task`` protocol is a task too (``protocol``):
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from importlib import metadata
-from numbers import Real
+from typing import Any
 
 from aicsm_jax.tasks import protocol
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
@@ -43,12 +48,47 @@ def _check_mujoco_pair() -> None:
 _check_mujoco_pair()
 
 
-def make_task(name: str, backend: str = "mjx", impl: str | None = None, **kwargs):
-    """Returns the task called ``name`` built with ``kwargs``.
+def default_config(name: str):
+    """The config the built-in task ``name`` is built with by default: a frozen
+    dataclass (``BallInCupConfig``, ...) of its knobs, each documented there."""
+    return _entry(name)[0]()
+
+
+def load(name: str, config=None, overrides: Mapping[str, Any] | None = None) -> Task:
+    """Returns the built-in task ``name`` built from ``config`` and ``overrides``.
 
     Args:
       name: ``ball_in_cup``, ``basketball``, ``basketball2d`` (basket
         distance x height, a 2-D task parameter) or ``toy``.
+      config: the task's config (``default_config(name)``, or one made from it
+        with ``dataclasses.replace``); None: the default.
+      overrides: fields of the config to replace, e.g. ``{"horizon": 0.5,
+        "backend": "c"}``. ``backend="c"`` wraps the task in
+        ``c_backend.CTask`` (MuJoCo C through a callback; fast on a CPU).
+
+    Raises:
+      ValueError: an unknown name or a bad value of a field.
+      TypeError: a config of another task, an unknown field, or a field of
+        the wrong type.
+    """
+    default, cls = _entry(name)
+    from aicsm_jax.tasks.config import resolve
+
+    cfg = resolve(config, default, overrides)
+    task = cls(cfg)
+    if cfg.backend == "c":
+        from aicsm_jax.tasks.c_backend import CTask
+
+        return CTask(task)
+    return task
+
+
+def make_task(name: str, backend: str = "mjx", impl: str | None = None, **kwargs):
+    """Returns the task called ``name`` built with ``kwargs`` (``load``'s
+    overrides; what a study's spec records as its task keyword arguments).
+
+    Args:
+      name: as ``load``.
       backend: ``mjx`` (MuJoCo MJX in the JAX program; fast on a GPU) or ``c``
         (MuJoCo C through a callback; fast on a CPU), for the MuJoCo tasks.
         The default is ``mjx`` on every machine, so a study's spec names the
@@ -60,51 +100,37 @@ def make_task(name: str, backend: str = "mjx", impl: str | None = None, **kwargs
         default) or ``warp`` (MuJoCo Warp behind MJX's API; an NVIDIA GPU and
         ``pip install 'aicsm-jax[warp]'``). Shorthand for ``physics={"impl":
         ...}``, merged into any ``physics`` given.
+      kwargs: fields of the task's config (``default_config(name)``).
 
     Raises:
       ValueError: for an unknown name, backend or impl.
     """
     if not isinstance(name, str):
         raise TypeError(f"make_task: name must be a task name (str), got {name!r:.60}")
-    if backend not in ("mjx", "c"):
-        raise ValueError(f"backend must be 'mjx' or 'c', got {backend!r}")
-    for k in ("horizon",):  # numbers a task takes (checked by range inside)
-        v = kwargs.get(k)
-        if v is not None and (isinstance(v, bool) or not isinstance(v, Real)):
-            raise TypeError(f"make_task: {k} must be a number, got {v!r:.60}")
+    overrides = dict(kwargs, backend=backend)
     if impl is not None:
-        from aicsm_jax.tasks.scene import IMPLS, check_physics
-
-        if impl not in IMPLS:
-            raise ValueError(f"impl must be one of {list(IMPLS)}, got {impl!r}")
-        if name == "toy":
-            raise ValueError("impl applies to the MuJoCo tasks, not to 'toy'")
-        kwargs["physics"] = {**check_physics(kwargs.get("physics")), "impl": impl}
-    task = _make(name, **kwargs)
-    if backend == "c":
-        from aicsm_jax.tasks.c_backend import CTask
-
-        return CTask(task)
-    return task
+        overrides["impl"] = impl
+    return load(name, overrides=overrides)
 
 
-def _make(name: str, **kwargs) -> Task:
+def _entry(name: str):
+    """(default_config, task class) of a built-in task, imported on first use."""
     if name == "ball_in_cup":
-        from aicsm_jax.tasks.ball_in_cup import BallInCup
+        from aicsm_jax.tasks import ball_in_cup as mod
 
-        return BallInCup(**kwargs)
+        return mod.default_config, mod.BallInCup
     if name == "basketball":
-        from aicsm_jax.tasks.basketball import Basketball
+        from aicsm_jax.tasks import basketball as mod
 
-        return Basketball(**kwargs)
+        return mod.default_config, mod.Basketball
     if name == "basketball2d":
-        from aicsm_jax.tasks.basketball2d import Basketball2D
+        from aicsm_jax.tasks import basketball2d as mod
 
-        return Basketball2D(**kwargs)
+        return mod.default_config, mod.Basketball2D
     if name == "toy":
-        from aicsm_jax.tasks.toy import ToyTask
+        from aicsm_jax.tasks import toy as mod
 
-        return ToyTask(**kwargs)
+        return mod.default_config, mod.ToyTask
     raise ValueError(f"task must be one of {TASK_NAMES}, got {name!r}")
 
 
@@ -174,6 +200,8 @@ __all__ = [
     "TaskError",
     "check_inputs",
     "check_task",
+    "default_config",
+    "load",
     "load_recorded_task",
     "load_task",
     "make_task",

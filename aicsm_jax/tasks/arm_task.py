@@ -14,13 +14,17 @@ subclass provides, for one world:
   recorded ``physics.Trajectory``, pure JAX.
 
 ``ArmTask`` runs them with MJX (``evaluate``, ``rollout``, ``*_info``) or
-MuJoCo C (``evaluate_info_c`` through ``jax.pure_callback``; ``rollout_c``,
-``simulate_c`` eagerly); neither physics stage calls into the other.
+MuJoCo C (``evaluate_info_c`` through ``jax.pure_callback``; ``rollout_c``
+eagerly); neither physics stage calls into the other. Its options are a
+``config.ArmConfig`` (each task's config extends it). What tools need beyond
+the three stages (one physics stage alone, the control sequences, the cached C
+models) is in ``aicsm_jax.tasks.inspect``.
 """
 
 from __future__ import annotations
 
 import copy
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -31,12 +35,34 @@ from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
+from aicsm_jax.tasks.config import ArmConfig
 from aicsm_jax.tasks.physics import CPhysics, MJXPhysics, Plan, Trajectory
 
 
 def ids(m: mujoco.MjModel, kind, names) -> np.ndarray:
     """The ids of the named objects of one kind."""
     return np.array([mujoco.mj_name2id(m, kind, n) for n in names])
+
+
+def _moved(name: str):
+    """A deprecated method that calls ``aicsm_jax.tasks.inspect.<name>``: the
+    inspection entry points left the class, code outside this package may
+    still call them on a task (docs of earlier releases named them)."""
+
+    def method(self, *args, **kwargs):
+        from aicsm_jax.tasks import inspect
+
+        warnings.warn(
+            f"task.{name}(...) is deprecated; use "
+            f"aicsm_jax.tasks.inspect.{name}(task, ...)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(inspect, name)(self, *args, **kwargs)
+
+    method.__name__ = method.__qualname__ = name
+    method.__doc__ = f"Deprecated: ``aicsm_jax.tasks.inspect.{name}(task, ...)``."
+    return method
 
 
 class ArmTask:
@@ -56,14 +82,36 @@ class ArmTask:
         planar_joints: tuple[str, ...],
         physics: dict | None = None,
     ) -> None:
+        """``_setup_config`` from loose options (what a user task on the arm,
+        e.g. examples/reach_task.py, calls)."""
+        cfg = ArmConfig(
+            horizon=horizon,
+            batch_mode=batch_mode,
+            map_batch_size=map_batch_size,
+            physics=physics,
+        )
+        self._setup_config(m, cfg, control_dt, planar_joints)
+
+    def _setup_config(
+        self,
+        m: mujoco.MjModel,
+        cfg: ArmConfig,
+        control_dt: float,
+        planar_joints: tuple[str, ...],
+    ) -> None:
         """Checks the options and reads what both tasks need from the model.
 
-        ``physics`` overrides solver options of the scene (``scene.PHYSICS_KEYS``)
-        for MJX and MuJoCo C alike; ``m`` is copied first when it is given.
+        ``cfg.physics`` (with ``cfg.impl``) overrides solver options of the scene
+        (``scene.PHYSICS_KEYS``) for MJX and MuJoCo C alike; ``m`` is copied
+        first when it is given.
         """
+        self.task_config = cfg
+        horizon = cfg.horizon
+        batch_mode = cfg.batch_mode
+        map_batch_size = cfg.map_batch_size
+        physics = cfg.physics_overrides()
         if not (np.isfinite(horizon) and horizon >= 2 * control_dt):
             raise ValueError(f"horizon must be >= {2 * control_dt} s, got {horizon}")
-        batching.resolve(batch_mode)  # raises on a bad mode
         self.physics = scene.check_physics(physics)
         if self.physics:
             m = copy.deepcopy(m)  # load_model's models are cached and shared
@@ -215,27 +263,6 @@ class ArmTask:
         thetas, taus = check_inputs(self, thetas, taus)
         return self._info_jit(jnp.asarray(thetas), jnp.asarray(taus))
 
-    def physics_mjx(self, ctrl: Array, taus: Array) -> Trajectory:
-        """Pure, jittable: the MJX physics stage alone (no plan, no score) for
-        ctrl (B, T, nu) and taus (B,) or (B, k), every world in one vmap; the
-        counterpart of ``physics_c`` for benchmarks and parity checks."""
-        self._mjx.reserve(ctrl.shape[0])
-
-        def one(u, tau):
-            world = self.world(tau)
-            return self._mjx.run(
-                u, self.model_fields(world), *self.initial_state(world)
-            )
-
-        return jax.vmap(one)(ctrl, taus)
-
-    def trajectory_mjx(self, theta, tau: float) -> dict:
-        """MJX run of one policy: numpy ``qpos`` (T, nq), ``qvel`` (T, nv) and
-        ``sensordata`` (T, ns) after every control period, as ``simulate_c``."""
-        thetas, taus = check_inputs(self, theta, tau)
-        traj = self._trajectory_jit(jnp.asarray(thetas[0]), jnp.asarray(taus[0]))
-        return {k: np.asarray(v) for k, v in traj._asdict().items()}
-
     # --------------------------------------------------------- MuJoCo C path
 
     def evaluate_info_c(self, thetas: Array, taus: Array):
@@ -248,61 +275,15 @@ class ArmTask:
         traj = self._c.run(plan.ctrl, taus)
         return jax.vmap(self.score)(traj, jax.vmap(self.world)(taus), plan)
 
-    @property
-    def _c_models(self):
-        return self._c.models
-
-    def _c_rollout(self):
-        return self._c.rollout
-
     def c_model(self, tau: float) -> mujoco.MjModel:
         """A MuJoCo C model for tau (task units); cached per rounded tau (LRU)."""
         return self._c.model(tau)
-
-    def initial_state_c(self, tau: float) -> np.ndarray:
-        """The full-physics MuJoCo state at t = 0 for tau (a copy of the cached one)."""
-        return self._c.rollout.state0(tau).copy()
-
-    def controls(self, thetas) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Control sequences of a batch: ctrl (B, T, nu), diagnostic (B,), finite (B,)."""
-        thetas, _ = check_inputs(self, thetas, self.tau0)
-        plan = self._plan_batch(jnp.asarray(thetas))
-        return (
-            np.asarray(plan.ctrl, float),
-            np.asarray(plan.diagnostic),
-            np.asarray(plan.ok),
-        )
-
-    def simulate_ctrl_c(self, ctrl, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts of control sequences ctrl (B, n_control, nu).
-
-        Each control is held for one control period from the task's initial
-        state for each tau (task units). Returns numpy ``qpos``, ``qvel`` and
-        ``sensordata`` (B, T, n) after every control period.
-        """
-        return self._c.simulate(ctrl, taus, n_threads)._asdict()
-
-    def simulate_c(self, thetas, taus, n_threads: int | None = None) -> dict:
-        """MuJoCo C rollouts (``mujoco.rollout``) of the same plans as ``evaluate``.
-
-        Returns the arrays of ``simulate_ctrl_c`` plus the plan's diagnostic
-        (named ``plan_diagnostic``) and ``plan_ok`` (B,).
-        """
-        thetas, taus = check_inputs(self, thetas, taus)
-        ctrl, diag, ok = self.controls(thetas)
-        out = self.simulate_ctrl_c(ctrl, taus, n_threads)
-        return dict(out, **{self.plan_diagnostic: diag}, plan_ok=ok)
-
-    def physics_c(self, ctrl, taus) -> Trajectory:
-        """The MuJoCo C callback's work (numpy in, float32 numpy out, no JAX
-        call) for ctrl (..., T, nu) and taus (...)."""
-        return self._c._callback(ctrl, taus)
 
     def rollout_info_c(self, thetas, taus):
         """Like ``rollout_info`` but simulated by MuJoCo C (fast on a CPU)."""
         thetas, taus = check_inputs(self, thetas, taus)
         plan = self._plan_batch(jnp.asarray(thetas))
-        traj = self.physics_c(np.asarray(plan.ctrl, float), taus)
+        traj = self._c._callback(np.asarray(plan.ctrl, float), taus)
         return self._score_batch(traj, jnp.asarray(taus), plan)
 
     def rollout_c(self, thetas, taus) -> RolloutResult:
@@ -314,8 +295,20 @@ class ArmTask:
 
         Render it with ``c_model(tau)``, whose per-world fields are tau's.
         """
-        out = self.simulate_c(theta, tau)
-        return np.concatenate([self.initial_qpos(tau)[None], out["qpos"][0]])
+        thetas, taus = check_inputs(self, theta, tau)
+        plan = self._plan_batch(jnp.asarray(thetas))
+        qpos = self._c.simulate(np.asarray(plan.ctrl, float), taus, None).qpos
+        return np.concatenate([self.initial_qpos(tau)[None], qpos[0]])
+
+    # ---------------------------------- moved to aicsm_jax.tasks.inspect
+
+    physics_mjx = _moved("physics_mjx")
+    trajectory_mjx = _moved("trajectory_mjx")
+    physics_c = _moved("physics_c")
+    initial_state_c = _moved("initial_state_c")
+    controls = _moved("controls")
+    simulate_ctrl_c = _moved("simulate_ctrl_c")
+    simulate_c = _moved("simulate_c")
 
     # ------------------------------------------------ what a subclass provides
 

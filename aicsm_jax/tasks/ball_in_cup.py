@@ -36,8 +36,9 @@ the hanging ball's initial state), physics (MJX or MuJoCo C, ``physics``) and
 ``score`` (the reward terms from the recorded sensordata and joint velocities).
 The batch of worlds runs as one compiled call: ``aicsm_jax.batching.batch_map``
 vmaps the model over the string length on a GPU and ``lax.map``s on the CPU.
-MuJoCo C (``simulate_c``, ``rollout_c``, ``make_task(backend="c")``) runs the
-same plans: much faster on a CPU, and the reference of the MJX parity test.
+MuJoCo C (``rollout_c``, ``make_task(backend="c")``, ``inspect.simulate_c``)
+runs the same plans: much faster on a CPU, and the reference of the MJX parity
+test. The task's knobs are ``BallInCupConfig`` (``default_config()``).
 
 The distance d is one entry of ``REWARD_FORMS`` (``BallInCup(reward_form=...)``):
 a function of the running terms and the recorded sensordata of the whole
@@ -48,6 +49,7 @@ as they are.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -56,11 +58,12 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from aicsm_jax import batching, dmp
+from aicsm_jax import dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import planar_ik, scene
 from aicsm_jax.tasks.arm_task import ArmTask, ids
 from aicsm_jax.tasks.base import WORST_DISTANCE, RolloutResult, scored
+from aicsm_jax.tasks.config import ArmConfig, resolve
 from aicsm_jax.tasks.physics import Plan, Trajectory
 
 WORLD_FILE = "ball_in_cup_world.xml"
@@ -275,7 +278,10 @@ def _finish(
         ball_d + ik_error, mon.sum_v, mon.bad, plan.ok, _inside_cup(last_sens), cap
     )
     diverged = result.diverged
-    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
+
+    def safe(x):
+        return jnp.where(diverged, jnp.zeros_like(x), x)
+
     return BallInCupInfo(
         result=result,
         ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
@@ -285,25 +291,46 @@ def _finish(
     )
 
 
-class BallInCup(ArmTask):
-    """The ball-in-a-cup task (thesis 4.2.1) as a batched MJX rollout.
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BallInCupConfig(ArmConfig):
+    """The ball-in-a-cup task's knobs (``config.ArmConfig``'s and these).
 
-    Args:
-      horizon: simulated seconds per rollout (default: the demo's 2.5 s). The
-        DMP keeps its duration; a shorter horizon truncates the episode (for
-        fast tests), a longer one lets the DMP settle at its goal.
-      batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
-        ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
-      map_batch_size: with ``lax.map``, worlds vmapped together per step.
-      demo_via: via points (t s, dx m, dz m) of the demonstration (default
-        ``DEMO_VIA``); the last one's time is the DMP's duration.
-      physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
-        ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
-        docs/scenes.md gives each one's measured effect.
+    Attributes:
+      horizon: simulated seconds per rollout; default the demo's 2.5 s.
+      demo_via: via points (t s, dx m, dz m) of the demonstration's rim centre
+        relative to ``HOME_RIM`` (default ``DEMO_VIA``); the last one's time
+        is the DMP's duration.
       reward_form: the definition of d, a key of ``REWARD_FORMS``
         (docs/thesis_ambiguities.md, "which d").
       cap_penalties: cap the distance at 2 m and a finite world's eq. (44)
         reward at a diverged world's (``base.scored``).
+    """
+
+    horizon: float = DEMO_DURATION
+    demo_via: tuple = DEMO_VIA
+    reward_form: str = "closest"
+    cap_penalties: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.reward_form not in REWARD_FORMS:
+            raise ValueError(
+                f"reward_form must be one of {sorted(REWARD_FORMS)}, "
+                f"got {self.reward_form!r}"
+            )
+
+
+def default_config() -> BallInCupConfig:
+    """The task as the thesis runs it (``BallInCupConfig``'s defaults)."""
+    return BallInCupConfig()
+
+
+class BallInCup(ArmTask):
+    """The ball-in-a-cup task (thesis 4.2.1) as a batched MJX rollout.
+
+    Args:
+      config: a ``BallInCupConfig`` (None: ``default_config()``).
+      overrides: fields of the config to replace (``BallInCup(horizon=0.5)``).
     """
 
     name = "ball_in_cup"
@@ -316,35 +343,20 @@ class BallInCup(ArmTask):
     render_camera = "side"  # camera of the world file (aicsm_jax.render)
     qpos_dt = CONTROL_DT  # s between the poses of qpos_trajectory
 
-    def __init__(
-        self,
-        horizon: float = DEMO_DURATION,
-        batch_mode: batching.BatchMode = "auto",
-        map_batch_size: int | None = None,
-        demo_via=DEMO_VIA,
-        physics: dict | None = None,
-        reward_form: str = "closest",
-        cap_penalties: bool = True,
-    ):
-        if reward_form not in REWARD_FORMS:
-            raise ValueError(
-                f"reward_form must be one of {sorted(REWARD_FORMS)}, "
-                f"got {reward_form!r}"
-            )
-        self.reward_form = reward_form
-        self._distance = REWARD_FORMS[reward_form]
-        self.cap_penalties = bool(cap_penalties)
+    def __init__(self, config: BallInCupConfig | None = None, **overrides):
+        cfg = resolve(config, default_config, overrides)
+        self.reward_form = cfg.reward_form
+        self._distance = REWARD_FORMS[cfg.reward_form]
+        self.cap_penalties = bool(cfg.cap_penalties)
         # A private copy: load_model is cached and shared by every task instance.
         m = copy.deepcopy(scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY))
-        self._setup(
-            m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS, physics
-        )
+        self._setup_config(m, cfg, CONTROL_DT, PLANAR_JOINTS)
         self.tau_values = np.arange(29.0, 44.0, dtype=np.float32)
         ball_j = ids(m, mujoco.mjtObj.mjOBJ_JOINT, ("ball_x", "ball_z"))
         ball_qadr = m.jnt_qposadr[ball_j]
 
         self.arm = self._planar_arm(m)
-        self._fit_demo(demo_trajectory(demo_via))
+        self._fit_demo(demo_trajectory(cfg.demo_via))
 
         # Home pose: the plan's start (the DMP starts at rest at y0).
         home = planar_ik.inverse(self.arm, self._dmp_params.y0, 0.0)

@@ -45,7 +45,7 @@ The stages (``arm_task``): ``plan`` (DMP -> clip -> servo targets), ``world``
 "hoop"), physics (MJX or MuJoCo C, ``physics``) and ``score`` (the reward terms
 from the recorded qpos and qvel). The batch of worlds runs as one compiled call:
 ``aicsm_jax.batching.batch_map`` vmaps the model over the hoop position on a GPU
-and ``lax.map``s on the CPU. MuJoCo C (``simulate_c``, ``rollout_c``,
+and ``lax.map``s on the CPU. MuJoCo C (``rollout_c``, ``inspect.simulate_c``,
 ``make_task(backend="c")``) runs the same plans: much faster on a CPU, the
 reference of the MJX parity test, and the source of ``qpos_trajectory`` for
 rendering.
@@ -61,11 +61,12 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from aicsm_jax import batching, dmp
+from aicsm_jax import dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.arm_task import ArmTask
 from aicsm_jax.tasks.base import WORST_DISTANCE, RolloutResult, scored
+from aicsm_jax.tasks.config import ArmConfig, resolve
 from aicsm_jax.tasks.physics import Plan, Trajectory
 
 WORLD_FILE = "basketball_world.xml"
@@ -218,7 +219,10 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     success = mon.crossed & (d_cross < SUCCESS_RADIUS)
     result = scored(distance, mon.sum_v, mon.bad, plan_ok, success)
     diverged = result.diverged
-    safe = lambda x: jnp.where(diverged, jnp.zeros_like(x), x)
+
+    def safe(x):
+        return jnp.where(diverged, jnp.zeros_like(x), x)
+
     return BasketballInfo(
         result=result,
         ball_distance=jnp.where(diverged, WORST_DISTANCE, ball_d),
@@ -229,19 +233,26 @@ def _finish(mon: _Monitor, hoop: Array, excess: Array, plan_ok: Array):
     )
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class BasketballConfig(ArmConfig):
+    """The basketball task's knobs: ``config.ArmConfig``'s, with the episode
+    ``horizon`` 2 s by default (the throw and the ball's flight to the
+    farthest hoop)."""
+
+    horizon: float = HORIZON
+
+
+def default_config() -> BasketballConfig:
+    """The task as the thesis runs it (``BasketballConfig``'s defaults)."""
+    return BasketballConfig()
+
+
 class Basketball(ArmTask):
     """The basketball task (thesis 4.2.2) as a batched MJX rollout.
 
     Args:
-      horizon: simulated seconds per rollout (default 2 s: the throw and the
-        ball's flight to the farthest hoop). The DMP keeps its duration; a
-        shorter horizon truncates the episode (for fast tests).
-      batch_mode: ``"auto"`` (vmap on accelerators, ``lax.map`` on the CPU),
-        ``"vmap"`` or ``"map"``; see ``aicsm_jax.batching``.
-      map_batch_size: with ``lax.map``, worlds vmapped together per step.
-      physics: solver overrides (``scene.PHYSICS_KEYS``: iterations,
-        ls_iterations, jacobian, tolerance, scan_unroll) for MJX and MuJoCo C;
-        docs/scenes.md gives each one's measured effect.
+      config: a ``BasketballConfig`` (None: ``default_config()``).
+      overrides: fields of the config to replace (``Basketball(horizon=0.3)``).
     """
 
     name = "basketball"
@@ -252,17 +263,10 @@ class Basketball(ArmTask):
     tau0 = 180.0
     plan_diagnostic = "limit_excess"  # simulate_c's name for the plan's excess
 
-    def __init__(
-        self,
-        horizon: float = HORIZON,
-        batch_mode: batching.BatchMode = "auto",
-        map_batch_size: int | None = None,
-        physics: dict | None = None,
-    ):
+    def __init__(self, config: BasketballConfig | None = None, **overrides):
+        cfg = resolve(config, default_config, overrides)
         m = scene.load_model(WORLD_FILE, TOOL_FILE, TOOL_BODY)
-        self._setup(
-            m, horizon, CONTROL_DT, batch_mode, map_batch_size, PLANAR_JOINTS, physics
-        )
+        self._setup_config(m, cfg, CONTROL_DT, PLANAR_JOINTS)
         self.tau_values = np.arange(120.0, 241.0, 10.0, dtype=np.float32)
         plan_j = self._plan_joints
         ball_j = m.joint("ball")

@@ -20,10 +20,12 @@ about 0.39 m short of its centre (docs/scenes.md gives the demo over the grid).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from aicsm_jax import batching
-from aicsm_jax.tasks.basketball import HORIZON, Basketball, BasketballWorld
+from aicsm_jax.tasks.basketball import Basketball, BasketballConfig, BasketballWorld
+from aicsm_jax.tasks.config import resolve
 from aicsm_jax.tasks.grid import product_grid
 
 DISTANCES = tuple(np.arange(120.0, 241.0, 20.0).tolist())  # cm, 7 values
@@ -32,52 +34,72 @@ TAU0 = (180.0, 145.0)  # cm
 MIN_HEIGHT = 135.0  # cm: above the arm's reach with the ball (1.26 m)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Basketball2DConfig(BasketballConfig):
+    """The 2-D basketball task's knobs: ``BasketballConfig``'s and the grid.
+
+    Attributes:
+      distances: the grid's basket distances in front of the base, cm (> 0);
+        default 120..240 step 20.
+      heights: the grid's basket heights above the floor, cm (each >= 135,
+        above the arm's reach with the ball); default 135, 145, 155.
+      tau0: the initial task parameter (distance, height), cm, a grid point.
+    """
+
+    distances: tuple = DISTANCES
+    heights: tuple = HEIGHTS
+    tau0: tuple = TAU0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        grid = self.grid()
+        if np.any(grid[:, 1] < MIN_HEIGHT - 1e-4):
+            raise ValueError(
+                f"heights must be >= {MIN_HEIGHT:g} cm (above the arm's reach), "
+                f"got {list(self.heights)}"
+            )
+        if np.any(grid[:, 0] <= 0):
+            raise ValueError(f"distances must be > 0 cm, got {list(self.distances)}")
+        if np.any(grid.max(axis=0) <= grid.min(axis=0)):
+            raise ValueError(
+                "need at least two distances and two heights, got "
+                f"{list(self.distances)} and {list(self.heights)}"
+            )
+        tau0 = np.asarray(self.tau0, np.float32)
+        if tau0.shape != (2,) or not np.any(np.all(np.isclose(grid, tau0), axis=1)):
+            raise ValueError(f"tau0 must be a point of the grid, got {self.tau0}")
+
+    def grid(self) -> np.ndarray:
+        """(K, 2) the product grid, distance varying slowest, cm."""
+        return product_grid(self.distances, self.heights)
+
+
+def default_config() -> Basketball2DConfig:
+    """The 7 x 3 grid of the module doc (``Basketball2DConfig``'s defaults)."""
+    return Basketball2DConfig()
+
+
 class Basketball2D(Basketball):
     """The basketball task over tau = (basket distance, basket height) in cm.
 
     Args:
-      horizon, batch_mode, map_batch_size, physics: as ``Basketball``.
-      distances: the grid's distances (cm); default 120..240 step 20.
-      heights: the grid's heights (cm, each >= 135); default 135, 145, 155.
-      tau0: the initial task parameter (cm), a point of the grid.
+      config: a ``Basketball2DConfig`` (None: ``default_config()``).
+      overrides: fields of the config to replace
+        (``Basketball2D(heights=(135.0, 155.0))``).
     """
 
     name = "basketball2d"
     units = "cm"
     tau_dim = 2
 
-    def __init__(
-        self,
-        horizon: float = HORIZON,
-        batch_mode: batching.BatchMode = "auto",
-        map_batch_size: int | None = None,
-        physics: dict | None = None,
-        distances=DISTANCES,
-        heights=HEIGHTS,
-        tau0=TAU0,
-    ):
-        grid = product_grid(distances, heights)
-        if np.any(grid[:, 1] < MIN_HEIGHT - 1e-4):
-            raise ValueError(
-                f"heights must be >= {MIN_HEIGHT:g} cm (above the arm's reach), "
-                f"got {list(heights)}"
-            )
-        if np.any(grid[:, 0] <= 0):
-            raise ValueError(f"distances must be > 0 cm, got {list(distances)}")
+    def __init__(self, config: Basketball2DConfig | None = None, **overrides):
+        cfg = resolve(config, default_config, overrides)
+        grid = cfg.grid()
         self.tau_values = grid  # (K, 2)
         self.tau_low = grid.min(axis=0)
         self.tau_high = grid.max(axis=0)
-        if np.any(self.tau_high <= self.tau_low):
-            raise ValueError(
-                "need at least two distances and two heights, got "
-                f"{list(distances)} and {list(heights)}"
-            )
-        self.tau0 = np.asarray(tau0, np.float32)
-        if self.tau0.shape != (2,) or not np.any(
-            np.all(np.isclose(grid, self.tau0), axis=1)
-        ):
-            raise ValueError(f"tau0 must be a point of the grid, got {tau0}")
-        super().__init__(horizon, batch_mode, map_batch_size, physics)
+        self.tau0 = np.asarray(cfg.tau0, np.float32)
+        super().__init__(cfg)
         self.tau_values = grid  # Basketball's __init__ set its 1-D grid
 
     def world(self, tau) -> BasketballWorld:

@@ -204,7 +204,8 @@ class MJXPhysics:
         )
 
     def run(self, ctrl: Array, fields: ModelFields, qpos0, qvel0) -> Trajectory:
-        """Rolls out ctrl (T, nu) in the scene with ``fields`` set, from (qpos0, qvel0)."""
+        """Rolls out ctrl (T, nu) in the scene with ``fields`` set, from (qpos0,
+        qvel0)."""
         mx = self.model.replace(
             **{k: getattr(self.model, k).at[i].set(v) for k, (i, v) in fields.items()}
         )
@@ -326,7 +327,8 @@ class CPhysics:
         )
 
     def run(self, ctrl: Array, taus: Array) -> Trajectory:
-        """Pure (to JAX): ctrl (B, T, nu), taus (B,) or (B, k) -> Trajectory (B, T, ...).
+        """Pure (to JAX): ctrl (B, T, nu), taus (B,) or (B, k) -> Trajectory (B, T,
+        ...).
 
         Under ``vmap`` the batch reaches MuJoCo C as one call.
         """

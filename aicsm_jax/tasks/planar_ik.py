@@ -62,7 +62,7 @@ class PlanarArm:
             )
         if min(self.lengths[:2]) <= 0 or self.lengths[2] < 0:
             raise ValueError(f"link lengths must be > 0 (l3 >= 0), got {self.lengths}")
-        if any(lo >= hi for lo, hi in zip(self.q_low, self.q_high)):
+        if any(lo >= hi for lo, hi in zip(self.q_low, self.q_high, strict=False)):
             raise ValueError(f"need q_low < q_high, got {self.q_low}, {self.q_high}")
         if self.elbow not in (1, -1):
             raise ValueError(f"elbow must be +1 or -1, got {self.elbow}")

@@ -14,24 +14,30 @@ k >= 2), a quadratic in the k scaled coordinates u_j.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import RolloutResult, check_inputs, rewards_from
+from aicsm_jax.tasks.config import TaskConfig, resolve
 from aicsm_jax.tasks.grid import product_grid
 
 
-class ToyTask:
-    """Quadratic-context task over tau in [tau_low, tau_high].
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ToyConfig(TaskConfig):
+    """The toy task's knobs. It has no MuJoCo scene: ``impl`` must stay None
+    and ``backend="c"`` is refused by ``tasks.load`` (no MuJoCo C path).
 
-    Args:
+    Attributes:
       n_params: policy size P.
       tau_values: evaluation grid, (K,) for a scalar tau or (K, k) for a
-        vector one (defaults to the ball-in-a-cup grid 29..43 cm, or with
-        ``k`` >= 2 to the product of k copies of 29, 32.5, ..., 43 cm).
-      tau0: the initial task parameter, () or (k,) (default: the median of
+        vector one, cm (None: the ball-in-a-cup grid 29..43 cm, or with
+        ``k`` >= 2 the product of k copies of 29, 32.5, ..., 43 cm).
+      tau0: the initial task parameter, () or (k,), cm (None: the median of
         each column, which lies on the default grids).
       seed: seed of the fixed coefficients a, b, c.
       scale: metres of miss per unit of RMS parameter error.
@@ -40,18 +46,41 @@ class ToyTask:
         (inferred from ``tau_values`` when that is given).
     """
 
-    def __init__(
-        self,
-        n_params: int = 8,
-        tau_values=None,
-        tau0=None,
-        seed: int = 0,
-        scale: float = 0.1,
-        success_distance: float = 0.03,
-        k: int | None = None,
-    ):
+    n_params: int = 8
+    tau_values: Any = None
+    tau0: Any = None
+    seed: int = 0
+    scale: float = 0.1
+    success_distance: float = 0.03
+    k: int | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.impl is not None:
+            raise ValueError("impl applies to the MuJoCo tasks, not to 'toy'")
+        k = self.k
         if k is not None and (int(k) != k or k < 1):
             raise ValueError(f"k must be an integer >= 1, got {k!r}")
+
+
+def default_config() -> ToyConfig:
+    """An 8-parameter scalar task over 29..43 cm (``ToyConfig``'s defaults)."""
+    return ToyConfig()
+
+
+class ToyTask:
+    """Quadratic-context task over tau in [tau_low, tau_high].
+
+    Args:
+      config: a ``ToyConfig`` (None: ``default_config()``).
+      overrides: fields of the config to replace (``ToyTask(n_params=4, k=2)``).
+    """
+
+    def __init__(self, config: ToyConfig | None = None, **overrides):
+        cfg = resolve(config, default_config, overrides)
+        self.task_config = cfg
+        n_params, tau_values, tau0, k = cfg.n_params, cfg.tau_values, cfg.tau0, cfg.k
+        seed, scale, success_distance = cfg.seed, cfg.scale, cfg.success_distance
         vector = (k is not None and k > 1) or (
             tau_values is not None and np.ndim(tau_values) == 2
         )
