@@ -263,7 +263,7 @@ def filmstrip_figure(
     )
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, f, t in zip(axes.ravel(), frames, times):
+    for ax, f, t in zip(axes.ravel(), frames, times, strict=False):
         ax.imshow(f)
         ax.set_title(f"t = {t:.2f} s", fontsize=9)
     if title:
@@ -404,29 +404,14 @@ def render_task(
         if progress:
             print(f"render: {text}", file=sys.stderr, flush=True)
 
-    video = Path(out)
-    if video.suffix.lower() not in VIDEO_FORMATS:  # used as given, or refused
-        raise ValueError(
-            f"the video's file (--out) must end in {' or '.join(VIDEO_FORMATS)}, "
-            f"got {str(out)!r} (the filmstrip goes beside it as .png)"
-        )
+    video = _video_path(out)
     if n_frames < 1:
         raise ValueError(f"n_frames must be >= 1, got {n_frames}")
     model = task.c_model(tau) if hasattr(task, "c_model") else task.mj_model
     dt = float(getattr(task, "qpos_dt", 0.01))
     width = min(width, model.vis.global_.offwidth)
     height = min(height, model.vis.global_.offheight)
-    # Bounded before anything is simulated or drawn: the poses, the animation's
-    # frames (one in ``step``) and the filmstrip's.
-    step = max(1, round(1.0 / (fps * dt)))
-    image = width * height * 3
-    poses = int(getattr(task, "n_control", 0) or 0)
-    check_fits(
-        rollout_bytes(task, 1)
-        + (poses // step + min(n_frames, poses or n_frames)) * image,
-        f"rendering {poses} poses and {n_frames} filmstrip frames",
-        "use fewer frames (--frames) or a shorter --horizon",
-    )
+    _check_render_fits(task, n_frames, max(1, round(1.0 / (fps * dt))), width * height)
     say(f"simulating the rollout at tau = {tau:g} (the first one compiles) ...")
     qpos = task.qpos_trajectory(theta, tau)
     if n_frames > len(qpos):
@@ -437,15 +422,8 @@ def render_task(
     camera = getattr(task, "render_camera", None)
     if camera is None and model.ncam > 0:
         camera = 0  # the world file's camera (both scenes have a "side" view)
-    title = f"{task.name}, \u03c4 = {tau:g} {getattr(task, 'units', '')}".rstrip()
     if hasattr(task, "rollout_c"):
         say("scoring it for the filmstrip's title ...")
-        r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))
-        title += (
-            f": d = {100 * float(r.distance[0]):.1f} cm, "
-            f"R = {float(r.reward_exp[0]):.2f}, "
-            + ("success" if bool(r.success[0]) else "no success")
-        )
     paths = render_trajectory(
         model,
         qpos,
@@ -457,7 +435,47 @@ def render_task(
         camera=camera,
         width=width,
         height=height,
-        title=title,
+        title=_title(task, theta, tau),
         progress=progress,
     )
     return [paths["video"], paths["png"]]
+
+
+def _video_path(out: str | Path) -> Path:
+    """``out`` as a Path, used as given: ValueError unless it ends in a format of
+    ``VIDEO_FORMATS`` (never renamed)."""
+    video = Path(out)
+    if video.suffix.lower() not in VIDEO_FORMATS:
+        raise ValueError(
+            f"the video's file (--out) must end in {' or '.join(VIDEO_FORMATS)}, "
+            f"got {str(out)!r} (the filmstrip goes beside it as .png)"
+        )
+    return video
+
+
+def _check_render_fits(task, n_frames: int, step: int, pixels: int) -> None:
+    """Bounds a render before anything is simulated or drawn: the poses, the
+    animation's frames (one in ``step`` poses) and the filmstrip's, each of
+    ``pixels`` RGB pixels (``check_fits``: MemoryError with what to change)."""
+    image = pixels * 3
+    poses = int(getattr(task, "n_control", 0) or 0)
+    check_fits(
+        rollout_bytes(task, 1)
+        + (poses // step + min(n_frames, poses or n_frames)) * image,
+        f"rendering {poses} poses and {n_frames} filmstrip frames",
+        "use fewer frames (--frames) or a shorter --horizon",
+    )
+
+
+def _title(task, theta, tau: float) -> str:
+    """The filmstrip's title: the task, tau and, where the task has
+    ``rollout_c``, the rollout's distance, reward and success."""
+    title = f"{task.name}, \u03c4 = {tau:g} {getattr(task, 'units', '')}".rstrip()
+    if hasattr(task, "rollout_c"):
+        r = task.rollout_c(np.asarray(theta)[None], np.array([tau], np.float32))
+        title += (
+            f": d = {100 * float(r.distance[0]):.1f} cm, "
+            f"R = {float(r.reward_exp[0]):.2f}, "
+            + ("success" if bool(r.success[0]) else "no success")
+        )
+    return title
