@@ -134,4 +134,12 @@ def test_layers():
         if module not in console:
             assert not targets & console, f"{module} imports {targets & console}"
     assert not graph[pkg + "console"], "console/__init__ stays empty"
+    # a task's config holds checked values: it builds no task, runs no physics
+    assert graph[pkg + "tasks.config"] <= {pkg + "batching", pkg + "tasks.scene"}
+    # the tools' entry points into a task's physics take a task; they build none
+    assert graph[pkg + "tasks.inspect"] <= {
+        pkg + "_types",
+        pkg + "tasks.base",
+        pkg + "tasks.physics",
+    }
     assert pkg + "cli" not in set().union(*graph.values())
