@@ -162,16 +162,31 @@ def eisp_learning_rate(
     dr = predicted_improvement(cfg, lr_cfg, lr_params, r_model)  # (K,) Delta R(tau)
 
     def one(tau_c: Array, dr_c: Array) -> Array:
-        if per_dim:
-            c_d = jnp.asarray(cfg.c_d, taus.dtype)
-            w = jnp.exp(jnp.sum(c_d * (taus - tau_c) ** 2, axis=-1))  # (K,)
-        else:
-            w = jnp.exp(cfg.c_d * jnp.sum((taus - tau_c) ** 2, axis=-1))  # (K,)
+        w = distance_weight(cfg.c_d, taus, tau_c)  # (K,)
         # eq. (38): r(tau; S_{t+1}) - R(tau) = Delta R(.) exp(c_d |tau - tau_c|^2)
         gain = (dr if cfg.variant == "as_written" else dr_c) * w
         return jnp.sum(gain) / volume  # eq. (39)
 
     return jax.vmap(one)(taus, dr)
+
+
+def distance_weight(c_d, taus: Array, tau_c: Array, xp=jnp) -> Array:
+    """Returns eq. (38)'s weight exp(c_d |tau - tau_c|^2) (K,) of each grid point.
+
+    The one place the similarity of two tasks is written: the learner's EISP
+    and the reward-model experiment's figures both call it (``xp=np`` for the
+    experiment's float64 numpy arrays, so its numbers stay those it recorded).
+
+    Args:
+      c_d: a float (one constant, eq. 38) or a tuple (one per dimension:
+        exp(sum_j c_d[j] (tau_j - tau_c,j)^2)).
+      taus: (K, d) grid; tau_c: (d,) candidate, both task units.
+      xp: the array library of ``taus`` (``jax.numpy`` or ``numpy``).
+    """
+    sq = (taus - tau_c) ** 2
+    if isinstance(c_d, tuple):
+        return xp.exp(xp.sum(xp.asarray(c_d, taus.dtype) * sq, axis=-1))
+    return xp.exp(c_d * xp.sum(sq, axis=-1))
 
 
 def predicted_rewards(
@@ -189,12 +204,7 @@ def predicted_rewards(
     """
     taus = _as_grid("taus", taus)
     dr = predicted_improvement(cfg, lr_cfg, lr_params, r_model)  # (K,)
-    tau_c = taus[idx]
-    if isinstance(cfg.c_d, tuple):
-        c_d = jnp.asarray(cfg.c_d, taus.dtype)
-        w = jnp.exp(jnp.sum(c_d * (taus - tau_c) ** 2, axis=-1))
-    else:
-        w = jnp.exp(cfg.c_d * jnp.sum((taus - tau_c) ** 2, axis=-1))
+    w = distance_weight(cfg.c_d, taus, taus[idx])
     gain = dr if cfg.variant == "as_written" else dr[idx]
     return r_model + gain * w
 

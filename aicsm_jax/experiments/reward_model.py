@@ -157,7 +157,7 @@ def eq38(cfg, mu, dr, tau_c, taus, grid):
     ``dr`` is eq. (37) on ``taus``; with ``eisp_variant="as_written"`` the gain
     at each tau is Delta R(tau), with ``"candidate"`` Delta R(tau_c).
     """
-    w = np.exp(cfg.c_d * (grid - tau_c) ** 2)
+    w = acquisition.distance_weight(cfg.c_d, np.asarray(grid)[:, None], tau_c, np)
     c = int(np.argmin(np.abs(taus - tau_c)))
     gain = dr if cfg.eisp_variant == "as_written" else dr[c]
     return mu + gain * w
@@ -209,7 +209,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     tau_c = taus_np[c0]
     pred_f = eq38(cfg, an["mu_f"][s], an["dr_f"][s], tau_c, fine_np, fine_np)
     if cfg.eisp_variant != "as_written":  # the gain of the candidate on the grid
-        w_f = np.exp(cfg.c_d * (fine_np - tau_c) ** 2)
+        w_f = acquisition.distance_weight(cfg.c_d, fine_np[:, None], tau_c, np)
         pred_f = an["mu_f"][s] + an["dr"][s, c0] * w_f
     fig, (ax, axe) = plt.subplots(
         2, 1, figsize=(7, 6), sharex=True, height_ratios=[3, 1]
