@@ -15,7 +15,7 @@ Subcommands (thesis section), each a module of ``aicsm_jax/experiments/``:
   dasilva (5.1.3)          da Silva et al. 2014 (spatio-temporal reward GP); Fig. 15.
   learning-rate (5.2)      PoWER from the demo on several task parameters; eq. (43)
                            and eq. (34)/(45) fits; Figs. 18-20; are the eq. (44)
-                           curves translations of one another?  learning_rate.py
+                           curves translations of one another?      lr_curves.py
   reward-model (5.3)       reward GP, eq. (37) predictions and eq. (38) for the
                            next candidate after a few blocks of Algorithm 2, read
                            from an active study's history; Fig. 21. reward_model.py

@@ -19,7 +19,7 @@ from aicsm_jax import experiments as X
 from aicsm_jax import learning_rate, power_curves
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import ablation, common, reward_model, runner, stats
-from aicsm_jax.experiments import learning_rate as lr_exp
+from aicsm_jax.experiments import lr_curves as lr_exp
 from aicsm_jax.experiments.power_runs import power_runs
 from aicsm_jax.experiments.studies import learner_config
 from aicsm_jax.study import load_results

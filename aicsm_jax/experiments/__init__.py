@@ -25,7 +25,7 @@ def _registry() -> dict[str, Experiment]:
         ablation,
         active_vs_random,
         csm_optima,
-        learning_rate,
+        lr_curves,
         optimum_learners,
         reward_model,
     )
@@ -34,7 +34,7 @@ def _registry() -> dict[str, Experiment]:
         e.name: e
         for e in (
             csm_optima.EXPERIMENT,
-            learning_rate.EXPERIMENT,
+            lr_curves.EXPERIMENT,
             optimum_learners.RANDOM_OPTIMA,
             optimum_learners.DASILVA,
             active_vs_random.EXPERIMENT,

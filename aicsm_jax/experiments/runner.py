@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from aicsm_jax import study as study_mod
-from aicsm_jax.experiments import REGISTRY, csm_optima, learning_rate
+from aicsm_jax.experiments import REGISTRY, csm_optima, lr_curves
 from aicsm_jax.experiments.common import (
     COMMON,
     get_task,
@@ -157,7 +157,7 @@ def estimate(
         shared with csm-optima).
     """
     e = REGISTRY[name]
-    if name in (csm_optima.NAME, learning_rate.NAME):
+    if name in (csm_optima.NAME, lr_curves.NAME):
         seq = e.plan(task, o, n_taus)
     else:
         seq = e.plan(task, o)
@@ -204,12 +204,12 @@ def shared_power_taus(task_name: str, args) -> np.ndarray | None:
     if args.exp != "all" or task_name != args.task[0]:
         return None
     oc = resolve_options(csm_optima.NAME, args)
-    ol = resolve_options(learning_rate.NAME, args)
+    ol = resolve_options(lr_curves.NAME, args)
     task = get_task(task_name, oc)
     if power_key(task, oc) != power_key(task, ol):
         return None
     both = np.concatenate(
-        [csm_optima.power_taus(task, oc), learning_rate.power_taus(task, ol)]
+        [csm_optima.power_taus(task, oc), lr_curves.power_taus(task, ol)]
     )
     return np.unique(both)
 
@@ -219,7 +219,7 @@ def run_shared_power(task_name: str, args) -> None:
     shared = shared_power_taus(task_name, args)
     done = all(
         (Path(args.out) / e / task_folder(task_name) / "result.json").exists()
-        for e in (csm_optima.NAME, learning_rate.NAME)
+        for e in (csm_optima.NAME, lr_curves.NAME)
     )
     if shared is not None and not done:
         o = resolve_options(csm_optima.NAME, args)
@@ -254,7 +254,7 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
     shared = shared_power_taus(task_name, args)
     if shared is not None and name == csm_optima.NAME:
         n_taus = len(shared)
-    if shared is not None and name == learning_rate.NAME:
+    if shared is not None and name == lr_curves.NAME:
         skip.append("power")
     est = estimate(
         name,
