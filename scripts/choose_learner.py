@@ -303,7 +303,7 @@ def main(argv=None) -> int:
             decide(a, plan, name)
         else:
             run_step(a, plan, name)
-    except (cs.SummaryError, ResultsError) as e:
+    except (cs.SummaryError, cs.ExperimentError, ResultsError) as e:
         raise SystemExit(f"error: {e}") from None
     return 0
 

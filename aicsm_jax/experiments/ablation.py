@@ -25,6 +25,7 @@ from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
     Experiment,
+    ExperimentError,
     TaskOptions,
     claim,
     plt,
@@ -135,11 +136,15 @@ PRESETS = {
 
 def variants(o: Options) -> list[str]:
     """The variants to run, the reference first and each ``search=`` variant's
-    PoWER counterpart before it; unknown names are refused."""
+    PoWER counterpart before it.
+
+    Raises:
+      ExperimentError: a name that is no variant.
+    """
     vs = list(o.variants)
     bad = [v for v in vs if v not in VARIANTS]
     if bad:
-        raise SystemExit(f"error: unknown variants {bad}; choose from {list(VARIANTS)}")
+        raise ExperimentError(f"unknown variants {bad}; choose from {list(VARIANTS)}")
     out = [BASELINE]
     for v in vs:
         u = counterpart(v)

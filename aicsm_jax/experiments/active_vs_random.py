@@ -123,10 +123,7 @@ def compute(task, o: Options, out: Path) -> dict:
             first, learners=tuple(specs[n].learner for n in LEARNERS)
         )
         started = any((out / n / "config.json").exists() for n in LEARNERS)
-        try:
-            study_mod.run_study(joint, out, resume=started)
-        except study_mod.ResultsError as e:
-            raise SystemExit(f"error: {e}") from None
+        study_mod.run_study(joint, out, resume=started)
     return {name: run_or_load(specs[name], out / name) for name in LEARNERS}
 
 

@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from aicsm_jax.experiments import ablation
+from aicsm_jax.experiments.common import ExperimentError
 from aicsm_jax.spec import fingerprint
 
 FORMAT = "aicsm_jax choice-stage summary"
@@ -167,12 +168,16 @@ def stage_learners(levels_list, tasks) -> dict:
 
 def confirm_learners(tasks) -> dict:
     """The preset ``"chosen"``, the thesis's learner and random order, as
-    overrides per task; SystemExit where no preset has been chosen."""
+    overrides per task.
+
+    Raises:
+      ExperimentError: no preset "chosen" yet.
+    """
     from aicsm_jax import learners
 
     if "chosen" not in learners.PRESETS:
-        raise SystemExit(
-            'error: no preset "chosen" (LearnerConfig.preset) yet: the '
+        raise ExperimentError(
+            'no preset "chosen" (LearnerConfig.preset) yet: the '
             "confirmation runs after stage 2's decision and its preset"
         )
     d = learners.LearnerConfig()

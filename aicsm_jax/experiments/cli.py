@@ -316,7 +316,7 @@ def main(args: argparse.Namespace) -> int:
         for name, t in plan:
             try:
                 est = runner.plan_experiment(name, t, args)
-            except TaskError as e:
+            except (TaskError, ValueError) as e:
                 raise SystemExit(f"error: {e}") from None
             for k in total:
                 total[k] += est[k]

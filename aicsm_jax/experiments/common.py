@@ -37,6 +37,11 @@ BIC_RANGE = (29.0, 43.0)  # ball-in-a-cup's string lengths, cm
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
 
 
+class ExperimentError(ValueError):
+    """Settings or files an experiment cannot run with, in one line; the console
+    prints it as ``error: <message>`` and exits, the library never exits."""
+
+
 def own_fields(o) -> tuple[str, ...]:
     """The options an experiment reads beyond ``TaskOptions``, in their order."""
     return tuple(f.name for f in dataclasses.fields(o) if f.name not in COMMON)

@@ -23,6 +23,7 @@ from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import REGISTRY, csm_optima, lr_curves
 from aicsm_jax.experiments.common import (
     COMMON,
+    ExperimentError,
     get_task,
     jsonable,
     own_fields,
@@ -283,17 +284,17 @@ def plan_experiment(name: str, task_name: str, args) -> dict:
 # ------------------------------------------------------------------ the run
 def _changed(path: Path, config: dict) -> tuple[dict, set[str]]:
     """The finished result at ``path`` and the settings ``config`` changes;
-    exits with one line where it is unreadable or no experiment's result."""
+    raises ``ExperimentError`` where it is unreadable or no experiment's result."""
     try:
         old = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise SystemExit(
-            f"error: {path} is unreadable or truncated ({e}); pass --force to "
+        raise ExperimentError(
+            f"{path} is unreadable or truncated ({e}); pass --force to "
             "compute it again, or another --out"
         ) from None
     if not isinstance(old, dict) or not isinstance(old.get("config", {}), dict):
-        raise SystemExit(
-            f"error: {path} is not an experiment's result; pass --force to compute "
+        raise ExperimentError(
+            f"{path} is not an experiment's result; pass --force to compute "
             "it again, or another --out"
         )
     new_cfg = jsonable(config)
@@ -336,13 +337,17 @@ def reuse_note(name: str, task_name: str, args) -> str | None:
 
 
 def _earlier(name: str, path: Path, config: dict, args) -> dict | None:
-    """A finished result this run re-analyses, None to run; exits if refused."""
+    """A finished result this run re-analyses, None to run.
+
+    Raises:
+      ExperimentError: a result made with settings that are not re-analysable.
+    """
     old, changed = _changed(path, config)
     if not changed and not args.reanalyse:
         return old
     if not changed <= set(REGISTRY[name].reanalysable):
-        raise SystemExit(
-            f"error: {path} was made with other settings ({', '.join(sorted(changed))});"
+        raise ExperimentError(
+            f"{path} was made with other settings ({', '.join(sorted(changed))});"
             " pass --force or another --out"
         )
     # New analysis code (--reanalyse), or only which variants or seed subsets

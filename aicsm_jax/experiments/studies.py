@@ -9,7 +9,12 @@ import numpy as np
 from aicsm_jax import analysis
 from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
-from aicsm_jax.experiments.common import INIT_UPDATES, task_kwargs, task_source
+from aicsm_jax.experiments.common import (
+    INIT_UPDATES,
+    ExperimentError,
+    task_kwargs,
+    task_source,
+)
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.power import default_n_best
 from aicsm_jax.spec import canonical
@@ -142,8 +147,8 @@ def run_or_load(
         meta = study_mod.load_config(out_dir)
         same = canonical(meta["spec"]) == canonical(spec.to_json())
         if not same:
-            raise SystemExit(
-                f"error: {out_dir} holds a study with other settings; remove it, pass "
+            raise ExperimentError(
+                f"{out_dir} holds a study with other settings; remove it, pass "
                 "--force, or choose another --out"
             )
         if not meta.get("complete"):
