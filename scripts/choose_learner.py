@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-from aicsm_jax.experiments import ablation
+from aicsm_jax.experiments import choice_study
 from aicsm_jax.experiments import choice_stages as cs
 from aicsm_jax.io import write_json, write_text
 from aicsm_jax.learners import LearnerConfig
@@ -81,8 +81,8 @@ def parse(argv=None):
     p.add_argument(
         "--factors",
         nargs="+",
-        default=list(ablation.FACTORS),
-        choices=list(ablation.FACTORS),
+        default=list(choice_study.FACTORS),
+        choices=list(choice_study.FACTORS),
         help="stage 1's factors",
     )
     return p.parse_args(argv)
@@ -135,7 +135,7 @@ def merged(a, plan: dict, folder: Path, name: str) -> tuple[dict, dict]:
 def stage1_outcome(a) -> tuple[dict, dict, dict]:
     """Stage 1's plan (as run), table and screening, from its summaries."""
     plan, data = merged(a, plan_of(a, 1), Path(a.stage1 or a.summaries), "stage1")
-    table = ablation.outcome_table(data, a.updates)
+    table = choice_study.outcome_table(data, a.updates)
     return plan, table, cs.screen(table, cs.stage1_levels(a.factors))
 
 
@@ -197,11 +197,11 @@ def run_step(a, plan: dict, name: str) -> Path:
             tuple(sorted(kw.items())): names
             for kw, names in zip(p["overrides"], p["learners"])
         }
-        spec = ablation.group_spec(p["task"], o, p["block"], members)
+        spec = choice_study.group_spec(p["task"], o, p["block"], members)
         if cs.fingerprint(spec) != p["fingerprint"]:  # the plan is this code's
             raise SystemExit(f"error: program {i}'s spec differs from its plan")
         t1 = time.perf_counter()
-        res, fps = ablation.group_runs(
+        res, fps = choice_study.group_runs(
             p["task"], o, p["block"], members, Path(a.out), p["group"], progress=print
         )
         progs.append(
@@ -213,7 +213,7 @@ def run_step(a, plan: dict, name: str) -> Path:
                 "study_fingerprints": fps,
                 "wall_s": round(time.perf_counter() - t1, 1),
                 "outcomes": {
-                    nm: cs.encode(ablation.outcomes(r)) for nm, r in res.items()
+                    nm: cs.encode(choice_study.outcomes(r)) for nm, r in res.items()
                 },
             }
         )
@@ -249,7 +249,7 @@ def decide(a, plan: dict, name: str) -> None:
             if scr["passing"]
             else "; stage 2 is not run and no preset is chosen."
         )
-        md = ablation.choice_markdown(table, {"why": "see stage 2"}).split(
+        md = choice_study.choice_markdown(table, {"why": "see stage 2"}).split(
             "\nWinner by the rule"
         )[0]
         md += (
@@ -262,9 +262,9 @@ def decide(a, plan: dict, name: str) -> None:
         )
     elif plan["stage"] == 2:
         plan, data = merged(a, plan, folder, name)
-        table = ablation.outcome_table(data, a.updates)
-        decision = ablation.choose(table)
-        md = ablation.choice_markdown(table, decision)
+        table = choice_study.outcome_table(data, a.updates)
+        decision = choice_study.choose(table)
+        md = choice_study.choice_markdown(table, decision)
         tail = decision["why"]
     else:
         plan, data = merged(a, plan, folder, name)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from aicsm_jax import learners
-from aicsm_jax.experiments import ablation
+from aicsm_jax.experiments import choice_study
 from aicsm_jax.experiments import choice_stages as cs
 from aicsm_jax.learners import LearnerConfig
 
@@ -76,7 +76,7 @@ def test_toy_stage1_stage2_and_the_rule_on_summaries(stage1, tmp_path, capsys):
     for p in s1["programs"]:
         d = tmp1 / "runs" / "toy" / f"seed{p['block']}" / "schedule"
         for part, name in (("active", "thesis"), ("active_1", "c_d=-0.01")):
-            got = ablation.outcomes(study.load_results(d / part))
+            got = choice_study.outcomes(study.load_results(d / part))
             want = cs.decode(p["outcomes"][name])
             np.testing.assert_array_equal(want["final_sp"], got["final_sp"])
             np.testing.assert_array_equal(
@@ -109,7 +109,7 @@ def test_toy_stage1_stage2_and_the_rule_on_summaries(stage1, tmp_path, capsys):
     assert script.main(_args(tmp, "--stage", "2", "--decide")) == 0
     rec2 = json.loads((tmp / "sum" / "stage2.json").read_text())
     assert list(rec2["table"]["rows"]) == ["thesis", "c_d=-0.01"]
-    assert rec2["decision"] == ablation.choose(rec2["table"])
+    assert rec2["decision"] == choice_study.choose(rec2["table"])
     assert rec2["table"]["rows"]["thesis"]["tasks"]["toy"]["km"]["n"] == 4
     assert "Winner by the rule" in (tmp / "sum" / "stage2.md").read_text()
 
@@ -280,8 +280,8 @@ def test_pass_rule_on_constructed_outcomes():
         "parallel=2": _outcomes([25] * n, sp + 0.05),  # later: no
     }
     levels = cs.stage1_levels()
-    assert [ablation.combo_name(lv) for lv in levels] == list(data)
-    table = ablation.outcome_table({"x": data, "y": data}, 40)
+    assert [choice_study.combo_name(lv) for lv in levels] == list(data)
+    table = choice_study.outcome_table({"x": data, "y": data}, 40)
     scr = cs.screen(table, levels)
     assert scr["passing"] == ["c_d=-0.01", "streak=3"]
     assert not scr["rows"]["search=per_task"]["passes"]
@@ -290,14 +290,14 @@ def test_pass_rule_on_constructed_outcomes():
     assert scr["stage2"] == ["thesis", "c_d=-0.01", "streak=3", "c_d=-0.01+streak=3"]
     # both C levels pass: the combination takes the one that ranked first
     data["bonus=0.5"] = _outcomes([11] * n, sp)
-    scr = cs.screen(ablation.outcome_table({"x": data, "y": data}, 40), levels)
+    scr = cs.screen(choice_study.outcome_table({"x": data, "y": data}, 40), levels)
     assert scr["passing"] == ["c_d=-0.01", "streak=3", "bonus=0.5"]
     assert scr["combination"] == "c_d=-0.01+bonus=0.5"
     assert scr["stage2"][-1] == "c_d=-0.01+bonus=0.5" and len(scr["stage2"]) == 5
     # nothing earlier than the thesis's learner: no stage 2
     for k in ("c_d=-0.01", "streak=3", "bonus=0.5"):
         data[k] = thesis
-    scr = cs.screen(ablation.outcome_table({"x": data, "y": data}, 40), levels)
+    scr = cs.screen(choice_study.outcome_table({"x": data, "y": data}, 40), levels)
     assert scr["passing"] == [] and scr["stage2"] == [] and scr["combination"] is None
 
 
@@ -342,27 +342,27 @@ def test_rule_skips_ineligible_breaks_ties_and_may_choose_nothing():
         "b": _row(16.0, 17.5),
         "c": _row(16.0, 17.0),  # ties b on the median, lower mean
     }
-    got = ablation.choose({"rows": rows})
+    got = choice_study.choose({"rows": rows})
     assert (got["winner"], got["preset"]) == ("c", "c")
     rows["c"]["pooled_censored_mean"] = rows["b"]["pooled_censored_mean"]
     rows["b"]["n_changed"] = 2
-    assert ablation.choose({"rows": rows})["winner"] == "c"  # fewer factors
+    assert choice_study.choose({"rows": rows})["winner"] == "c"  # fewer factors
     # no combination earlier than the thesis's learner: no preset
     for n in ("b", "c"):
         rows[n]["pooled_km_median"] = 20.0
         rows[n]["pooled_censored_mean"] = 25.0
-    got = ablation.choose({"rows": rows})
+    got = choice_study.choose({"rows": rows})
     assert got["winner"] == "thesis" and got["preset"] is None
     rows["b"]["pooled_km_median"] = None  # never: beyond the budget
-    assert ablation.choose({"rows": rows})["winner"] == "thesis"
+    assert choice_study.choose({"rows": rows})["winner"] == "thesis"
 
 
 def test_factorial_and_grouping_follow_the_design():
-    levels = ablation.combos()
-    assert len(levels) == 48 and ablation.combo_name(levels[0]) == "thesis"
-    assert ablation.combo_overrides(levels[0], "ball_in_cup") == {}
-    bic = ablation.choice_groups("ball_in_cup", levels)
-    bb = ablation.choice_groups("basketball", levels)
+    levels = choice_study.combos()
+    assert len(levels) == 48 and choice_study.combo_name(levels[0]) == "thesis"
+    assert choice_study.combo_overrides(levels[0], "ball_in_cup") == {}
+    bic = choice_study.choice_groups("ball_in_cup", levels)
+    bb = choice_study.choice_groups("basketball", levels)
     # per-task search: Sep-CMA-ES on ball-in-a-cup only; on basketball level B
     # is PoWER, the same runs as level A's
     assert len(bic) == 4 and len(bb) == 2

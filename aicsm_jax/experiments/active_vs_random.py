@@ -19,19 +19,27 @@ from typing import Any
 
 import numpy as np
 
-from aicsm_jax import plots
 from aicsm_jax import study as study_mod
 from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
+from aicsm_jax.experiments.active_vs_random_figures import (
+    HIGH,
+    LEARNERS,
+    STUCK,
+    figures,
+)
+from aicsm_jax.experiments.active_vs_random_figures import (
+    comparison_figure as comparison_figure,
+)
+from aicsm_jax.experiments.active_vs_random_figures import (
+    outcome_figure as outcome_figure,
+)
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
     Experiment,
     TaskOptions,
     claim,
     comparison,
-    fig_name,
-    plt,
-    save_figure,
     staged_run,
 )
 from aicsm_jax.experiments.studies import (
@@ -55,9 +63,7 @@ THESIS = {
     "active_updates": {"ball_in_cup": 20, "basketball": 23},
     "random_success_pct": {"ball_in_cup": 75.0, "basketball": 80.0},
 }
-LEARNERS = ("active", "random")
 THESIS_RUNS = 5  # the thesis averages 5 runs per learner
-STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -291,124 +297,28 @@ def analyse(task, o: Options, results: dict) -> dict:
     }
 
 
-# -------------------------------------------------------------------- figures
-def outcome_figure(outcomes: dict, task_name: str, n_seeds: int, units: str = ""):
-    """Left: final success rate per seed; right: where each group practised
-    (task parameters in ``units``, the task's)."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
-    bins = np.linspace(0, 1, 11)
-    colors = {"active": "tab:blue", "random": "tab:grey"}
-    for k in LEARNERS:
-        if k not in outcomes:
-            continue
-        ax1.hist(
-            outcomes[k]["final_success_per_seed"],
-            bins=bins,
-            alpha=0.6,
-            color=colors[k],
-            label=f"{k}: {outcomes[k]['stuck_pct']:.0f} % below {STUCK:.0%}, "
-            f"{outcomes[k]['high_pct']:.0f} % from {HIGH:.0%}",
-        )
-    ax1.set_xlabel(
-        "success rate after the last update (fraction of the grid's task parameters)"
-    )
-    ax1.set_ylabel("seeds")
-    ax1.set_title(f"{task_name}: how the {n_seeds} seeds end")
-    ax1.legend(fontsize=8)
-    ax1.grid(alpha=0.3)
-    styles = [
-        ("active", "high", "tab:blue", "-", f"active, ended >= {HIGH:.0%}"),
-        ("active", "stuck", "tab:red", "-", f"active, ended < {STUCK:.0%}"),
-        ("random", "all", "tab:grey", "--", "random, all seeds"),
-    ]
-    grid = np.asarray(
-        next(outcomes[k] for k in LEARNERS if k in outcomes)["tau_values"], float
-    )
-    if grid.ndim == 2:  # k task parameters: one point per grid entry, labelled
-        x = np.arange(len(grid))
-        ax2.set_xticks(x, ["/".join(f"{v:g}" for v in g) for g in grid])
-        ax2.tick_params(axis="x", labelrotation=90, labelsize=7)
-    else:
-        x = grid
-    for k, g, c, ls, lab in styles:
-        if k in outcomes and any(outcomes[k]["practised_share"][g]):
-            oc = outcomes[k]
-            ax2.plot(
-                x,
-                100 * np.asarray(oc["practised_share"][g]),
-                marker="o",
-                color=c,
-                ls=ls,
-                label=lab,
-            )
-    unit = f" ({units}{' each' if grid.ndim == 2 else ''})" if units else ""
-    ax2.set_xlabel(f"task parameter practised{unit}, after the initial run")
-    ax2.set_ylabel("share of policy updates (%)")
-    ax2.set_title("where the practice went")
-    ax2.legend(fontsize=8)
-    ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
-def comparison_figure(fig_no: str, task_name: str, results: dict, big: dict):
-    """Fig. 22 or 23: skill performance and success rate of the two studies,
-    mean +- 1 std over seeds, each band cut to its quantity's range; a dashed
-    line at the active study's median updates to success (``big``: the
-    statistics of all seeds)."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for k, color in (("active", "tab:blue"), ("random", "0.45")):
-        S = len(results[k]["sp_exp"])
-        sp = np.asarray(results[k]["sp_exp"])
-        plots.mean_band(ax1, sp, f"{k} ({S} seeds)", color, clip=(0.0, 1.0))
-        sr = 100 * np.asarray(results[k]["success_rate"])
-        plots.mean_band(ax2, sr, k, color, clip=(0.0, 100.0))
-    if big["at_update_is_active_median"]:
-        for ax in (ax1, ax2):
-            ax.axvline(
-                big["at_update"],
-                color="tab:blue",
-                ls="--",
-                lw=1,
-                label=f"active: median updates to success ({big['at_update']})",
-            )
-    ax1.set_xlabel("policy updates")
-    ax1.set_ylabel("skill performance, eq. (32) with eq. (41)")
-    ax1.set_title(f"{fig_no}: {task_name}, active (blue) vs random (grey), +-1 std")
-    ax1.grid(alpha=0.3)
-    ax1.legend(fontsize=8)
-    ax2.set_xlabel("policy updates")
-    ax2.set_ylabel("task parameters with success (%)")
-    ax2.set_ylim(-5, 105)
-    ax2.grid(alpha=0.3)
-    ax2.legend(fontsize=8)
-    return fig
-
-
-def figures(task, o: Options, results: dict, n: dict, out: Path) -> dict:
-    """Fig. 22 or 23 (skill performance and success rate) and the outcomes."""
-    S = int(o.seeds)
-    fig_no = "Fig. 23" if task.name == "basketball" else "Fig. 22"
-    big = n["by_seed_count"][str(S)]
-    fig = comparison_figure(fig_no, task.name, results, big)
-    return {
-        fig_no: save_figure(fig, out / fig_name(fig_no, "active_vs_random")),
-        "outcomes": save_figure(
-            outcome_figure(n["outcomes"], task.name, S, task.units),
-            out / "outcomes.png",
-        ),
-        "kaplan_meier": save_figure(
-            km_figure(big, task.name, S, int(o.updates)), out / "kaplan_meier.png"
-        ),
-    }
-
-
 # --------------------------------------------------------------------- claims
 def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
     """The thesis's numbers per seed count; faster, and with less variance?"""
     S = int(o.seeds)
     th_u = THESIS["active_updates"].get(task.name)
     th_r = THESIS["random_success_pct"].get(task.name)
+    big = n["by_seed_count"][str(S)]
+    comps = _comparisons(n, S, th_u, th_r)
+    cls = _claims(big, S, int(o.updates))
+    mw = big["mann_whitney_updates"]
+    summary = (
+        f"active: median {big['active']['median']} updates to success on every tau "
+        f"(thesis {th_u}), {big['active']['succeeded_pct']:.0f} % of seeds; random at "
+        f"update {big['at_update']}: {big['random_success_rate_pct']:.0f} % of tau "
+        f"(thesis {th_r}); Mann-Whitney p = {mw['p']:.3g}"
+    )
+    return comps, cls, summary
+
+
+def _comparisons(n: dict, S: int, th_u, th_r) -> list:
+    """Thesis-vs-ours rows: per seed count, and the spread of the thesis's run
+    count among subsamples of our ``S`` seeds."""
     comps = []
     for k, b in n["by_seed_count"].items():
         comps += [
@@ -457,13 +367,19 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
                 "neutral",
             ),
         ]
+    return comps
+
+
+def _claims(big: dict, S: int, U: int) -> list:
+    """5.4's three claims judged on all ``S`` seeds (undecided below
+    ``MIN_SEEDS_FOR_TESTS``); ``U`` is the update budget."""
     mw, perm = big["mann_whitney_updates"], big["permutation_sp_at_update"]
     lr, kmm = big["logrank"], big["km_median"]
     km_a, km_r = big["kaplan_meier"]["active"], big["kaplan_meier"]["random"]
     faster = mw["p"] < 0.05 and mw["p_x_greater"] < 0.5  # fewer updates to success
     sp_worse = perm["p"] < 0.05 and perm["stat"] < 0  # lower SP at that update
     std = big["sp_std_over_seeds_mean"]
-    cls = [
+    return [
         claim(
             "active learning learns faster on average (5.4)",
             # Mixed evidence (significantly faster to full success, but
@@ -482,12 +398,12 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
             "curve at or above random's at every update)",
             None
             if S < MIN_SEEDS_FOR_TESTS
-            else bool(lr["p"] < 0.01 and _km_earlier(km_a, km_r, int(o.updates))),
+            else bool(lr["p"] < 0.01 and _km_earlier(km_a, km_r, U)),
             f"log-rank p = {lr['p']:.3g} over {S} seeds per learner; "
             f"Kaplan-Meier median: active {kmm['active']['median']} "
             f"(95 % CI {kmm['active']['ci']}), random {kmm['random']['median']} "
             f"(95 % CI {kmm['random']['ci']}); 'None' is beyond the budget; "
-            + _km_behind_text(km_a, km_r, int(o.updates)),
+            + _km_behind_text(km_a, km_r, U),
         ),
         claim(
             "active learning has smaller variance over runs (5.4)",
@@ -496,19 +412,12 @@ def claims(task, o: Options, results: dict, n: dict) -> tuple[list, list, str]:
             f"{std['active']:.3f}, random {std['random']:.3f}",
         ),
     ]
-    summary = (
-        f"active: median {big['active']['median']} updates to success on every tau "
-        f"(thesis {th_u}), {big['active']['succeeded_pct']:.0f} % of seeds; random at "
-        f"update {big['at_update']}: {big['random_success_rate_pct']:.0f} % of tau "
-        f"(thesis {th_r}); Mann-Whitney p = {mw['p']:.3g}"
-    )
-    return comps, cls, summary
 
 
 def _km_step(km: dict, t: float) -> float:
     """Kaplan-Meier survival at update t (1 before the first success)."""
     s = 1.0
-    for ti, si in zip(km["t"], km["survival"]):
+    for ti, si in zip(km["t"], km["survival"], strict=True):
         if ti <= t:
             s = si
     return s
@@ -536,39 +445,6 @@ def _km_behind_text(km_a: dict, km_r: dict, U: int) -> str:
         + ("s " if len(behind) > 1 else " ")
         + ", ".join(str(t) for t in behind)
     )
-
-
-def km_figure(big: dict, task_name: str, n_seeds: int, U: int):
-    """Kaplan-Meier: share of seeds that have succeeded on every tau, by update."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for k, color in (("active", "tab:blue"), ("random", "0.45")):
-        km = big["kaplan_meier"][k]
-        t = [0.0, *km["t"], U + 1.0]  # past U, so a success at U shows
-        f = [0.0, *(1 - np.asarray(km["survival"])), 1 - (km["survival"] or [1])[-1]]
-        lo = [0.0, *(1 - np.asarray(km["high"])), 1 - (km["high"] or [1])[-1]]
-        hi = [0.0, *(1 - np.asarray(km["low"])), 1 - (km["low"] or [1])[-1]]
-        ax.step(t, 100 * np.asarray(f), where="post", color=color, label=k)
-        ax.fill_between(
-            t,
-            100 * np.asarray(lo),
-            100 * np.asarray(hi),
-            step="post",
-            color=color,
-            alpha=0.2,
-        )
-    ax.set_xlabel("policy updates (the initial ones on tau0 included)")
-    ax.set_ylabel("seeds with success on every tau (%)")
-    ax.set_xlim(0, U + 0.5)
-    ax.set_ylim(-2, 102)
-    ax.set_title(
-        f"{task_name}: Kaplan-Meier, {n_seeds} seeds per learner, 95 % bands; "
-        f"log-rank p = {big['logrank']['p']:.2g}",
-        fontsize=9,
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
 
 
 def _rollouts(results: dict) -> int:

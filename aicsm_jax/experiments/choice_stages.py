@@ -6,13 +6,13 @@ amendment of 2026-12-22: stage 1 screens the thesis's learner and each factor
 alone on seed blocks 0 and 1000; stage 2 runs the thesis's learner, each
 passing factor and their combination on blocks 2000 and 3000; the
 confirmation runs the preset once on block 6000. The candidates, the joint
-programs and the rule are the ablation's (``ablation.FACTORS``,
+programs and the rule are ``choice_study``'s (``FACTORS``,
 ``joint_groups``, ``outcome_table``, ``choose``); this module adds the stages'
 learners, their split into steps by the measured GPU rate, and the summaries
 a step writes and the rule reads.
 
-A *program* is one joint study (one group of ``ablation.joint_groups``) on one
-task and seed block; a *step* is a run of consecutive programs whose estimated
+A *program* is one joint study (one group of ``choice_study.joint_groups``) on
+one task and seed block; a *step* is a run of consecutive programs whose estimated
 time stays within ``STEP_BUDGET_S``. A step's summary holds, per learner,
 task and block, the updates to success and the final SP of every seed: all
 that the rule reads.
@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from aicsm_jax.experiments import ablation
+from aicsm_jax.experiments import ablation, choice_study
 from aicsm_jax.experiments.common import ExperimentError
 from aicsm_jax.spec import fingerprint
 
@@ -73,20 +73,20 @@ class SummaryError(ValueError):
 
 
 # ---------------------------------------------------------------- learners
-def stage1_levels(factors=tuple(ablation.FACTORS)) -> list[tuple[int, ...]]:
+def stage1_levels(factors=tuple(choice_study.FACTORS)) -> list[tuple[int, ...]]:
     """The thesis's learner, then each factor of ``factors`` alone at each of
     its candidate levels, in the table's order (A ... E; cap before bonus)."""
-    n = len(ablation.FACTORS)
+    n = len(choice_study.FACTORS)
     out = [(0,) * n]
-    for j, f in enumerate(ablation.FACTORS):
+    for j, f in enumerate(choice_study.FACTORS):
         if f in factors:
-            for i in range(1, len(ablation.FACTORS[f])):
+            for i in range(1, len(choice_study.FACTORS[f])):
                 out.append(tuple(i if k == j else 0 for k in range(n)))
     return out
 
 
 def _levels_of(name: str, levels_list) -> tuple[int, ...]:
-    got = {ablation.combo_name(lv): lv for lv in levels_list}
+    got = {choice_study.combo_name(lv): lv for lv in levels_list}
     return got[name]
 
 
@@ -112,10 +112,10 @@ def screen(table: dict, levels_list) -> dict:
         m = rows[n]["pooled_km_median"]
         return (math.inf if m is None else m, rows[n]["pooled_censored_mean"])
 
-    base = rank(ablation.THESIS_COMBO)
+    base = rank(choice_study.THESIS_COMBO)
     verdict, passing = {}, []
     for n in order:
-        if n == ablation.THESIS_COMBO:
+        if n == choice_study.THESIS_COMBO:
             continue
         if not rows[n]["eligible"]:
             ok, why = False, "not eligible: final SP lower on some task"
@@ -139,16 +139,16 @@ def screen(table: dict, levels_list) -> dict:
         for n in sorted(passing, key=lambda n: (rank(n), order.index(n))):
             j = next(k for k, i in enumerate(lv[n]) if i)
             per_factor.setdefault(j, lv[n][j])  # the first-ranked level
-        combo = tuple(per_factor.get(k, 0) for k in range(len(ablation.FACTORS)))
-    stage2 = [] if not passing else [(0,) * len(ablation.FACTORS)]
+        combo = tuple(per_factor.get(k, 0) for k in range(len(choice_study.FACTORS)))
+    stage2 = [] if not passing else [(0,) * len(choice_study.FACTORS)]
     stage2 += [lv[n] for n in passing]
     if combo is not None and combo not in stage2:
         stage2.append(combo)
     return {
         "passing": passing,
         "rows": verdict,
-        "combination": None if combo is None else ablation.combo_name(combo),
-        "stage2": [ablation.combo_name(x) for x in stage2],
+        "combination": None if combo is None else choice_study.combo_name(combo),
+        "stage2": [choice_study.combo_name(x) for x in stage2],
         "stage2_levels": [list(x) for x in stage2],
     }
 
@@ -161,7 +161,9 @@ def _r(k) -> str:
 def stage_learners(levels_list, tasks) -> dict:
     """{learner name: {task: LearnerConfig overrides}} of combinations."""
     return {
-        ablation.combo_name(lv): {t: ablation.combo_overrides(lv, t) for t in tasks}
+        choice_study.combo_name(lv): {
+            t: choice_study.combo_overrides(lv, t) for t in tasks
+        }
         for lv in levels_list
     }
 
@@ -242,11 +244,13 @@ def make_plan(stage, learners: dict, settings: dict, blocks) -> dict:
     """
     programs = []
     for t in settings["tasks"]:
-        groups = ablation.joint_groups([(n, kw[t]) for n, kw in learners.items()])
+        groups = choice_study.joint_groups([(n, kw[t]) for n, kw in learners.items()])
         per = settings["per_task"][t]
         for b in blocks:
             for g, members in groups.items():
-                spec = ablation.group_spec(t, options_of(settings, t, b), b, members)
+                spec = choice_study.group_spec(
+                    t, options_of(settings, t, b), b, members
+                )
                 runs = len(members) * int(per["seeds"])
                 programs.append(
                     {
@@ -329,7 +333,7 @@ _COUNTS = ("updates_to_success", "rollouts_to_success")  # inf: never
 
 
 def encode(o: dict) -> dict:
-    """Per-seed outcomes (``ablation.outcomes``) as JSON lists ("never": null)."""
+    """Per-seed outcomes (``choice_study.outcomes``) as JSON lists ("never": null)."""
     out = {
         k: [None if not np.isfinite(v) else int(v) for v in np.asarray(o[k], float)]
         for k in _COUNTS
