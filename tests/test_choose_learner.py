@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from aicsm_jax import learners
-from aicsm_jax.experiments import choice_study
 from aicsm_jax.experiments import choice_stages as cs
+from aicsm_jax.experiments import choice_study
 from aicsm_jax.learners import LearnerConfig
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1057,14 +1057,15 @@ def make(**kw):
 def test_experiment_folders_of_a_user_tasks_name_stay_one_component(
     name, tmp_path, monkeypatch
 ):
-    from aicsm_jax.experiments import common
+    from aicsm_jax.experiments.task_cache import TaskCache
     from aicsm_jax.task_options import TaskOptions
 
     mod = f"trust_escape_{abs(hash(name))}"
     (tmp_path / f"{mod}.py").write_text(ESCAPE_MOD.replace("NAME", repr(name)))
     monkeypatch.syspath_prepend(str(tmp_path))
-    common.get_task(f"{mod}:make", TaskOptions())
-    folder = common.task_folder(f"{mod}:make")
+    tasks = TaskCache()
+    tasks.get(f"{mod}:make", TaskOptions())
+    folder = tasks.folder(f"{mod}:make")
     assert (
         "/" not in folder and folder not in (".", "..") and not folder.startswith(".")
     )

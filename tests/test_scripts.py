@@ -22,6 +22,7 @@ from aicsm_jax.experiments import ablation, common, reward_model, runner, stats
 from aicsm_jax.experiments import lr_curves as lr_exp
 from aicsm_jax.experiments.power_runs import power_runs
 from aicsm_jax.experiments.studies import learner_config
+from aicsm_jax.experiments.task_cache import TaskCache
 from aicsm_jax.study import load_results
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -299,7 +300,7 @@ def test_dry_run_estimates_match_the_runs(results, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "total:" in text and not out.exists()
     args = TE.build_parser().parse_args(["all", *SMALL])
-    task = common.get_task("toy", runner.resolve_options("csm-optima", args))
+    task = TaskCache().get("toy", runner.resolve_options("csm-optima", args))
     for exp in ("csm-optima", "learning-rate", "reward-model", "random-optima"):
         est = runner.estimate(exp, task, runner.resolve_options(exp, args))
         assert est["rollouts"] == _result(results, exp)["rollouts"], exp
@@ -482,7 +483,7 @@ def test_power_runs_batched_equals_alone_and_eager():
     """A (seed, tau) curve does not depend on what runs beside it; jit == eager."""
     args = TE.build_parser().parse_args(["csm-optima", *SMALL, "--updates", "3"])
     o = runner.resolve_options("csm-optima", args)
-    task = common.get_task("toy", o)
+    task = TaskCache().get("toy", o)
     both, _ = power_runs(task, np.array([30.0, 35.0], np.float32), o)
     alone, _ = power_runs(
         task, np.array([35.0], np.float32), dataclasses.replace(o, seeds=1)
@@ -901,8 +902,10 @@ def test_all_run_says_which_experiments_a_task_is_skipped_for(
     tmp_path, monkeypatch, capsys
 ):
     ran = []
-    monkeypatch.setattr(runner, "run_shared_power", lambda t, args: None)
-    monkeypatch.setattr(runner, "run_experiment", lambda n, t, a: ran.append((n, t)))
+    monkeypatch.setattr(runner.Driver, "run_shared_power", lambda self, t: None)
+    monkeypatch.setattr(
+        runner.Driver, "run_experiment", lambda self, n, t: ran.append((n, t))
+    )
     assert TE.main(["all", *BOTH, "--backend", "c", "--out", str(tmp_path)]) == 0
     err = capsys.readouterr().err
     assert "skipped for basketball" in err

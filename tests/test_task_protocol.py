@@ -306,22 +306,26 @@ def make_minimal(scale: float = 1.0):
 
 
 def test_the_experiments_name_a_user_task_by_its_factory_and_folder_by_its_name():
-    from aicsm_jax.experiments import common, studies
+    from aicsm_jax.experiments import studies
+    from aicsm_jax.experiments.task_cache import TaskCache
 
     o = types.SimpleNamespace(
         seeds=2, seed=0, batch_mode="auto", horizon=None, backend="mjx",
         physics=None, toy_params=None,
     )  # fmt: skip
     name = f"{__name__}:make_minimal"
-    task = common.get_task(name, o)
-    assert isinstance(task, Minimal) and common.get_task(name, o) is task
-    assert common.task_folder(name) == "minimal"
-    assert common.task_folder("basketball") == "basketball"
-    spec = studies.make_spec(task.name, LearnerConfig(n_updates=4), o)
+    tasks = TaskCache()
+    task = tasks.get(name, o)
+    assert isinstance(task, Minimal) and tasks.get(name, o) is task
+    assert tasks.folder(name) == "minimal"
+    assert tasks.folder("basketball") == "basketball"
+    assert tasks.source(task.name) == name
+    cfg = LearnerConfig(n_updates=4)
+    spec = studies.make_spec(task.name, cfg, o, source=tasks.source(task.name))
     assert spec.task == name and spec.task_kwargs == {}
     assert studies.make_spec("toy", LearnerConfig(n_updates=4), o).task == "toy"
     with pytest.raises(ValueError, match="'toy', as a built-in task is"):
-        common.get_task("aicsm_jax.tasks.toy:ToyTask", o)
+        tasks.get("aicsm_jax.tasks.toy:ToyTask", o)
 
 
 def test_optional_capabilities_are_named_where_they_are_needed():

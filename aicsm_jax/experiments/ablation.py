@@ -165,7 +165,7 @@ def folder(out: Path, v: str) -> Path:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
     """Every variant's study (run, resumed, loaded or reused), keyed by name."""
     avr = out.parent.parent / "active-vs-random" / path_component(task.name)
     reuse = {BASELINE: [avr / "active"], "random": [avr / "random"]}
@@ -174,9 +174,8 @@ def compute(task, o: Options, out: Path) -> dict:
         kw = {"learner": "active", "delta": int(o.delta), "n_updates": int(o.updates)}
         kw.update(VARIANTS[v])
         cfg = learner_config(o, task.name, **kw)
-        res[v] = run_or_load(
-            make_spec(task.name, cfg, o), folder(out, v), reuse.get(v, [])
-        )
+        spec = make_spec(task.name, cfg, o, source=source)
+        res[v] = run_or_load(spec, folder(out, v), reuse.get(v, []))
     return res
 
 

@@ -104,7 +104,7 @@ def plan(task, o: Options) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
     """The two studies (run, resumed or loaded), keyed by learner.
 
     Where neither is finished they run as one joint program
@@ -120,6 +120,7 @@ def compute(task, o: Options, out: Path) -> dict:
                 o, task.name, learner=name, delta=int(o.delta), n_updates=int(o.updates)
             ),
             o,
+            source=source,
         )
         for name in LEARNERS
     }

@@ -281,7 +281,6 @@ def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
     check_numbers(args)
     from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, runner
-    from aicsm_jax.experiments.common import get_task
     from aicsm_jax.io import os_error_text
     from aicsm_jax.study import DivergenceError, ResultsError, allowing_divergence
     from aicsm_jax.tasks import TaskError
@@ -297,10 +296,11 @@ def main(args: argparse.Namespace) -> int:
             plan += [(name, t) for t in (args.task[:1] if first_only else args.task)]
     else:
         plan = [(args.exp, t) for t in args.task]
+    # the flags as dataclasses, once: every experiment's options, the driver's
+    drv = runner.Driver(runner.resolve_all(args), runner.driver_options(args))
     for name, t in plan:  # before anything runs: a refusal costs nothing
         try:
-            task = get_task(t, runner.resolve_options(name, args))
-            runner.check_tau_dims(name, t, task)
+            drv.check(name, t)
         except (TaskError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
     note = mjx_on_cpu_note(args)
@@ -315,7 +315,7 @@ def main(args: argparse.Namespace) -> int:
         reused = 0
         for name, t in plan:
             try:
-                est = runner.plan_experiment(name, t, args)
+                est = drv.plan_experiment(name, t)
             except (TaskError, ValueError) as e:
                 raise SystemExit(f"error: {e}") from None
             for k in total:
@@ -346,9 +346,9 @@ def main(args: argparse.Namespace) -> int:
     try:
         with allowing_divergence(getattr(args, "allow_divergence", False)):
             for t in dict.fromkeys(args.task):
-                runner.run_shared_power(t, args)
+                drv.run_shared_power(t)
             for name, t in plan:
-                runner.run_experiment(name, t, args)
+                drv.run_experiment(name, t)
     except (TaskError, ResultsError, DivergenceError, ValueError, MemoryError) as e:
         # a user task that cannot be loaded, a study refused (busy, another
         # study's files), settings that cannot run

@@ -21,9 +21,8 @@ import numpy as np
 
 from aicsm_jax import io as aio
 from aicsm_jax import plots
-from aicsm_jax.io import path_component
-from aicsm_jax.task_options import TaskOptions, task_kwargs
-from aicsm_jax.tasks import TASK_NAMES, load_task, protocol
+from aicsm_jax.task_options import TaskOptions
+from aicsm_jax.task_options import task_kwargs as task_kwargs  # the experiments'
 
 plt = plots.plt  # plots sets the Agg backend before pyplot is imported
 
@@ -57,7 +56,7 @@ class Experiment:
     presets: dict  # --scale -> options instance
     thesis: dict  # the thesis's numbers it compares with
     plan: Callable  # (task, options) -> [(count, worlds)] of sequential batches
-    run: Callable  # (task, options, out) -> record (numbers, figures, claims, ...)
+    run: Callable  # (task, options, out, source) -> record (numbers, claims, ...)
     first_task_only: bool = False  # ``all`` runs it on the first --task only
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
     vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
@@ -66,70 +65,6 @@ class Experiment:
 def kwargs_key(kw: dict) -> str:
     """A hashable key of ``make_task`` keyword arguments (physics is a dict)."""
     return json.dumps(kw, sort_keys=True)
-
-
-_TASKS: dict[tuple, Any] = {}
-# A user task's name -> the "package.module:factory" that made it, and back.
-_SOURCES: dict[str, str] = {}
-_NAMES: dict[str, str] = {}
-
-
-def get_task(name: str, o: TaskOptions):
-    """The task of these options, made once per process.
-
-    ``name`` is a built-in task or ``"package.module:factory"`` (called with
-    ``task_kwargs(name, o)``: ``horizon``, ``physics`` and ``backend`` where
-    given); a user task's studies name its factory (``task_source``) and its
-    folders its ``name`` (``task_folder``).
-
-    Raises:
-      TaskError: a task that cannot be loaded or does not meet the protocol; a
-        user task named as a built-in one, or two factories whose tasks have
-        the same name (``TaskValueError``).
-    """
-    kw = task_kwargs(name, o)
-    key = (name, kwargs_key(kw))
-    if key not in _TASKS:
-        task = load_task(name, **kw)
-        if protocol.is_factory(name):
-            if task.name in TASK_NAMES:
-                raise protocol.TaskValueError(
-                    f"the task of {name!r} is named {task.name!r}, as a built-in "
-                    "task is; the experiments name studies and folders by a "
-                    "task's name, so give it a name of its own"
-                )
-            clash = [
-                src
-                for n, src in _SOURCES.items()
-                if src != name and path_component(n) == path_component(task.name)
-            ]
-            if clash:
-                raise protocol.TaskValueError(
-                    f"the tasks of {clash[0]!r} and {name!r} have names that give "
-                    f"the same folder {path_component(task.name)!r}"
-                )
-            if _SOURCES.setdefault(task.name, name) != name:
-                raise protocol.TaskValueError(
-                    f"the tasks of {_SOURCES[task.name]!r} and {name!r} are both "
-                    f"named {task.name!r}; their folders would be the same"
-                )
-            _NAMES[name] = task.name
-        _TASKS[key] = task
-    return _TASKS[key]
-
-
-def task_source(task_name: str) -> str:
-    """What a study's spec names for the task called ``task_name`` (``get_task``):
-    the built-in name, or the factory that made the user task of that name."""
-    return _SOURCES.get(task_name, task_name)
-
-
-def task_folder(name: str) -> str:
-    """The folder ``OUT/<experiment>/<folder>`` of the ``--task`` value ``name``:
-    the task's ``name`` (the built-in name, or a user task's once ``get_task``
-    has made it), as one path component (``io.path_component``: a user task's
-    name is data, never a path)."""
-    return path_component(_NAMES.get(name, name))
 
 
 def steps_per_rollout(task) -> int:
@@ -264,20 +199,21 @@ def staged_run(
     rollouts: Callable,
     studies: Callable | None = None,
 ) -> Callable:
-    """``run(task, o, out) -> record`` of an experiment from its stages.
+    """``run(task, o, out, source=None) -> record`` of an experiment from its stages.
 
     Each stage takes the task, the options and what the stages before it made,
     in this order:
 
-    - ``compute(task, o, out) -> c``: the runs (studies in ``out``);
+    - ``compute(task, o, out, source) -> c``: the runs (studies in ``out``;
+      ``source`` is what their specs name for the task, ``studies.make_spec``);
     - ``analyse(task, o, c) -> numbers``;
     - ``figures(task, o, c, numbers, out) -> {label: PNG file name}``;
     - ``claims(task, o, c, numbers) -> (comparisons, claims, summary)``;
     - ``rollouts(c) -> int`` and ``studies(c, out) -> {name: folder}``.
     """
 
-    def run(task, o, out: Path) -> dict:
-        c = compute(task, o, out)
+    def run(task, o, out: Path, source: str | None = None) -> dict:
+        c = compute(task, o, out, source)
         n = analyse(task, o, c)
         rec = record(
             n,

@@ -77,8 +77,9 @@ def plan(task, o: Options, n_taus: int | None = None) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
-    """The optima of PoWER and the three CSMs' rewards on the task grid."""
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
+    """The optima of PoWER and the three CSMs' rewards on the task grid
+    (``source`` is unused: no learner study runs)."""
     taus6 = power_taus(task, o)
     taus3 = scaled_taus(task, CSM_TAUS3)
     if len(set(taus6.tolist())) != 6:
@@ -107,7 +108,7 @@ def compute(task, o: Options, out: Path) -> dict:
 
     def predict_all(key, thetas):  # thetas (6, P) -> ((3, K, P), (3, G, P))
         out_k, out_f = [], []
-        for cfg, m in zip(cfgs, masks):
+        for cfg, m in zip(cfgs, masks, strict=True):
             valid = jnp.asarray(m)
             db = csm.Database(
                 taus=jnp.asarray(taus6)[:, None],
@@ -213,7 +214,8 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     per = task.n_params // len(DMP_NAMES.get(task.name, ("1", "2")))
     dmp_names = DMP_NAMES.get(task.name, ("1", "2"))
     opt, in3, taus6 = c["opt"], c["in3"], c["taus6"]
-    for fig_no, w, dn in zip(("Fig. 12", "Fig. 13"), n["weights_plotted"], dmp_names):
+    fig_nos = ("Fig. 12", "Fig. 13")  # the first two DMPs' weights
+    for fig_no, w, dn in zip(fig_nos, n["weights_plotted"], dmp_names, strict=False):
         fig, ax = plt.subplots(figsize=(7, 4.2))
         for i, nm in enumerate(CSMS):
             ax.plot(

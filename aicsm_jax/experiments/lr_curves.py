@@ -130,8 +130,9 @@ def translation_analysis(
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
-    """PoWER curves on the task parameters and the three models fitted to them."""
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
+    """PoWER curves on the task parameters and the three models fitted to them
+    (``source`` is unused: no learner study runs)."""
     taus = power_taus(task, o)
     cur, rollouts = power_runs(task, taus, o)
     U = int(o.updates)

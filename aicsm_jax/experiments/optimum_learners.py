@@ -87,7 +87,7 @@ def plan(task, o: Options) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(exp: str, task, o: Options, out: Path) -> dict:
+def compute(exp: str, task, o: Options, out: Path, source=None) -> dict:
     """The learner study (run, resumed or loaded)."""
     to_opt, U = int(o.to_optimum), n_updates(task, o)
     if exp == "random-optima":
@@ -103,7 +103,7 @@ def compute(exp: str, task, o: Options, out: Path) -> dict:
         cfg = learner_config(
             o, task.name, learner="dasilva", dasilva_task_updates=to_opt, n_updates=U
         )
-    return run_or_load(make_spec(task.name, cfg, o), out / "study")
+    return run_or_load(make_spec(task.name, cfg, o, source=source), out / "study")
 
 
 # ------------------------------------------------------------------- analysis

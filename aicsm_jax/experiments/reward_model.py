@@ -79,7 +79,7 @@ def plan(task, o: Options) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
     """The active study's snapshot and the reward model refitted on it."""
     delta = int(o.delta)
     cfg = learner_config(o, task.name, learner="active", delta=delta)
@@ -91,7 +91,8 @@ def compute(task, o: Options, out: Path) -> dict:
     S = int(o.seeds)
     avr = out.parent.parent / "active-vs-random" / path_component(task.name)
     reuse = [avr / "active"]
-    hist = run_or_load(make_spec(task.name, cfg, o), out / "study", reuse, True)
+    spec = make_spec(task.name, cfg, o, source=source)
+    hist = run_or_load(spec, out / "study", reuse, True)
     u = n_before  # first update of the next block (0-based)
     r_now = np.asarray(hist["reward_lin"])[:, u - 1]  # (S, K)
     lrp = np.asarray(hist["lr_params"])[:, u - 1]  # (S, 3): a, b, c in force

@@ -13,7 +13,6 @@ from aicsm_jax.experiments.common import (
     INIT_UPDATES,
     ExperimentError,
     task_kwargs,
-    task_source,
 )
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.power import default_n_best
@@ -75,10 +74,15 @@ def default_chunk(n_updates: int) -> int:
     return n_updates
 
 
-def make_spec(task_name: str, cfg: LearnerConfig, o, n_seeds=None):
-    """The ``StudySpec`` of a learner under an experiment's options (a user
-    task's spec names the factory that made it, ``task_source``)."""
-    task_name = task_source(task_name)
+def make_spec(task_name: str, cfg: LearnerConfig, o, n_seeds=None, source=None):
+    """The ``StudySpec`` of a learner under an experiment's options.
+
+    Args:
+      source: what the spec names for the task, where it is not ``task_name``:
+        the factory that made a user task (``TaskCache.source``), so that a
+        resumed study rebuilds it.
+    """
+    task_name = source or task_name
     return study_mod.StudySpec(
         task=task_name,
         learner=cfg,
