@@ -79,7 +79,7 @@ def plan(task, o: Options) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
     """The active study's snapshot and the reward model refitted on it."""
     delta = int(o.delta)
     cfg = learner_config(o, task.name, learner="active", delta=delta)
@@ -91,7 +91,8 @@ def compute(task, o: Options, out: Path) -> dict:
     S = int(o.seeds)
     avr = out.parent.parent / "active-vs-random" / path_component(task.name)
     reuse = [avr / "active"]
-    hist = run_or_load(make_spec(task.name, cfg, o), out / "study", reuse, True)
+    spec = make_spec(task.name, cfg, o, source=source)
+    hist = run_or_load(spec, out / "study", reuse, True)
     u = n_before  # first update of the next block (0-based)
     r_now = np.asarray(hist["reward_lin"])[:, u - 1]  # (S, K)
     lrp = np.asarray(hist["lr_params"])[:, u - 1]  # (S, 3): a, b, c in force
@@ -157,7 +158,7 @@ def eq38(cfg, mu, dr, tau_c, taus, grid):
     ``dr`` is eq. (37) on ``taus``; with ``eisp_variant="as_written"`` the gain
     at each tau is Delta R(tau), with ``"candidate"`` Delta R(tau_c).
     """
-    w = np.exp(cfg.c_d * (grid - tau_c) ** 2)
+    w = acquisition.distance_weight(cfg.c_d, np.asarray(grid)[:, None], tau_c, np)
     c = int(np.argmin(np.abs(taus - tau_c)))
     gain = dr if cfg.eisp_variant == "as_written" else dr[c]
     return mu + gain * w
@@ -209,7 +210,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     tau_c = taus_np[c0]
     pred_f = eq38(cfg, an["mu_f"][s], an["dr_f"][s], tau_c, fine_np, fine_np)
     if cfg.eisp_variant != "as_written":  # the gain of the candidate on the grid
-        w_f = np.exp(cfg.c_d * (fine_np - tau_c) ** 2)
+        w_f = acquisition.distance_weight(cfg.c_d, fine_np[:, None], tau_c, np)
         pred_f = an["mu_f"][s] + an["dr"][s, c0] * w_f
     fig, (ax, axe) = plt.subplots(
         2, 1, figsize=(7, 6), sharex=True, height_ratios=[3, 1]
