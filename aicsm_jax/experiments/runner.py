@@ -6,7 +6,7 @@ thesis's numbers and the comparisons ``scripts/results_report.py`` turns into
 ``docs/results.md``). ``result.json`` is written last, so its presence means the
 experiment finished; running it again with the same config loads it.
 
-The console (``experiments/cli.py``) turns its parsed flags into dataclasses
+The console (``experiments/command.py``) turns its parsed flags into dataclasses
 once (``resolve_all``: every experiment's options, the ``--scale`` preset with
 the flags given on top; ``driver_options``: the rest) and hands them to a
 ``Driver``, which owns the task cache, the reuse of finished results,
