@@ -2,7 +2,7 @@
 
 A ``StudySpec`` is the whole of a study's settings (task, learner, seeds,
 chunks); ``fingerprint`` hashes it, so that files of another study are refused
-(``aicsm_jax.study``).
+(``aicsm_jax.results``); ``spec_diff`` says how two specs differ.
 """
 
 from __future__ import annotations
@@ -250,3 +250,22 @@ def fingerprints_of(spec_json: dict) -> set[str]:
         default=str,
     )
     return {fingerprint(spec_json), hashlib.sha256(blob.encode()).hexdigest()[:16]}
+
+
+def spec_diff(old: dict, new: dict) -> str:
+    """The fields two spec JSONs differ in, as ``a.b: old -> new`` (a few)."""
+
+    def flat(d, pre=""):
+        if not isinstance(d, dict):
+            return {pre: d}
+        out = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{pre}{k}."))
+        return out
+
+    a = {k.rstrip("."): v for k, v in flat(canonical(old)).items()}
+    b = {k.rstrip("."): v for k, v in flat(canonical(new)).items()}
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k, "-") != b.get(k, "-"))
+    shown = [f"{k}: {a.get(k, '(none)')!r} -> {b.get(k, '(none)')!r}" for k in keys[:4]]
+    more = f" and {len(keys) - 4} more" if len(keys) > 4 else ""
+    return "spec differs in " + "; ".join(shown) + more

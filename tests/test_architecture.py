@@ -97,7 +97,7 @@ def test_graph_sees_function_level_and_submodule_imports():
     # cli imports its subcommands' modules inside functions only
     assert "aicsm_jax.study" in graph["aicsm_jax.cli"]
     # `from aicsm_jax import csm` is an edge to the submodule, not the package
-    assert "aicsm_jax.csm" in graph["aicsm_jax.study"]
+    assert "aicsm_jax.csm" in graph["aicsm_jax.results.histories"]
     # a package's __init__ imports what it re-exports
     assert "aicsm_jax.tasks.protocol" in graph["aicsm_jax.tasks"]
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
@@ -118,7 +118,13 @@ def test_layers():
         assert not bad, f"{name} imports {bad}"
     for module, targets in graph.items():
         if module.startswith(pkg + "tasks"):
-            bad = targets & {pkg + "learners", pkg + "study", pkg + "spec"}
+            studies = {pkg + "learners", pkg + "study", pkg + "study_checks"}
+            bad = targets & (studies | {pkg + "spec"})
+            bad |= {t for t in targets if t.startswith(pkg + "results")}
+            assert not bad, f"{module} imports {bad}"
+        # the results format knows nothing of the loop that saves to it
+        if module.startswith(pkg + "results"):
+            bad = targets & {pkg + "study", pkg + "study_checks"}
             assert not bad, f"{module} imports {bad}"
         # only the console script reaches into experiments/, for its subcommand
         if not module.startswith(pkg + "experiments"):

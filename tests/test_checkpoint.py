@@ -123,8 +123,8 @@ def test_a_named_checkpoint_is_checked_by_name(resumed, tmp_path):
 
 
 def test_leaf_names_follow_the_state():
-    from aicsm_jax.study import _leaf_names
+    from aicsm_jax.results import leaf_names
 
     tree = {"a": (np.zeros(1), np.ones(2)), "b": np.zeros(3)}
-    assert _leaf_names(tree) == ["state['a'][0]", "state['a'][1]", "state['b']"]
-    assert len(_leaf_names(tree)) == len(jax.tree.leaves(tree))
+    assert leaf_names(tree) == ["state['a'][0]", "state['a'][1]", "state['b']"]
+    assert len(leaf_names(tree)) == len(jax.tree.leaves(tree))

@@ -539,7 +539,7 @@ def test_a_user_task_that_fails_is_one_line(
 
 def test_a_chunk_with_bad_rewards_stops_the_study_with_the_tasks_name():
     from aicsm_jax.learners import History
-    from aicsm_jax.study import _check_chunk
+    from aicsm_jax.study_checks import check_chunk as _check_chunk
     from aicsm_jax.tasks import TaskError, make_task
 
     toy = make_task("toy")
@@ -858,7 +858,7 @@ def _arrays(folder):
 def test_a_joint_study_killed_at_write_points_ends_byte_identical(
     kill_points, tmp_path, monkeypatch
 ):
-    from aicsm_jax import study
+    from aicsm_jax.results import folder
 
     spec = StudySpec(
         task="toy", learner=CFG, n_seeds=2, chunk=2, learners=("active", "random")
@@ -866,7 +866,7 @@ def test_a_joint_study_killed_at_write_points_ends_byte_identical(
     run_study(spec, tmp_path / "ref", progress=None)
     ref = {k: _arrays(tmp_path / "ref" / k) for k in ("active", "random")}
 
-    real_npz, real_json = study._write_npz, study._write_json
+    real_npz, real_json = folder._write_npz, folder._write_json
     count = {"n": 0, "kill_at": 0}
 
     def counted(real):
@@ -878,8 +878,8 @@ def test_a_joint_study_killed_at_write_points_ends_byte_identical(
 
         return write
 
-    monkeypatch.setattr(study, "_write_npz", counted(real_npz))
-    monkeypatch.setattr(study, "_write_json", counted(real_json))
+    monkeypatch.setattr(folder, "_write_npz", counted(real_npz))
+    monkeypatch.setattr(folder, "_write_json", counted(real_json))
     d = tmp_path / "joint"
     kills = 0
     points = (*kill_points, 0) if kill_points else range(1, 100)
