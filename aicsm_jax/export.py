@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from numbers import Integral, Real
-from pathlib import Path
 
 import numpy as np
 
@@ -68,13 +66,6 @@ def _check_results(results, fn: str) -> None:
         raise TypeError(
             f"export.{fn}: results must be load_results(DIR)'s dict; this one "
             f"lacks {lacking}"
-        )
-
-
-def _check_path(path, fn: str) -> None:
-    if not isinstance(path, str | os.PathLike) or not str(path).strip():
-        raise TypeError(
-            f"export.{fn}: path must name a file (str or os.PathLike), got {path!r}"
         )
 
 
@@ -181,18 +172,9 @@ def to_csv(results: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(names)
-    for row in zip(*(cols[c] for c in names)):
+    for row in zip(*(cols[c] for c in names), strict=True):
         w.writerow([_fmt(v) for v in row])
     return buf.getvalue()
-
-
-def write_csv(results: dict, path: str | os.PathLike) -> Path:
-    """Writes ``to_csv(results)`` to ``path`` atomically; returns the path."""
-    from aicsm_jax.io import write_text
-
-    _check_path(path, "write_csv")
-    write_text(path, to_csv(results))
-    return Path(path)
 
 
 def csm_policy(

@@ -125,13 +125,6 @@ def evaluate(cfg: LRConfig, params: LRParams, t: Array) -> Array:
     return d / (c + jnp.exp(-a * (t - b)))  # eq. (42) / (43)
 
 
-def asymptote(cfg: LRConfig, params: LRParams) -> Array:
-    """Returns lim_{t -> inf} J(t): c (exponential) or d / c (logistic)."""
-    if cfg.model == "exponential":
-        return params.c
-    return params.d / params.c
-
-
 def inverse(cfg: LRConfig, params: LRParams, J: Array) -> Array:
     """Returns t = J^{-1}(J) (eq. 36), clamped to a finite time; shape of J.
 

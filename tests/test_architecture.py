@@ -114,8 +114,11 @@ def test_layers():
     graph = import_graph()
     pkg = f"{PACKAGE}."
     for name in ("dmp", "power", "gp", "csm", "learning_rate", "acquisition"):
-        bad = {t for t in graph[pkg + name] if t.startswith(pkg + "tasks")}
-        assert not bad, f"{name} imports {bad}"
+        for module in (
+            m for m in graph if m == pkg + name or m.startswith(f"{pkg}{name}.")
+        ):
+            bad = {t for t in graph[module] if t.startswith(pkg + "tasks")}
+            assert not bad, f"{module} imports {bad}"
     for module, targets in graph.items():
         if module.startswith(pkg + "tasks"):
             bad = targets & {pkg + "learners", pkg + "study", pkg + "spec"}

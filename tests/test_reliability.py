@@ -1360,7 +1360,6 @@ def _api_cases(res):
         ),
         "to_csv.results": (lambda: export.to_csv([]), TypeError, "results must be"),
         "columns.results": (lambda: export.columns(3), TypeError, "results must be"),
-        "write_csv.path": (lambda: export.write_csv(res, 3), TypeError, "path"),
     }
 
 
@@ -1379,7 +1378,6 @@ def _api_cases(res):
         "csm_policy.tau",
         "to_csv.results",
         "columns.results",
-        "write_csv.path",
     ],
 )
 def test_public_api_types_are_checked_at_the_boundary(case, studies):

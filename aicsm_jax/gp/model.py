@@ -1,35 +1,7 @@
-"""Gaussian process regression: kernels, posterior, evidence, hyper-parameter fit.
+"""The GP model: settings, parameters, kernels, posterior and evidence.
 
-Thesis section 3.3, eqs. (25)-(30). Pure JAX; every function is written for one
-problem and vmaps over a batch of independent problems (``jax.vmap(fit)``).
-
-Kernels (``GPConfig.kind``), all scaled by an amplitude ``amp`` (a variance):
-  * ``rbf``: ``amp * exp(-0.5 |x - x'|^2 / l^2)``, eq. (25).
-  * ``dot``: ``amp * (sigma0^2 + x . x')^D``, eqs. (26)-(27); ``D = 2`` is GPDMP.
-  * ``spatiotemporal`` (da Silva et al. 2014): inputs are ``[task..., time]``;
-    ``amp * exp(-0.5 |s - s'|^2 / l^2) * exp(-0.5 (t - t')^2 / l_t^2)``.
-With ``noise=True`` a white-noise kernel ``noise * I`` is added to the training
-covariance, like scikit-learn's ``WhiteKernel``: it acts on the training
-diagonal only, never on a cross-covariance. ``GPConfig.jitter`` (scikit-learn's
-``alpha``) is added to the training diagonal for numerical stability.
-
-Fixed-capacity training sets: ``X (M, d)``, ``Y (M, k)`` and a boolean
-``mask (M,)``. Masked-out rows are removed exactly by the substitution
-``K <- K * m m^T + diag(1 - m)``, ``y <- y * m``, ``k(x, X) <- k(x, X) * m``:
-after a permutation the training covariance is ``blockdiag(K_valid, I)``, so
-its Cholesky factor is ``blockdiag(L_valid, I)``, the padded rows of ``alpha``
-are 0, they add ``log 1 = 0`` to the log-determinant, and ``n`` in the
-``n/2 log 2 pi`` term counts valid rows only. The answer equals the GP fitted
-on the valid rows alone. Padded rows may hold anything, NaN included: they are
-zeroed with ``jnp.where`` first, so neither values nor gradients see them.
-
-Multi-output ``Y (M, k)`` shares one kernel; the evidence is summed over the
-outputs, as in scikit-learn.
-
-Parameters are stored as logarithms (``GPParams``): amplitude and noise are
-variances (scikit-learn ``ConstantKernel.constant_value``,
-``WhiteKernel.noise_level``); lengthscales and ``sigma0`` are scales
-(``RBF.length_scale``, ``DotProduct.sigma_0``).
+See the package docstring (``aicsm_jax.gp``) for the kernels, the masking of
+fixed-capacity training sets and the parameter storage.
 """
 
 from __future__ import annotations
@@ -42,7 +14,6 @@ from typing import Literal, NamedTuple
 import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
-import optax
 
 from aicsm_jax import _linalg
 from aicsm_jax._types import Array
@@ -246,7 +217,9 @@ def clip_params(cfg: GPConfig, params: GPParams) -> GPParams:
         cfg.noise_bounds,
         cfg.time_lengthscale_bounds,
     )
-    return GPParams(*(jnp.clip(p, lo, hi) for p, (lo, hi) in zip(params, bounds)))
+    return GPParams(
+        *(jnp.clip(p, lo, hi) for p, (lo, hi) in zip(params, bounds, strict=True))
+    )
 
 
 def kernel(cfg: GPConfig, params: GPParams, x1: Array, x2: Array) -> Array:
@@ -282,7 +255,8 @@ def _check_data(cfg: GPConfig, X: Array, Y: Array, mask: Array) -> None:
         raise ValueError(f"scale_y needs one target column, got Y of shape {Y.shape}")
     if cfg.kind == "spatiotemporal" and X.shape[1] < 2:
         raise ValueError(
-            f"spatiotemporal inputs need [task..., time] columns (d >= 2), got d={X.shape[1]}"
+            "spatiotemporal inputs need [task..., time] columns (d >= 2), "
+            f"got d={X.shape[1]}"
         )
 
 
@@ -392,119 +366,3 @@ def log_marginal_likelihood(
         - k * jnp.sum(jnp.log(jnp.diagonal(L)))
         - 0.5 * k * n * jnp.log(2.0 * jnp.pi)
     )
-
-
-@_jit
-def fit(
-    key: Array,
-    cfg: GPConfig,
-    X: Array,
-    Y: Array,
-    mask: Array,
-    init: GPParams | None = None,
-) -> GPParams:
-    """Maximises the evidence over the log hyper-parameters (thesis 3.4.2, line 8).
-
-    Projected Adam (clipped to the bounds) for ``cfg.n_steps`` steps from
-    ``cfg.n_restarts`` starts, vmapped; returns the best parameters seen on
-    any restart (then, with ``cfg.low_noise_restarts``, the low-noise runs
-    from that point, taken only when ``cfg.low_noise_gain`` nats better).
-    Non-finite evidence (a failed Cholesky) never wins and its gradient is
-    dropped. Jittable and vmappable over a batch of problems.
-
-    Args:
-      key: PRNG key for the restarts.
-      cfg: GP settings.
-      X: (M, d) inputs; Y: (M, k) targets; mask: (M,) bool valid rows.
-      init: start of restart 0 and value of the fixed fields; default
-        ``default_params(cfg)``.
-    """
-    _check_data(cfg, X, Y, mask)
-    if init is None:
-        init = default_params(cfg)
-    init = clip_params(cfg, GPParams(*(jnp.asarray(p, X.dtype) for p in init)))
-    free = _free(cfg)
-
-    def start(k: Array, i: Array) -> GPParams:
-        ks = jax.random.split(k, len(_FIELDS))
-        out = []
-        for kj, p, fr in zip(ks, init, free):
-            u = jax.random.uniform(
-                kj, p.shape, p.dtype, -cfg.restart_spread, cfg.restart_spread
-            )
-            out.append(jnp.where(fr & (i > 0), p + u, p))
-        return clip_params(cfg, GPParams(*out))
-
-    keys = jax.random.split(key, cfg.n_restarts)
-    starts = jax.vmap(start)(keys, jnp.arange(cfg.n_restarts))
-
-    def loss(p: GPParams) -> Array:
-        return -log_marginal_likelihood(cfg, p, X, Y, mask)
-
-    schedule = optax.cosine_decay_schedule(cfg.learning_rate, cfg.n_steps, alpha=0.01)
-    opt = optax.adam(schedule)
-    vg = jax.value_and_grad(loss)
-
-    def run(p0: GPParams) -> tuple[GPParams, Array]:
-        def step(carry, _):
-            p, s, best_p, best_v = carry
-            v, g = vg(p)
-            better = jnp.isfinite(v) & (v < best_v)
-            best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
-            best_v = jnp.where(better, v, best_v)
-            g = GPParams(
-                *(jnp.where(jnp.isfinite(gj) & fr, gj, 0.0) for gj, fr in zip(g, free))
-            )
-            u, s = opt.update(g, s, p)
-            p = clip_params(cfg, optax.apply_updates(p, u))
-            return (p, s, best_p, best_v), None
-
-        inf = jnp.asarray(jnp.inf, X.dtype)
-        carry = (p0, opt.init(p0), p0, inf)
-        (p, _, best_p, best_v), _ = jax.lax.scan(step, carry, None, cfg.n_steps)
-        v = loss(p)
-        better = jnp.isfinite(v) & (v < best_v)
-        best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
-        return best_p, jnp.where(better, v, best_v)
-
-    def polish(p0: GPParams, v0: Array) -> tuple[GPParams, Array]:
-        lbfgs = optax.lbfgs()
-        masked = lambda g: GPParams(
-            *(jnp.where(jnp.isfinite(gj) & fr, gj, 0.0) for gj, fr in zip(g, free))
-        )
-
-        def step(carry, _):
-            p, s, best_p, best_v = carry
-            v, g = vg(p)
-            g = masked(g)
-            u, s = lbfgs.update(g, s, p, value=v, grad=g, value_fn=loss)
-            p = clip_params(cfg, optax.apply_updates(p, u))
-            v = loss(p)
-            better = jnp.isfinite(v) & (v < best_v)
-            best_p = jax.tree.map(lambda a, b: jnp.where(better, a, b), p, best_p)
-            return (p, s, best_p, jnp.where(better, v, best_v)), None
-
-        carry = (p0, lbfgs.init(p0), p0, v0)
-        (_, _, best_p, best_v), _ = jax.lax.scan(step, carry, None, cfg.polish_steps)
-        return best_p, best_v
-
-    def best_of(p0s: GPParams) -> tuple[GPParams, Array]:
-        best_ps, best_vs = jax.vmap(run)(p0s)
-        if cfg.polish_steps > 0:
-            best_ps, best_vs = jax.vmap(polish)(best_ps, best_vs)
-        vs = jnp.where(jnp.isfinite(best_vs), best_vs, jnp.inf)
-        i = jnp.argmin(vs)
-        return jax.tree.map(lambda a: a[i], best_ps), vs[i]
-
-    best_p, best_v = best_of(starts)
-    n_low = cfg.low_noise_restarts if free[_FIELDS.index("log_noise")] else 0
-    if n_low > 0:
-        frac = jnp.arange(1, n_low + 1, dtype=X.dtype) / n_low  # (n_low,)
-        lo = jnp.asarray(cfg.noise_bounds[0], X.dtype)
-        low_starts = jax.tree.map(
-            lambda a: jnp.broadcast_to(a, (n_low, *a.shape)), best_p
-        )._replace(log_noise=best_p.log_noise + frac * (lo - best_p.log_noise))
-        low_p, low_v = best_of(clip_params(cfg, low_starts))
-        take = low_v < best_v - cfg.low_noise_gain
-        best_p = jax.tree.map(lambda a, b: jnp.where(take, a, b), low_p, best_p)
-    return best_p
