@@ -235,10 +235,7 @@ def csm_policy(
             f"tau must lie in [{task.tau_low:g}, {task.tau_high:g}] {task.units}, "
             f"got {tau:g}"
         )
-    db = csm.Database(
-        **{f: jax.numpy.asarray(results[k][seed]) for f, k in DB_KEYS.items()},
-        count=jax.numpy.asarray(np.int32(results["db_stamp"][seed].max() + 1)),
-    )
+    db = jax.tree.map(lambda a: a[seed], csm_database(results))
     model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
     theta = np.asarray(
         csm.predict(learner.csm_cfg, model, np.float32(tau)[None]), np.float32
@@ -249,3 +246,29 @@ def csm_policy(
             "its database (db_*) was damaged or edited"
         )
     return theta
+
+
+def csm_database(results: dict, block: int | None = None):
+    """Every seed's saved policy database (``db_*`` of ``results.npz``) as one
+    ``csm.Database`` with a leading seed axis (S, ...): as the study ended, or,
+    with ``block``, as it was when the learner had committed blocks 0..block
+    (later entries masked out, ``count = block + 1``)."""
+    import jax.numpy as jnp
+
+    from aicsm_jax import csm
+    from aicsm_jax.spec import DB_KEYS
+
+    _check_results(results, "csm_database")
+    arrays = {f: np.asarray(results[k]) for f, k in DB_KEYS.items()}
+    stamp = arrays["stamp"]
+    if block is None:
+        count = stamp.max(axis=1) + 1
+    else:
+        kept = stamp <= block
+        arrays["valid"] = arrays["valid"] & kept
+        arrays["stamp"] = np.where(kept, stamp, -1)
+        count = np.full(stamp.shape[0], block + 1)
+    return csm.Database(
+        **{f: jnp.asarray(a) for f, a in arrays.items()},
+        count=jnp.asarray(count.astype(np.int32)),
+    )

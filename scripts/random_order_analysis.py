@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from aicsm_jax import csm, plots
+from aicsm_jax import export, plots
 from aicsm_jax.io import write_json
 from aicsm_jax.learners import Learner
 from aicsm_jax.spec import StudySpec
@@ -53,13 +53,7 @@ def per_tau_success(folder: Path, update: int) -> dict:
     b = (update - n0) // d  # blocks after the initial one committed by then
     task = load_task(spec.task, **spec.task_kwargs)
     lrn = Learner(task, cfg)
-    db = csm.Database(
-        taus=jnp.asarray(res["db_taus"]),
-        thetas=jnp.asarray(res["db_thetas"]),
-        valid=jnp.asarray(res["db_valid"] & (res["db_stamp"] <= b)),
-        stamp=jnp.asarray(np.where(res["db_stamp"] <= b, res["db_stamp"], -1)),
-        count=jnp.full(res["db_stamp"].shape[0], b + 1, jnp.int32),
-    )
+    db = export.csm_database(res, block=b)
     thetas = jax.jit(jax.vmap(lambda x: lrn.csm_thetas(jax.random.PRNGKey(0), x)))(db)
     S, K = thetas.shape[:2]
     ev = task.evaluate(

@@ -677,10 +677,10 @@ MATH = {"dmp", "power", "gp", "csm", "learning_rate", "acquisition"}
 
 
 @pytest.mark.parametrize(
-    "name",
-    ["thesis_experiments", "power_tau0", "results_report", "bench", "reward_forms"],
+    "name", sorted(p.stem for p in (ROOT / "scripts").glob("*.py"))
 )
 def test_scripts_use_the_package_not_its_math_modules(name):
+    """Every script: the package's entry points, never its math modules."""
     import ast
 
     tree = ast.parse((ROOT / "scripts" / f"{name}.py").read_text())
