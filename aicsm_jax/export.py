@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 from numbers import Integral, Real
-from pathlib import Path
 
 import numpy as np
 
@@ -68,13 +66,6 @@ def _check_results(results, fn: str) -> None:
         raise TypeError(
             f"export.{fn}: results must be load_results(DIR)'s dict; this one "
             f"lacks {lacking}"
-        )
-
-
-def _check_path(path, fn: str) -> None:
-    if not isinstance(path, str | os.PathLike) or not str(path).strip():
-        raise TypeError(
-            f"export.{fn}: path must name a file (str or os.PathLike), got {path!r}"
         )
 
 
@@ -181,18 +172,9 @@ def to_csv(results: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(names)
-    for row in zip(*(cols[c] for c in names)):
+    for row in zip(*(cols[c] for c in names), strict=True):
         w.writerow([_fmt(v) for v in row])
     return buf.getvalue()
-
-
-def write_csv(results: dict, path: str | os.PathLike) -> Path:
-    """Writes ``to_csv(results)`` to ``path`` atomically; returns the path."""
-    from aicsm_jax.io import write_text
-
-    _check_path(path, "write_csv")
-    write_text(path, to_csv(results))
-    return Path(path)
 
 
 def csm_policy(
@@ -253,10 +235,7 @@ def csm_policy(
             f"tau must lie in [{task.tau_low:g}, {task.tau_high:g}] {task.units}, "
             f"got {tau:g}"
         )
-    db = csm.Database(
-        **{f: jax.numpy.asarray(results[k][seed]) for f, k in DB_KEYS.items()},
-        count=jax.numpy.asarray(np.int32(results["db_stamp"][seed].max() + 1)),
-    )
+    db = jax.tree.map(lambda a: a[seed], csm_database(results))
     model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
     theta = np.asarray(
         csm.predict(learner.csm_cfg, model, np.float32(tau)[None]), np.float32
@@ -267,3 +246,29 @@ def csm_policy(
             "its database (db_*) was damaged or edited"
         )
     return theta
+
+
+def csm_database(results: dict, block: int | None = None):
+    """Every seed's saved policy database (``db_*`` of ``results.npz``) as one
+    ``csm.Database`` with a leading seed axis (S, ...): as the study ended, or,
+    with ``block``, as it was when the learner had committed blocks 0..block
+    (later entries masked out, ``count = block + 1``)."""
+    import jax.numpy as jnp
+
+    from aicsm_jax import csm
+    from aicsm_jax.spec import DB_KEYS
+
+    _check_results(results, "csm_database")
+    arrays = {f: np.asarray(results[k]) for f, k in DB_KEYS.items()}
+    stamp = arrays["stamp"]
+    if block is None:
+        count = stamp.max(axis=1) + 1
+    else:
+        kept = stamp <= block
+        arrays["valid"] = arrays["valid"] & kept
+        arrays["stamp"] = np.where(kept, stamp, -1)
+        count = np.full(stamp.shape[0], block + 1)
+    return csm.Database(
+        **{f: jnp.asarray(a) for f, a in arrays.items()},
+        count=jnp.asarray(count.astype(np.int32)),
+    )
