@@ -235,7 +235,7 @@ def csm_policy(
             f"tau must lie in [{task.tau_low:g}, {task.tau_high:g}] {task.units}, "
             f"got {tau:g}"
         )
-    db = jax.tree.map(lambda a: a[seed], csm_database(results))
+    db = jax.tree.map(lambda a: a[seed], saved_database(results))
     model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
     theta = np.asarray(
         csm.predict(learner.csm_cfg, model, np.float32(tau)[None]), np.float32
@@ -248,7 +248,7 @@ def csm_policy(
     return theta
 
 
-def csm_database(results: dict, block: int | None = None):
+def saved_database(results: dict, block: int | None = None):
     """Every seed's saved policy database (``db_*`` of ``results.npz``) as one
     ``csm.Database`` with a leading seed axis (S, ...): as the study ended, or,
     with ``block``, as it was when the learner had committed blocks 0..block
@@ -258,7 +258,7 @@ def csm_database(results: dict, block: int | None = None):
     from aicsm_jax import csm
     from aicsm_jax.spec import DB_KEYS
 
-    _check_results(results, "csm_database")
+    _check_results(results, "saved_database")
     arrays = {f: np.asarray(results[k]) for f, k in DB_KEYS.items()}
     stamp = arrays["stamp"]
     if block is None:

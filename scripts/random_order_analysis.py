@@ -53,7 +53,7 @@ def per_tau_success(folder: Path, update: int) -> dict:
     b = (update - n0) // d  # blocks after the initial one committed by then
     task = load_task(spec.task, **spec.task_kwargs)
     lrn = Learner(task, cfg)
-    db = export.csm_database(res, block=b)
+    db = export.saved_database(res, block=b)
     thetas = jax.jit(jax.vmap(lambda x: lrn.csm_thetas(jax.random.PRNGKey(0), x)))(db)
     S, K = thetas.shape[:2]
     ev = task.evaluate(
