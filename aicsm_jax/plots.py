@@ -5,11 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 _COLORS = ["tab:blue", "0.45", "tab:orange", "tab:green", "tab:red", "tab:purple"]
@@ -21,6 +18,16 @@ BANDS = ("std", "ci95")
 _TAU_WHAT = {"ball_in_cup": "string length", "basketball": "basket distance"}
 _BUILTIN_UNITS = {"ball_in_cup": "cm", "basketball": "cm", "toy": "cm"}
 _BAND_TEXT = {"std": "mean ± 1 std over seeds", "ci95": "mean and 95 % CI over seeds"}
+
+
+def subplots(*args, figsize=None, layout=None, **kw):
+    """``matplotlib.pyplot.subplots`` without pyplot: a ``Figure`` (drawn by
+    whatever canvas saves it, Agg for PNG) and its axes. Nothing here picks
+    or switches matplotlib's backend, so importing this module leaves a
+    notebook's or a GUI's backend as it was, and the figures need no
+    ``plt.close``."""
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(*args, **kw)
 
 
 def _task_name(meta: dict) -> str:
@@ -158,7 +165,6 @@ def plot_studies(
     paths = []
     for name, fig in figures.items():
         paths += save(fig, out, name, formats)
-        plt.close(fig)
     return paths
 
 
@@ -169,7 +175,7 @@ def skill_performance_figure(
     if metric not in ("sp_exp", "sp_lin"):
         raise ValueError(f"metric must be 'sp_exp' or 'sp_lin', got {metric!r}")
     _check_results(results)
-    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
+    fig, ax = subplots(figsize=(7, 4.2), layout="constrained")
     for i, r in enumerate(results):
         mean_band(
             ax,
@@ -194,7 +200,7 @@ def skill_performance_figure(
 def success_rate_figure(results: Sequence[dict], *, band: str = "std"):
     """Returns the figure of the CSM's success rate over updates (%)."""
     _check_results(results)
-    fig, ax = plt.subplots(figsize=(7, 4.2), layout="constrained")
+    fig, ax = subplots(figsize=(7, 4.2), layout="constrained")
     for i, r in enumerate(results):
         mean_band(
             ax,
@@ -224,10 +230,10 @@ def tasks_practised_figure(results: Sequence[dict], units: str | None = None):
     n = len(results)
     counts = [_practised(r) for r in results]
     vmax = max(1, max(int(c.max()) for c in counts))
-    fig, axes = plt.subplots(
+    fig, axes = subplots(
         1, n, figsize=(4.2 * n + 0.8, 3.8), squeeze=False, layout="constrained"
     )
-    for ax, r, c in zip(axes[0], results, counts):
+    for ax, r, c in zip(axes[0], results, counts, strict=True):
         taus = np.asarray(r["tau_values"])
         if taus.ndim == 2:  # a vector tau: one row per grid point, by index
             taus = np.arange(len(taus), dtype=float)

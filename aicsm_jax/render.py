@@ -238,10 +238,7 @@ def filmstrip_figure(
     """
     import textwrap
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from aicsm_jax.plots import subplots
 
     frames = np.asarray(frames)
     n = len(frames)
@@ -254,7 +251,7 @@ def filmstrip_figure(
     n_rows = -(-n // n_cols)
     h, w = frames.shape[1:3]
     panel_w = 3.2
-    fig, axes = plt.subplots(
+    fig, axes = subplots(
         n_rows,
         n_cols,
         figsize=(panel_w * n_cols, n_rows * (panel_w * h / w + 0.35) + 0.5),
@@ -284,15 +281,10 @@ def write_filmstrip(
 
     The format follows the suffix of ``path`` (.png, .pdf, .svg).
     """
-    import matplotlib.pyplot as plt
-
     fig = filmstrip_figure(frames, times, title=title, n_cols=n_cols)
     path = Path(path)
     fmt = path.suffix.lstrip(".").lower() or "png"
-    try:
-        atomic_write(path, lambda f: fig.savefig(f, format=fmt, dpi=150))
-    finally:
-        plt.close(fig)
+    atomic_write(path, lambda f: fig.savefig(f, format=fmt, dpi=150))
     return path
 
 

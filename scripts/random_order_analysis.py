@@ -38,7 +38,6 @@ from aicsm_jax.spec import StudySpec
 from aicsm_jax.study import load_results
 from aicsm_jax.tasks import load_task
 
-plt = plots.plt
 
 
 def per_tau_success(folder: Path, update: int) -> dict:
@@ -205,7 +204,7 @@ def main(argv=None) -> int:
             "mean_success_pct_by_update": (100 * g["success_rate"].mean(0)).tolist(),
         }
     write_json(a.json, out)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2) = plots.subplots(1, 2, figsize=(11, 4))
     for k, c in (("active", "C0"), ("random", "0.4")):
         ax1.plot(
             taus, out[k]["success_pct_per_tau"], "o-", color=c, label=f"{k}: success"

@@ -202,3 +202,25 @@ def test_outcomes_figure_axes_say_their_units():
         "random, all seeds",
     }
     plt.close(fig)
+
+
+def test_importing_the_figure_modules_leaves_the_backend_alone(tmp_path):
+    """A notebook's or GUI's backend stays as it was: the package draws on
+    Figure objects (no pyplot), and a figure still saves as PNG."""
+    import subprocess
+    import sys
+
+    code = (
+        "import matplotlib; matplotlib.use('pdf')\n"
+        "import aicsm_jax.plots, aicsm_jax.render, aicsm_jax.experiments.common\n"
+        "assert matplotlib.get_backend() == 'pdf', matplotlib.get_backend()\n"
+        "import sys; assert 'matplotlib.pyplot' not in sys.modules\n"
+        "fig, ax = aicsm_jax.plots.subplots(1, 2, figsize=(3, 2))\n"
+        "ax[0].plot([0, 1]); fig.savefig(sys.argv[1])\n"
+    )
+    out = tmp_path / "f.png"
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(out)], capture_output=True, text=True
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

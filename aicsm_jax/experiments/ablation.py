@@ -27,9 +27,9 @@ from aicsm_jax.experiments.common import (
     ExperimentError,
     TaskOptions,
     claim,
-    plt,
     save_figure,
     staged_run,
+    subplots,
 )
 from aicsm_jax.experiments.studies import (
     censor,
@@ -232,7 +232,7 @@ def label(v: str, hist: dict) -> str:
 def figures(task, o: Options, res: dict, n: dict, out: Path) -> dict:
     """Mean skill performance per variant, and updates to success per seed."""
     U, vs = int(o.updates), list(res)
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.4))
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(12, 4.4))
     for i, v in enumerate(vs):
         y = np.asarray(res[v]["sp_exp"])
         x = np.arange(1, y.shape[1] + 1)

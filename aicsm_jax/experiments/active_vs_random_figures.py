@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from aicsm_jax import plots
-from aicsm_jax.experiments.common import fig_name, plt, save_figure
+from aicsm_jax.experiments.common import fig_name, save_figure, subplots
 
 LEARNERS = ("active", "random")  # the two studies, in the order they are drawn
 STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
@@ -21,7 +21,7 @@ STUCK, HIGH = 0.2, 0.8  # final success rates that split the seeds' outcomes
 def outcome_figure(outcomes: dict, task_name: str, n_seeds: int, units: str = ""):
     """Left: final success rate per seed; right: where each group practised
     (task parameters in ``units``, the task's)."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(12, 4.2))
     bins = np.linspace(0, 1, 11)
     colors = {"active": "tab:blue", "random": "tab:grey"}
     for k in LEARNERS:
@@ -82,7 +82,7 @@ def comparison_figure(fig_no: str, task_name: str, results: dict, big: dict):
     mean +- 1 std over seeds, each band cut to its quantity's range; a dashed
     line at the active study's median updates to success (``big``: the
     statistics of all seeds)."""
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(11, 4.2))
     for k, color in (("active", "tab:blue"), ("random", "0.45")):
         S = len(results[k]["sp_exp"])
         sp = np.asarray(results[k]["sp_exp"])
@@ -131,7 +131,7 @@ def figures(task, o, results: dict, n: dict, out: Path) -> dict:
 
 def km_figure(big: dict, task_name: str, n_seeds: int, U: int):
     """Kaplan-Meier: share of seeds that have succeeded on every tau, by update."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = subplots(figsize=(6.5, 4.2))
     for k, color in (("active", "tab:blue"), ("random", "0.45")):
         km = big["kaplan_meier"][k]
         t = [0.0, *km["t"], U + 1.0]  # past U, so a success at U shows

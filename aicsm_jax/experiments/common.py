@@ -24,7 +24,7 @@ from aicsm_jax import plots
 from aicsm_jax.task_options import TaskOptions
 from aicsm_jax.task_options import task_kwargs as task_kwargs  # the experiments'
 
-plt = plots.plt  # plots sets the Agg backend before pyplot is imported
+subplots = plots.subplots  # figures without pyplot: no backend is picked or switched
 
 # Fewer seeds than this leave a statistical claim undecided.
 MIN_SEEDS_FOR_TESTS = 5
@@ -239,7 +239,6 @@ def save_figure(fig, path: Path) -> str:
     buf = io.BytesIO()
     fig.tight_layout()
     fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
     aio.atomic_write(path, lambda f: f.write(buf.getvalue()))
     return path.name
 

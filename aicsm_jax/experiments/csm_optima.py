@@ -24,10 +24,10 @@ from aicsm_jax.experiments.common import (
     claim,
     comparison,
     fig_name,
-    plt,
     save_figure,
     scaled_taus,
     staged_run,
+    subplots,
 )
 from aicsm_jax.experiments.power_runs import power_runs
 from aicsm_jax.study import seed_keys
@@ -189,7 +189,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     """Fig. 11 (reward per tau of each CSM) and Figs. 12-13 (one weight each)."""
     figs = {}
     r_exp, S = c["r_exp"], c["r_exp"].shape[0]
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     taus_np = np.asarray(task.tau_values)
     for i, nm in enumerate(CSMS):
         m, s = r_exp[:, i].mean(0), r_exp[:, i].std(0)
@@ -216,7 +216,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     opt, in3, taus6 = c["opt"], c["in3"], c["taus6"]
     fig_nos = ("Fig. 12", "Fig. 13")  # the first two DMPs' weights
     for fig_no, w, dn in zip(fig_nos, n["weights_plotted"], dmp_names, strict=False):
-        fig, ax = plt.subplots(figsize=(7, 4.2))
+        fig, ax = subplots(figsize=(7, 4.2))
         for i, nm in enumerate(CSMS):
             ax.plot(
                 c["fine"], c["th_fine"][0, i, :, w], color=COLORS[nm], label=LABELS[nm]

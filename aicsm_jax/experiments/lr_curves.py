@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import matplotlib
 import numpy as np
 
 from aicsm_jax import analysis, learning_rate
@@ -26,10 +27,10 @@ from aicsm_jax.experiments.common import (
     comparison,
     fig_name,
     first_reaching,
-    plt,
     save_figure,
     spread_taus,
     staged_run,
+    subplots,
 )
 from aicsm_jax.experiments.power_runs import power_runs
 
@@ -236,9 +237,9 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     T, U = len(taus), len(t) - 1
     tr34 = n["translation_eq34"]
     figs = {}
-    colors = plt.cm.viridis(np.linspace(0, 0.9, T))
+    colors = matplotlib.colormaps["viridis"](np.linspace(0, 0.9, T))
     tf = np.linspace(0, U, 200, dtype=np.float32)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     for k in range(T):
         q = jax.tree.map(lambda x, k=k: x[0, k], p["eq43"])
         ax.plot(t, J41[0, k], "o", color=colors[k], ms=4)
@@ -256,7 +257,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     figs["Fig. 18"] = save_figure(fig, out / "fig18_logistic.png")
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, (ax1, ax2) = subplots(1, 2, figsize=(11, 4.2))
     for k in range(T):
         q = jax.tree.map(lambda x, k=k: x[0, k], p["eq34"])
         ax1.plot(t, J44[0, k], "o", color=colors[k], ms=4)

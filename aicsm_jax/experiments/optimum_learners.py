@@ -23,9 +23,9 @@ from aicsm_jax.experiments.common import (
     claim,
     comparison,
     fig_name,
-    plt,
     save_figure,
     staged_run,
+    subplots,
     task_order,
 )
 from aicsm_jax.experiments.studies import (
@@ -146,7 +146,7 @@ def figures(exp: str, task, o: Options, res: dict, n: dict, out: Path) -> dict:
     sp = np.asarray(res["sp_exp"])
     S = sp.shape[0]
     fig_no = "Fig. 14" if exp == "random-optima" else "Fig. 15"
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = subplots(figsize=(7, 4.2))
     x = np.arange(1, sp.shape[1] + 1)
     for i in range(min(3, S)):
         ax.plot(x, sp[i], lw=0.8, alpha=0.7, color=f"C{i}")

@@ -22,9 +22,9 @@ from aicsm_jax.experiments.common import (
     TaskOptions,
     claim,
     grid_index,
-    plt,
     save_figure,
     staged_run,
+    subplots,
 )
 from aicsm_jax.experiments.studies import (
     init_updates,
@@ -212,7 +212,7 @@ def figures(task, o: Options, c: dict, n: dict, out: Path) -> dict:
     if cfg.eisp_variant != "as_written":  # the gain of the candidate on the grid
         w_f = acquisition.distance_weight(cfg.c_d, fine_np[:, None], tau_c, np)
         pred_f = an["mu_f"][s] + an["dr"][s, c0] * w_f
-    fig, (ax, axe) = plt.subplots(
+    fig, (ax, axe) = subplots(
         2, 1, figsize=(7, 6), sharex=True, height_ratios=[3, 1]
     )
     ax.plot(taus_np, an["y"][s], "b*", ms=9, label="observed rewards of the CSM")
