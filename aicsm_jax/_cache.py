@@ -16,9 +16,13 @@ cached by JAX. The folder may be deleted at any time.
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 from pathlib import Path
+
+import aicsm_jax.logs  # noqa: F401 - the package's default handler
+
+log = logging.getLogger(__name__)
 
 ENV_VAR = "AICSM_JAX_CACHE_DIR"
 
@@ -64,4 +68,4 @@ def compile_cache(path: str | os.PathLike | None = None) -> None:
     try:
         enable_compilation_cache(*([] if path is None else [path]))
     except OSError as e:
-        print(f"warning: no compilation cache ({e})", file=sys.stderr)
+        log.warning(f"warning: no compilation cache ({e})")

@@ -68,11 +68,18 @@ def atomic_write(
             os.fsync(f.fileno())
 
 
+def finite_or_none(x) -> float | None:
+    """A number as a float, or None (JSON's null) where it is NaN or infinite:
+    the one place the package turns a non-finite number into a JSON null."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
 def finite_json(obj: Any) -> Any:
     """``obj`` with every NaN or infinite float as None (JSON's null), so that
     what is written is JSON that any reader parses (no ``NaN`` tokens)."""
     if isinstance(obj, float | np.floating):
-        return float(obj) if math.isfinite(obj) else None
+        return finite_or_none(obj)
     if isinstance(obj, dict):
         return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):

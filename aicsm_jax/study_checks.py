@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import sys
+import logging
 
 import numpy as np
 
+import aicsm_jax.logs  # noqa: F401 - the package's default handler
 from aicsm_jax import analysis
 from aicsm_jax.machine import check_rollout
 from aicsm_jax.spec import StudySpec
 from aicsm_jax.tasks import TASK_NAMES, load_task, protocol
+
+log = logging.getLogger(__name__)
 
 
 class DivergenceError(RuntimeError):
@@ -137,4 +140,4 @@ def _warn(report, text: str) -> None:
     if report.mode == "bar":
         report.note(text)
     else:
-        print(text, file=sys.stderr, flush=True)
+        log.warning(text)

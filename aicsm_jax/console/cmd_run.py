@@ -119,10 +119,9 @@ def _interrupted(*outs) -> typing.NoReturn:
 
 def _finite(x: float) -> float | None:
     """A summary's number: None (JSON null) for NaN or inf."""
-    import numpy as np
+    from aicsm_jax.io import finite_or_none
 
-    x = float(x)
-    return x if np.isfinite(x) else None
+    return finite_or_none(x)
 
 
 def _summary(hist, out, spec) -> dict:

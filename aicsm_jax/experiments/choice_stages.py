@@ -29,6 +29,7 @@ import numpy as np
 
 from aicsm_jax.experiments import ablation, choice_study
 from aicsm_jax.experiments.common import ExperimentError
+from aicsm_jax.io import finite_or_none
 from aicsm_jax.spec import fingerprint
 
 FORMAT = "aicsm_jax choice-stage summary"
@@ -335,7 +336,10 @@ _COUNTS = ("updates_to_success", "rollouts_to_success")  # inf: never
 def encode(o: dict) -> dict:
     """Per-seed outcomes (``choice_study.outcomes``) as JSON lists ("never": null)."""
     out = {
-        k: [None if not np.isfinite(v) else int(v) for v in np.asarray(o[k], float)]
+        k: [
+            None if (f := finite_or_none(v)) is None else int(f)
+            for v in np.asarray(o[k], float)
+        ]
         for k in _COUNTS
         if k in o
     }

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-import sys
+import logging
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+import aicsm_jax.logs  # noqa: F401 - the package's default handler
 from aicsm_jax import analysis, power_curves
 from aicsm_jax.experiments.common import grid_index, kwargs_key, task_kwargs
 from aicsm_jax.study import seed_keys
+
+log = logging.getLogger(__name__)
 
 _CACHE: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
 
@@ -82,12 +85,10 @@ def _warn_divergence(task, cur, n_rollouts: int, taus) -> None:
     tot = analysis.power_divergence_totals(cur, n_rollouts, taus)
     if tot["diverged"]:
         at = ", ".join(f"{t:g}" for t in tot["taus"][:6])
-        print(
+        log.warning(
             f"warning: [{task.name}/PoWER runs] {tot['diverged']:,} of "
             f"{tot['rollouts']:,} rollouts diverged (PoWER {tot['diverged_power']:,}, "
             f"mean policies {tot['diverged_eval']:,}), first at update "
             f"{tot['first_update']}, at task parameter {at} {task.units}; a diverged "
             "rollout (NaN or exploding physics) is scored as the worst result",
-            file=sys.stderr,
-            flush=True,
         )

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import shlex
 import shutil
 import time
@@ -29,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+import aicsm_jax.logs  # noqa: F401 - the package's default handler
 from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import REGISTRY, csm_optima, lr_curves
 from aicsm_jax.experiments.common import (
@@ -49,6 +51,8 @@ from aicsm_jax.experiments.time_model import (
     calibrate_c_step_us as calibrate_c_step_us,
 )
 from aicsm_jax.power import default_n_best
+
+log = logging.getLogger(__name__)
 
 SCRIPT = ("python", "scripts/thesis_experiments.py")
 
@@ -264,7 +268,8 @@ class Driver:
         )
         if shared is not None and not done:
             o = self.options[csm_optima.NAME]
-            print(f"[power/{task_name}] PoWER from the demo on tau = {shared.tolist()}")
+            taus = shared.tolist()
+            log.info(f"[power/{task_name}] PoWER from the demo on tau = {taus}")
             power_runs(self.task(csm_optima.NAME, task_name), shared, o)
 
     # --------------------------------------------------------------- dry run
@@ -284,16 +289,16 @@ class Driver:
             name, task, o, d.step_ms, d.world_us, tuple(skip), n_taus, d.c_step_us
         )
         note = f"  (reuses {', '.join(skip)})" if skip else ""
-        print(
+        log.info(
             f"{name:17s} {task_name:12s} rollouts {est['rollouts']:>9,d}  physics "
             f"steps {est['physics_steps']:>13,d}  sequential batches "
             f"{est['sequential_rollouts']:>4d}  ~{est['rollout_time_s']:6.0f} s  "
             f"programs {est['programs']}{note}"
         )
-        print(f"    {equivalent_command(name, task_name, o, d.out, d.scale)}")
+        log.info(f"    {equivalent_command(name, task_name, o, d.out, d.scale)}")
         reuse = self.reuse_note(name, task_name)
         if reuse:
-            print(f"    {reuse}")
+            log.info(f"    {reuse}")
         return {**est, "reuses_out": reuse is not None and reuse.startswith("REUSED")}
 
     def reuse_note(self, name: str, task_name: str) -> str | None:
@@ -349,7 +354,7 @@ class Driver:
         # are reported changed: analyse again; each study folder is reused where
         # its own settings match, and the earlier run stays on record.
         why = ", ".join(sorted(changed)) + " changed" if changed else "--reanalyse"
-        print(f"[{name}/{path.parent.name}] {why}: analysing again")
+        log.info(f"[{name}/{path.parent.name}] {why}: analysing again")
         return {**old, "_reanalyse": True}
 
     def run_experiment(self, name: str, task_name: str) -> dict:
@@ -365,7 +370,7 @@ class Driver:
         if path.exists() and not d.force:
             earlier = self._earlier(name, path, config)
             if not earlier.pop("_reanalyse", False):
-                print(f"[{name}/{task_name}] already done: {path}")
+                log.info(f"[{name}/{task_name}] already done: {path}")
                 return earlier
         if d.force and out.exists():
             for p in out.glob("*"):
@@ -373,7 +378,7 @@ class Driver:
                     p.unlink()
                 else:
                     shutil.rmtree(p)
-        print(f"[{name}/{task_name}] {cmd}")
+        log.info(f"[{name}/{task_name}] {cmd}")
         t0 = time.perf_counter()
         body = e.run(task, o, out, self.tasks.source(task.name))
         wall = time.perf_counter() - t0
@@ -402,7 +407,7 @@ class Driver:
                 },
             ]
         write_json(path, result)
-        print(
+        log.info(
             f"[{name}/{task_name}] {body['summary']}  "
             f"({wall:.1f} s, {body['rollouts']:,d} rollouts)"
         )

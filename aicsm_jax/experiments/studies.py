@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
 
+import aicsm_jax.logs  # noqa: F401 - the package's default handler
 from aicsm_jax import analysis
 from aicsm_jax import study as study_mod
 from aicsm_jax.experiments import stats
@@ -17,6 +19,8 @@ from aicsm_jax.experiments.common import (
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.power import default_n_best
 from aicsm_jax.spec import canonical
+
+log = logging.getLogger(__name__)
 
 # The study arrays an experiment reads (the first seeds and updates of a
 # reused longer study are cut to the shorter one's).
@@ -141,7 +145,7 @@ def run_or_load(
             and (have == n_upd or (allow_longer and have >= n_upd))
         ):
             res = study_mod.load_results(r)
-            print(f"reusing seeds 0..{spec.n_seeds - 1}, updates 1..{n_upd} of {r}")
+            log.info(f"reusing seeds 0..{spec.n_seeds - 1}, updates 1..{n_upd} of {r}")
             out = {k: res[k][: spec.n_seeds, :n_upd] for k in HIST_KEYS}
             out["meta"], out["tau_values"] = res["meta"], res["tau_values"]
             out["divergence_recorded"] = res["divergence_recorded"]
