@@ -57,7 +57,7 @@ from aicsm_jax.results import (
     no_fingerprint,
     open_folder,
 )
-from aicsm_jax.results.errors import check_folder_arg
+from aicsm_jax.results.exceptions import check_folder_arg
 from aicsm_jax.spec import StudySpec, fingerprint, spec_diff
 from aicsm_jax.study_checks import (
     DivergenceError,

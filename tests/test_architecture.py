@@ -144,7 +144,7 @@ def test_layers():
             assert not targets & console, f"{module} imports {targets & console}"
     assert not graph[pkg + "console"], "console/__init__ stays empty"
     # a task's config holds checked values: it builds no task, runs no physics
-    assert graph[pkg + "tasks.config"] <= {pkg + "batching", pkg + "tasks.scene"}
+    assert graph[pkg + "tasks.task_config"] <= {pkg + "batching", pkg + "tasks.scene"}
     # the tools' entry points into a task's physics take a task; they build none
     assert graph[pkg + "tasks.inspect"] <= {
         pkg + "_types",

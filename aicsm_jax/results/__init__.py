@@ -25,8 +25,7 @@ folder (``folder.open_folder``) and saves after each chunk
 """
 
 from aicsm_jax.results.checkpoint import leaf_names
-from aicsm_jax.results.config import MAX_CONFIG_BYTES, load_config, no_fingerprint
-from aicsm_jax.results.errors import ResultsError
+from aicsm_jax.results.exceptions import ResultsError
 from aicsm_jax.results.folder import (
     STUDY_FILES,
     StudyFolder,
@@ -34,6 +33,7 @@ from aicsm_jax.results.folder import (
     open_folder,
 )
 from aicsm_jax.results.histories import RESULTS_MEMBERS, csm_database, load_results
+from aicsm_jax.results.study_config import MAX_CONFIG_BYTES, load_config, no_fingerprint
 
 __all__ = [
     "MAX_CONFIG_BYTES",

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from aicsm_jax.io import UnsafeFileError, read_npz
-from aicsm_jax.results.errors import ResultsError
+from aicsm_jax.results.exceptions import ResultsError
 
 _STATE = "state"
 _OLD_LEAF = "leaf_"

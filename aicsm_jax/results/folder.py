@@ -19,9 +19,9 @@ from aicsm_jax.io import write_npz as _write_npz
 from aicsm_jax.learners import History, Learner
 from aicsm_jax.machine import peak_device_bytes
 from aicsm_jax.results.checkpoint import checkpoint_arrays, read_checkpoint
-from aicsm_jax.results.config import load_config, new_config, resumed_config
-from aicsm_jax.results.errors import ResultsError
+from aicsm_jax.results.exceptions import ResultsError
 from aicsm_jax.results.histories import db_arrays, load_results, results_arrays
+from aicsm_jax.results.study_config import load_config, new_config, resumed_config
 from aicsm_jax.spec import StudySpec
 
 # The files of a study folder (the temporary files of their writes are the only

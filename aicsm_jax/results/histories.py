@@ -22,8 +22,8 @@ import numpy as np
 from aicsm_jax import csm
 from aicsm_jax.io import UnsafeFileError, read_npz
 from aicsm_jax.learners import History, Learner
-from aicsm_jax.results.config import load_config, no_fingerprint
-from aicsm_jax.results.errors import ResultsError, check_folder_arg
+from aicsm_jax.results.exceptions import ResultsError, check_folder_arg
+from aicsm_jax.results.study_config import load_config, no_fingerprint
 from aicsm_jax.spec import DB_KEYS, FORMAT_VERSION, StudySpec
 
 # The members of results.npz (results_arrays, db_arrays); nothing else is read.

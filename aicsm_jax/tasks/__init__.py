@@ -72,7 +72,7 @@ def load(name: str, config=None, overrides: Mapping[str, Any] | None = None) -> 
         the wrong type.
     """
     default, cls = _entry(name)
-    from aicsm_jax.tasks.config import resolve
+    from aicsm_jax.tasks.task_config import resolve
 
     cfg = resolve(config, default, overrides)
     task = cls(cfg)

@@ -35,8 +35,8 @@ from aicsm_jax import batching, dmp
 from aicsm_jax._types import Array
 from aicsm_jax.tasks import scene
 from aicsm_jax.tasks.base import RolloutResult, check_inputs
-from aicsm_jax.tasks.config import ArmConfig
 from aicsm_jax.tasks.physics import CPhysics, MJXPhysics, Plan, Trajectory
+from aicsm_jax.tasks.task_config import ArmConfig
 
 
 def ids(m: mujoco.MjModel, kind, names) -> np.ndarray:

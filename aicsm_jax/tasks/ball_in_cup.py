@@ -63,8 +63,8 @@ from aicsm_jax._types import Array
 from aicsm_jax.tasks import planar_ik, scene
 from aicsm_jax.tasks.arm_task import ArmTask, ids
 from aicsm_jax.tasks.base import WORST_DISTANCE, RolloutResult, scored
-from aicsm_jax.tasks.config import ArmConfig, resolve
 from aicsm_jax.tasks.physics import Plan, Trajectory
+from aicsm_jax.tasks.task_config import ArmConfig, resolve
 
 WORLD_FILE = "ball_in_cup_world.xml"
 TOOL_FILE = "ball_in_cup_tool.xml"

@@ -25,8 +25,8 @@ import dataclasses
 import numpy as np
 
 from aicsm_jax.tasks.basketball import Basketball, BasketballConfig, BasketballWorld
-from aicsm_jax.tasks.config import resolve
 from aicsm_jax.tasks.grid import product_grid
+from aicsm_jax.tasks.task_config import resolve
 
 DISTANCES = tuple(np.arange(120.0, 241.0, 20.0).tolist())  # cm, 7 values
 HEIGHTS = (135.0, 145.0, 155.0)  # cm above the floor

@@ -23,8 +23,8 @@ import numpy as np
 
 from aicsm_jax._types import Array
 from aicsm_jax.tasks.base import RolloutResult, check_inputs, rewards_from
-from aicsm_jax.tasks.config import TaskConfig, resolve
 from aicsm_jax.tasks.grid import product_grid
+from aicsm_jax.tasks.task_config import TaskConfig, resolve
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

@@ -17,7 +17,7 @@ import numpy as np
 
 from aicsm_jax.io import UnsafeFileError, read_json
 from aicsm_jax.machine import device_info, versions
-from aicsm_jax.results.errors import ResultsError, check_folder_arg
+from aicsm_jax.results.exceptions import ResultsError, check_folder_arg
 from aicsm_jax.spec import (
     FORMAT_VERSION,
     StudySpec,
