@@ -336,7 +336,8 @@ def eisp_dasilva(
         raise ValueError(f"X must have shape (M, {want}){extra}, got {X.shape}")
     if y.shape != X.shape[:1] or mask.shape != X.shape[:1]:
         raise ValueError(
-            f"y and mask must have shape ({X.shape[0]},), got {y.shape} and {mask.shape}"
+            f"y and mask must have shape ({X.shape[0]},), "
+            f"got {y.shape} and {mask.shape}"
         )
     if eval_taus.shape[1] != d:
         raise ValueError(f"eval_taus must have {d} columns, got {eval_taus.shape}")

@@ -92,7 +92,7 @@ def km_median(first: np.ndarray, budget: int) -> dict:
     km = kaplan_meier(first, budget)
 
     def cross(curve):
-        hit = [t for t, s in zip(km["t"], curve) if s <= 0.5]
+        hit = [t for t, s in zip(km["t"], curve, strict=True) if s <= 0.5]
         return float(hit[0]) if hit else None
 
     return {

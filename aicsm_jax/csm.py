@@ -84,7 +84,7 @@ class CSMConfig:
                 "tau_low and tau_high must be floats or 1-D of one length, got "
                 f"{self.tau_low} and {self.tau_high}"
             )
-        if not all(a < b for a, b in zip(lo, hi)):
+        if not all(a < b for a, b in zip(lo, hi, strict=True)):
             raise ValueError(f"expected tau_low < tau_high, got {lo} and {hi}")
         object.__setattr__(self, "tau_low", lo)
         object.__setattr__(self, "tau_high", hi)

@@ -114,7 +114,8 @@ class ESConfig:
 
 
 class ESState(NamedTuple):
-    """An evolution strategy's carried state; it searches y = (theta - center) / scale."""
+    """An evolution strategy's carried state; it searches
+    y = (theta - center) / scale."""
 
     center: Array  # (P,) theta0 of init
     scale: Array  # (P,) sigma0 of init, > 0

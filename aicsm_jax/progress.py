@@ -5,7 +5,8 @@ policy updates on stderr, after a "compiling ..." notice: the first chunk
 includes XLA's compilation of the study's programs (minutes on a CPU, tens of
 seconds on a GPU), so its ETA is only right from the second chunk on.
 ``progress`` may also be a function of one line (called once per chunk, and
-with the "resuming" notice; e.g. ``print``) or ``None`` (silent). ``callback(update, metrics)`` is called for
+with the "resuming" notice; e.g. ``print``) or ``None`` (silent).
+``callback(update, metrics)`` is called for
 every policy update, once its chunk has finished, with the numbers of
 :func:`update_metrics`; log them to any tool (CSV, TensorBoard, W&B) without
 this package depending on it.

@@ -14,8 +14,10 @@ versions, commit). ``--decide`` merges a stage's summaries and applies the
 rule on the CPU from them alone (``<stage>.json`` and ``<stage>.md``).
 
   python scripts/choose_learner.py --stage 1 --dry-run
-  python scripts/choose_learner.py --stage 1 --step 1 --summaries results/choose-learner_ball_in_cup+basketball_seed0
-  python scripts/choose_learner.py --stage 1 --decide --summaries results/choose-learner_ball_in_cup+basketball_seed0
+  python scripts/choose_learner.py --stage 1 --step 1 \\
+      --summaries results/choose-learner_ball_in_cup+basketball_seed0
+  python scripts/choose_learner.py --stage 1 --decide \\
+      --summaries results/choose-learner_ball_in_cup+basketball_seed0
   python scripts/choose_learner.py --stage 2 --dry-run   # reads stage 1's summaries
   python scripts/choose_learner.py --confirm --dry-run
 """
@@ -34,8 +36,8 @@ import sys
 import time
 from pathlib import Path
 
-from aicsm_jax.experiments import choice_study
 from aicsm_jax.experiments import choice_stages as cs
+from aicsm_jax.experiments import choice_study
 from aicsm_jax.io import write_json, write_text
 from aicsm_jax.study import ResultsError
 
@@ -207,7 +209,7 @@ def run_step(a, plan: dict, name: str) -> Path:
         o = cs.options_of(plan["settings"], p["task"], p["block"])
         members = {
             tuple(sorted(kw.items())): names
-            for kw, names in zip(p["overrides"], p["learners"])
+            for kw, names in zip(p["overrides"], p["learners"], strict=True)
         }
         spec = choice_study.group_spec(p["task"], o, p["block"], members)
         if cs.fingerprint(spec) != p["fingerprint"]:  # the plan is this code's

@@ -10,8 +10,9 @@ rolled out once more on the grid (S x K rollouts, MuJoCo C); the rebuilt
 CSM's success fraction and rewards are checked against the history before
 anything is reported.
 
-  python scripts/random_order_analysis.py \\
-      --run results/5.4+ablation_ball_in_cup+basketball_seed3000/active-vs-random/ball_in_cup --update 20 \\
+  RUN=results/5.4+ablation_ball_in_cup+basketball_seed3000/active-vs-random
+  python scripts/random_order_analysis.py --run $RUN/ball_in_cup \\
+      --update 20 \\
       --out docs/figures/beyond_random_order_ball_in_cup.png \\
       --json random_order.json
 """
@@ -37,7 +38,6 @@ from aicsm_jax.learners import Learner
 from aicsm_jax.spec import StudySpec
 from aicsm_jax.study import load_results
 from aicsm_jax.tasks import load_task
-
 
 
 def per_tau_success(folder: Path, update: int) -> dict:
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
                 np.mean(
                     [
                         succ[i][tau_region == r].mean()
-                        for i, r in zip(*np.nonzero(missed))
+                        for i, r in zip(*np.nonzero(missed), strict=True)
                     ]
                 )
             )
@@ -156,7 +156,7 @@ def main(argv=None) -> int:
                 np.mean(
                     [
                         succ[i][tau_region == r].mean()
-                        for i, r in zip(*np.nonzero(~missed))
+                        for i, r in zip(*np.nonzero(~missed), strict=True)
                     ]
                 )
             ),
@@ -166,7 +166,7 @@ def main(argv=None) -> int:
                     np.mean(
                         [
                             succ[i][tau_region == r].mean()
-                            for i, r in zip(*np.nonzero(age == age_v))
+                            for i, r in zip(*np.nonzero(age == age_v), strict=True)
                         ]
                     )
                 )

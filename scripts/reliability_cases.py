@@ -1142,7 +1142,10 @@ CASES = [
     Case(
         133,
         "csm_policy of a DataFrame",
-        code='refused(lambda: export.csm_policy(load_results("{work}/A", as_frame=True), 0, 35.0))',
+        code=(
+            "refused(lambda: export.csm_policy("
+            'load_results("{work}/A", as_frame=True), 0, 35.0))'
+        ),
         match="DataFrame",
     ),
 ]

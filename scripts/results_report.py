@@ -101,7 +101,8 @@ def _in_ci(v: float, ci, budget: int | None = None) -> bool:
 
 
 def verdict(row: dict, n_updates: int | None = None) -> str:
-    """``consistent`` | ``close`` | ``differs`` | ``not reached`` | ``no thesis number``."""
+    """``consistent`` | ``close`` | ``differs`` | ``not reached`` |
+    ``no thesis number``."""
     th, ours, ci = row.get("thesis"), row.get("ours"), row.get("ci")
     if th is None:
         return "no thesis number"
@@ -307,7 +308,8 @@ def load_results(results_dirs) -> dict[str, list[dict]]:
 
 
 def _label(res: dict) -> str:
-    """The task, and for a result from a second or later folder, its seeds and folder."""
+    """The task, and for a result from a second or later folder, its seeds and
+    folder."""
     if not res.get("_root_index"):
         return res["task"]
     seeds = res.get("config", {}).get("seeds")
@@ -341,7 +343,8 @@ def variants_table(res: dict) -> list[str]:
             ci = ""  # said once
         vp = r.get("vs_power")
         lines.append(
-            f"| {'default' if v == 'baseline' else v} | {_fmt(u['succeeded_pct'], '%')} | "
+            f"| {'default' if v == 'baseline' else v} | "
+            f"{_fmt(u['succeeded_pct'], '%')} | "
             f"{med} {ci} | {r['final_sp_mean']:.3f} "
             f"{_ci(r['final_sp_ci'])} | {_fmt(r['final_success_pct'], '%')} | "
             f"{_p(r.get('logrank_vs_baseline', r.get('mann_whitney_vs_baseline')))}; "
@@ -538,7 +541,7 @@ def replication_block(res: dict, ref: dict) -> list[str]:
             )
         )
     holds = {True: "supported", False: "not supported", None: "undecided"}
-    for ca, cb in zip(ref.get("claims", []), res.get("claims", [])):
+    for ca, cb in zip(ref.get("claims", []), res.get("claims", []), strict=False):
         same.append(ca["holds"] == cb["holds"])
         lines.append(
             f"- Thesis: *{ca['claim']}*: {holds[ca['holds']]} and "
@@ -598,7 +601,8 @@ def build_report(results: dict[str, list[dict]], docs: Path, results_dir) -> str
                     continue
                 lines.append(
                     f"| {sec} | {exp} | {_label(res)} | {row['quantity']} | "
-                    f"{_fmt(row['thesis'], row['unit'])} | {_fmt(row['ours'], row['unit'])} "
+                    f"{_fmt(row['thesis'], row['unit'])} | "
+                    f"{_fmt(row['ours'], row['unit'])} "
                     f"| {verdict(row, n_upd)} |"
                 )
             for c in res.get("claims", []):

@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['cpu_s']:>7.2f}"
         )
     load = os.getloadavg()[0]
-    where = f"{os.cpu_count()} cores, load average {load:.2f}, {platform.python_version()}"
+    where = (
+        f"{os.cpu_count()} cores, load average {load:.2f}, {platform.python_version()}"
+    )
     print(f"{args.repeat} fresh processes each; {where}")
     if args.json:
         with open(args.json, "w") as f:

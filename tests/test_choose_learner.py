@@ -228,7 +228,7 @@ def test_confirmation_decides_from_its_summaries(tmp_path, monkeypatch, capsys):
     first = {"chosen": [2, 3, 4, None], "thesis": [5, 6, None, None]}
     first["random"] = [None] * 4
     progs = []
-    for i, p in enumerate(plan["programs"]):
+    for _i, p in enumerate(plan["programs"]):
         names = [n for ns in p["learners"] for n in ns]
         out = {
             n: {

@@ -30,7 +30,7 @@ def make(taus, thetas=None, **kw):
     cfg = csm.CSMConfig(tau_low=LOW, tau_high=HIGH, **kw)
     db = csm.empty_database(cfg, 4)
     thetas = truth(taus) if thetas is None else thetas
-    for t, th in zip(taus, thetas):
+    for t, th in zip(taus, thetas, strict=True):
         db = csm.add(db, jnp.array([t]), th, cfg)
     return cfg, db
 

@@ -20,8 +20,10 @@ records only ``gp_restarts`` in the config changed (8 to 16, edited by hand),
 every number came out the same. When 5.4's "earlier at every update" claim
 came to say how it is judged and where the curves cross, and the ablation
 gained a log-rank test, those strings and keys were patched into the records
-from a new run; every other value of that run equalled the records. The fitted numbers are compared at the
-tolerances ``CROSS_CPU_RTOL`` gives, measured between two x86-64 CPUs. The computed numbers (rewards, success rates, updates, fitted
+from a new run; every other value of that run equalled the records. The fitted
+numbers are compared at the tolerances ``CROSS_CPU_RTOL`` gives, measured
+between two x86-64 CPUs. The computed numbers (rewards, success rates, updates,
+fitted
 parameters, rollout counts) must agree to float tolerance; the statistics that
 moved to ``scipy.stats`` are compared as ``_tolerance`` says: the bootstrap
 intervals and the Mann-Whitney p-values came out the same (scipy resamples with
@@ -136,7 +138,7 @@ def _compare(new, old, path: str, errors: list[str]) -> None:
         if not isinstance(new, list) or len(new) != len(old):
             errors.append(f"{path}: {new!r} != {old!r}")
             return
-        for i, (a, b) in enumerate(zip(new, old)):
+        for i, (a, b) in enumerate(zip(new, old, strict=True)):
             _compare(a, b, f"{path}[{i}]", errors)
     elif isinstance(old, float) or isinstance(new, float):
         ok = (

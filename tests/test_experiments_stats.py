@@ -60,7 +60,8 @@ def test_kaplan_meier_and_median_by_hand():
     assert km["t"] == [3.0, 4.0, 5.0, 7.0]
     np.testing.assert_allclose(km["survival"], [5 / 6, 4 / 6, 3 / 6, 2 / 6])
     assert all(
-        lo <= s <= hi for lo, s, hi in zip(km["low"], km["survival"], km["high"])
+        lo <= s <= hi
+        for lo, s, hi in zip(km["low"], km["survival"], km["high"], strict=True)
     )
     med = stats.km_median(first, 10)
     assert med["median"] == 5.0 and med["n_succeeded"] == 4 and med["n"] == 6

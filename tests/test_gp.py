@@ -272,7 +272,7 @@ def test_64_fits_in_one_jitted_vmapped_call_compile_once():
     # so an eager call is the jitted call).
     i = 5
     single = gp.fit(a[0][i], cfg, a[1][i], a[2][i], a[3][i])
-    for s, b in zip(single, pa):
+    for s, b in zip(single, pa, strict=True):
         np.testing.assert_allclose(s, b[i], rtol=1e-4, atol=1e-5)
 
 
@@ -462,5 +462,5 @@ def test_low_noise_restarts_keep_a_fit_that_was_right_bit_for_bit():
     for k in range(3):
         key = jax.random.PRNGKey(k)
         a, b = gp.fit(key, _REWARD_GP, *args), gp.fit(key, low, *args)
-        for f, u, v in zip(gp.GPParams._fields, a, b):
+        for f, u, v in zip(gp.GPParams._fields, a, b, strict=True):
             assert np.asarray(u).tobytes() == np.asarray(v).tobytes(), f

@@ -1,4 +1,5 @@
-"""Tests of aicsm_jax.learning_rate: parity with scipy's curve_fit, inverse, jit/vmap."""
+"""Tests of aicsm_jax.learning_rate: parity with scipy's curve_fit, inverse,
+jit/vmap."""
 
 import dataclasses
 

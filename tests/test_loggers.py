@@ -198,6 +198,6 @@ def test_log_flag_takes_names_repeated_or_comma_separated(capsys):
     with pytest.raises(SystemExit):
         p.parse_args(["run", "--out", "x", "--log", "mlflow"])
     assert "--log takes one or more of" in capsys.readouterr().err
-    assert cli.LOGGERS == list(loggers.NAMES)
+    assert list(loggers.NAMES) == cli.LOGGERS
     with pytest.raises(ValueError, match="loggers are"):
         loggers.Loggers.named(["mlflow"], "x")

@@ -65,11 +65,11 @@ def test_bands_stay_in_the_range_of_the_quantity(results, band):
     one = results[:1]
     fig = plots.success_rate_figure(one, band=band)
     lo, hi = _band_limits(fig.axes[0])
-    assert 0.0 <= lo and hi <= 100.0
+    assert lo >= 0.0 and hi <= 100.0
     plt.close(fig)
     fig = plots.skill_performance_figure(one, "sp_exp", band=band)
     lo, hi = _band_limits(fig.axes[0])
-    assert 0.0 <= lo and hi <= 1.0
+    assert lo >= 0.0 and hi <= 1.0
     plt.close(fig)
     # The unclipped band does leave [0, 1]: the clip above did something.
     y = one[0]["success_rate"]
@@ -152,7 +152,7 @@ def test_a_user_task_is_labelled_with_its_own_units():
 
 def _by_label(ax) -> dict:
     handles, labels = ax.get_legend_handles_labels()
-    return dict(zip(labels, handles))
+    return dict(zip(labels, handles, strict=True))
 
 
 def test_5_4_figure_bands_stay_in_range_and_its_dashed_line_is_labelled():

@@ -1,6 +1,7 @@
 """Nothing lost: interrupted, concurrent, mixed-up and oversized studies, and the
 command line's one-line errors (toy task, tiny sizes)."""
 
+import contextlib
 import json
 import shutil
 
@@ -1200,10 +1201,8 @@ def _unblock_fifo(path, stop):
     import time
 
     while not stop:
-        try:
+        with contextlib.suppress(OSError):
             os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
-        except OSError:
-            pass
         time.sleep(0.2)
 
 

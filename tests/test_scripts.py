@@ -1,4 +1,5 @@
-"""Scripts: thesis_experiments.py and results_report.py at tiny sizes (toy task, CPU)."""
+"""Scripts: thesis_experiments.py and results_report.py at tiny sizes (toy task,
+CPU)."""
 
 import dataclasses
 import importlib.util
@@ -91,7 +92,7 @@ def _all_numbers(x):
 @pytest.mark.parametrize("exp", X.EXPERIMENTS)
 def test_each_experiment_writes_result_and_figures(results, exp):
     res = _result(results, exp)
-    assert RESULT_KEYS <= set(res), RESULT_KEYS - set(res)
+    assert set(res) >= RESULT_KEYS, RESULT_KEYS - set(res)
     assert res["experiment"] == exp and res["task"] == "toy"
     assert res["rollouts"] > 0
     assert res["seeds"]["n_seeds"] == _small(exp).seeds
@@ -168,7 +169,10 @@ def test_reward_model_numbers(results):
     pred = [
         reward_model.eq38(cfg, m, d, t, taus, taus)
         for m, d, t in zip(
-            np.asarray(n["gp_mean"]), np.asarray(n["delta_r"]), h["task"][:2, u]
+            np.asarray(n["gp_mean"]),
+            np.asarray(n["delta_r"]),
+            h["task"][:2, u],
+            strict=True,
         )
     ]
     want = np.sqrt(np.mean((np.asarray(pred) - after) ** 2))
@@ -520,7 +524,7 @@ def _curves(rates, shifts, noise, seed=0):
     t = np.arange(16, dtype=np.float32)
     rng = np.random.default_rng(seed)
     J = np.stack(
-        [-np.exp(-a * (t - b)) for a, b in zip(rates, shifts)]
+        [-np.exp(-a * (t - b)) for a, b in zip(rates, shifts, strict=True)]
     ) + noise * rng.normal(size=(len(rates), t.size))
     return t, J[None].astype(np.float32)  # (1, T, n)
 

@@ -505,7 +505,7 @@ def test_export_of_a_vector_tau_study_has_a_column_per_component(tmp_path):
     assert taus.shape == (K, 2)
     cols = export.columns(res)
     assert "tau" not in cols and cols[5:7] == ("tau_0", "tau_1")
-    assert ("task_practised_0", "task_practised_1") == cols[9:11]
+    assert cols[9:11] == ("task_practised_0", "task_practised_1")
     rows = list(csv.DictReader(export.to_csv(res).splitlines()))
     assert len(rows) == S * U * K and tuple(rows[0]) == cols
     r = rows[(1 * U + 2) * K + 3]  # seed 1, update 3, the 4th grid point

@@ -128,7 +128,8 @@ def screen(table: dict, levels_list) -> dict:
         else:
             ok, why = (
                 False,
-                f"does not rank before the thesis's learner ({_r(rank(n))} vs {_r(base)})",
+                "does not rank before the thesis's learner "
+                f"({_r(rank(n))} vs {_r(base)})",
             )
         verdict[n] = {"passes": ok, "why": why}
         if ok:
@@ -316,7 +317,7 @@ def dry_run_lines(plan: dict) -> list[str]:
         f"step budget {STEP_BUDGET_S:.0f} s, limit {STEP_LIMIT_S:.0f} s"
     )
     out = [head]
-    for k, (s, e) in enumerate(zip(plan["steps"], est), 1):
+    for k, (s, e) in enumerate(zip(plan["steps"], est, strict=True), 1):
         progs = "; ".join(
             f"{p['task']} seed{p['block']} {p['group']} ({p['runs']} runs, "
             f"~{p['estimate_s']:.0f} s)"
@@ -479,7 +480,8 @@ def confirm_markdown(table: dict) -> str:
             cells.append(f(r["median_rollouts_to_success"]))
             if name == "chosen":
                 cells.append(
-                    f"{r['logrank_vs_thesis']['p']:.2g} / {r['logrank_vs_random']['p']:.2g}"
+                    f"{r['logrank_vs_thesis']['p']:.2g} / "
+                    f"{r['logrank_vs_random']['p']:.2g}"
                 )
                 p_t = r["permutation_final_sp_vs_thesis"]["p"]
                 p_r = r["permutation_final_sp_vs_random"]["p"]

@@ -9,6 +9,7 @@ package at commit b08dd8a, from the repository root:
 newer code writes the newer checkpoint format, not the old one.
 """
 
+import contextlib
 import shutil
 from pathlib import Path
 
@@ -36,10 +37,8 @@ def _stop_after_first_chunk(update, metrics):
 
 if __name__ == "__main__":
     shutil.rmtree(OUT, ignore_errors=True)
-    try:
+    with contextlib.suppress(_Stop):
         run_study(SPEC, OUT, progress=None, callback=_stop_after_first_chunk)
-    except _Stop:
-        pass
     (OUT / ".aicsm_jax.lock").unlink(missing_ok=True)
     np.savez(UNINTERRUPTED, **run_study(SPEC, None, progress=None))
     print(sorted(p.name for p in OUT.iterdir()))
