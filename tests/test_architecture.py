@@ -118,7 +118,11 @@ def test_layers():
         assert not bad, f"{name} imports {bad}"
     for module, targets in graph.items():
         if module.startswith(pkg + "tasks"):
-            bad = targets & {pkg + "learners", pkg + "study", pkg + "spec"}
+            bad = {
+                t
+                for t in targets
+                if t.startswith(pkg + "learners") or t in {pkg + "study", pkg + "spec"}
+            }
             assert not bad, f"{module} imports {bad}"
         # only the console script reaches into experiments/, for its subcommand
         if not module.startswith(pkg + "experiments"):
@@ -127,4 +131,7 @@ def test_layers():
                 {pkg + "experiments.cli"} if module == pkg + "cli" else set()
             )
     assert not graph[pkg + "tasks.protocol"] - {pkg + "_types"}
+    # the task choosers and the core's pieces sit below the schedule core
+    for name in ("active", "random", "dasilva", "blocks", "refit", "context"):
+        assert pkg + "learners.core" not in graph[f"{pkg}learners.{name}"], name
     assert pkg + "cli" not in set().union(*graph.values())

@@ -305,7 +305,7 @@ def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(
     path, low_noise
 ):
     """The active learner's reward-GP fit (its default settings, float32, the
-    inputs scaled to [-1, 1] as ``Learner._scaled`` does) against
+    inputs scaled to [-1, 1] as ``TaskGrid.scaled`` does) against
     scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
     restarts) on eq. (44) reward vectors recorded from ball-in-a-cup and
     basketball studies: 20 on which the settings were chosen and 40 drawn
