@@ -133,7 +133,7 @@ def test_chunks_of_any_size_give_the_same_run(name):
     s, h1 = run(jax.vmap(lrn.init)(keys), 3, jnp.int32(0))
     s, h2 = run(s, 7, jnp.int32(3))
     got = jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=1), h1, h2)
-    for a, b, f in zip(got, ref, ref._fields):
+    for a, b, f in zip(got, ref, ref._fields, strict=True):
         np.testing.assert_allclose(
             np.asarray(a, np.float64),
             np.asarray(b, np.float64),
@@ -216,7 +216,7 @@ def test_fused_physics_call_gives_the_same_mjx_run_as_two_calls():
     cfg = REF_TINY.replace(learner="active")
     fused = jax.jit(jax.vmap(Learner(task, cfg).run))(keys)
     two = jax.jit(jax.vmap(Learner(task, cfg, fuse_physics=False).run))(keys)
-    for a, b, f in zip(fused, two, fused._fields):
+    for a, b, f in zip(fused, two, fused._fields, strict=True):
         np.testing.assert_allclose(
             np.asarray(a, np.float64),
             np.asarray(b, np.float64),
@@ -260,7 +260,7 @@ def test_joint_learner_runs_equal_separate_runs():
     )
     for i, cfg in enumerate((act, rnd)):
         alone = jax.jit(jax.vmap(Learner(TASK, cfg).run))(keys)
-        for a, b, f in zip(both, alone, alone._fields):
+        for a, b, f in zip(both, alone, alone._fields, strict=True):
             np.testing.assert_allclose(
                 np.asarray(a[2 * i : 2 * i + 2], np.float64),
                 np.asarray(b, np.float64),
@@ -468,7 +468,7 @@ def beyond():
         lrn,
         run,
         keys,
-        {i: jax.tree.map(lambda a: a[2 * i : 2 * i + 2], hist) for i in range(n)},
+        {i: jax.tree.map(lambda a, i=i: a[2 * i : 2 * i + 2], hist) for i in range(n)},
     )
 
 
@@ -550,7 +550,7 @@ def test_online_refit_moves_the_learning_rate_model(beyond):
     assert np.any(np.abs(refit[:, n0 + d :] - fixed[:, d:]) > 1e-4)
     # the joint program's refit runs equal the refit learner alone
     alone = jax.jit(jax.vmap(Learner(TASK, BEYOND_VARIANTS[3]).run))(keys)
-    for a, b, f in zip(h[3], alone, alone._fields):
+    for a, b, f in zip(h[3], alone, alone._fields, strict=True):
         np.testing.assert_allclose(
             np.asarray(a, np.float64),
             np.asarray(b, np.float64),
