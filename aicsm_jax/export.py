@@ -183,7 +183,7 @@ def csm_policy(
     """The policy theta (P,) the learned CSM of run ``seed`` predicts at ``tau``.
 
     The CSM is fitted on the saved database of that seed (``db_*`` of
-    ``results.npz``) as the learner fits it (``Learner._evaluate_csm``), so at
+    ``results.npz``) as the learner fits it (``Learner.csm_thetas``), so at
     the grid's task parameters it gives the policies whose rewards the last
     update of the history records. With ``fit_csm_hyper`` the refit draws its
     restarts from ``PRNGKey(0)``, not the learner's key, and may differ.

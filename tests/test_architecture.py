@@ -121,9 +121,13 @@ def test_layers():
             assert not bad, f"{module} imports {bad}"
     for module, targets in graph.items():
         if module.startswith(pkg + "tasks"):
-            studies = {pkg + "learners", pkg + "study", pkg + "study_checks"}
-            bad = targets & (studies | {pkg + "spec"})
-            bad |= {t for t in targets if t.startswith(pkg + "results")}
+            studies = {pkg + "study", pkg + "study_checks", pkg + "spec"}
+            bad = targets & studies
+            bad |= {
+                t
+                for t in targets
+                if t.startswith(pkg + "results") or t.startswith(pkg + "learners")
+            }
             assert not bad, f"{module} imports {bad}"
         # the results format knows nothing of the loop that saves to it
         if module.startswith(pkg + "results"):
@@ -151,4 +155,7 @@ def test_layers():
         pkg + "tasks.base",
         pkg + "tasks.physics",
     }
+    # the task choosers and the core's pieces sit below the schedule core
+    for name in ("active", "random", "dasilva", "blocks", "refit", "context"):
+        assert pkg + "learners.core" not in graph[f"{pkg}learners.{name}"], name
     assert pkg + "cli" not in set().union(*graph.values())

@@ -100,7 +100,7 @@ def make_spec(task_name: str, cfg: LearnerConfig, o, n_seeds=None, source=None):
 
 def study_plan(n_seeds: int, n_grid: int, n_rollouts: int, n_updates: int) -> list:
     """Sequential batches of a study: the demo on tau_eval once, then per update
-    the PoWER rollouts and the CSM on tau_eval (``learners._step``)."""
+    the PoWER rollouts and the CSM on tau_eval (``learners.core.Learner._step``)."""
     S, K, N = n_seeds, n_grid, n_rollouts
     return [(1, S * K), (n_updates, S * N), (n_updates, S * K)]
 
