@@ -328,38 +328,7 @@ def main(args: argparse.Namespace) -> int:
     if skipped:  # the dry run's plan is on stdout, so is its note
         print(skipped, file=sys.stdout if args.dry_run else sys.stderr)
     if args.dry_run:
-        keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
-        total = dict.fromkeys((*keys, "rollout_time_s"), 0)
-        reused = 0
-        for name, t in plan:
-            try:
-                est = drv.plan_experiment(name, t)
-            except (TaskError, ValueError) as e:
-                raise SystemExit(f"error: {e}") from None
-            for k in total:
-                total[k] += est[k]
-            reused += est["reuses_out"]
-        print(
-            f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
-            f"physics steps, {total['sequential_rollouts']} sequential batches, "
-            f"~{total['rollout_time_s']:.0f} s of rollouts by the time model "
-            f"(MJX: --step-ms {args.step_ms}, --world-us {args.world_us}; "
-            f"MuJoCo C: --c-step-us {args.c_step_us}), "
-            f"{total['programs']} programs to compile (not included)"
-        )
-        if args.backend != "c" and _without_gpu():
-            print(
-                "note: the MJX figures of this time model are those of one H100 "
-                "GPU (--step-ms, --world-us); this machine has none, and MJX on a "
-                "CPU takes far longer; --backend c plans with the CPU's MuJoCo C "
-                "model (--c-step-us)"
-            )
-        if reused:
-            print(
-                f"{reused} of {len(plan)} would reuse what --out {args.out} holds "
-                "(marked REUSED above; the totals count them as if run); pass "
-                "--force or a fresh --out to compute everything"
-            )
+        _dry_run(args, drv, plan)
         return 0
     try:
         with allowing_divergence(getattr(args, "allow_divergence", False)):
@@ -376,3 +345,42 @@ def main(args: argparse.Namespace) -> int:
             f"error: cannot write into --out {args.out}: {os_error_text(e)}"
         ) from None
     return 0
+
+
+def _dry_run(args: argparse.Namespace, drv, plan: list) -> None:
+    """--dry-run: each experiment's plan (the driver prints it), then the
+    totals and what the time model and --out mean for them."""
+    from aicsm_jax.tasks import TaskError
+
+    keys = ("rollouts", "physics_steps", "sequential_rollouts", "programs")
+    total = dict.fromkeys((*keys, "rollout_time_s"), 0)
+    reused = 0
+    for name, t in plan:
+        try:
+            est = drv.plan_experiment(name, t)
+        except (TaskError, ValueError) as e:
+            raise SystemExit(f"error: {e}") from None
+        for k in total:
+            total[k] += est[k]
+        reused += est["reuses_out"]
+    print(
+        f"total: {total['rollouts']:,d} rollouts, {total['physics_steps']:,d} "
+        f"physics steps, {total['sequential_rollouts']} sequential batches, "
+        f"~{total['rollout_time_s']:.0f} s of rollouts by the time model "
+        f"(MJX: --step-ms {args.step_ms}, --world-us {args.world_us}; "
+        f"MuJoCo C: --c-step-us {args.c_step_us}), "
+        f"{total['programs']} programs to compile (not included)"
+    )
+    if args.backend != "c" and _without_gpu():
+        print(
+            "note: the MJX figures of this time model are those of one H100 "
+            "GPU (--step-ms, --world-us); this machine has none, and MJX on a "
+            "CPU takes far longer; --backend c plans with the CPU's MuJoCo C "
+            "model (--c-step-us)"
+        )
+    if reused:
+        print(
+            f"{reused} of {len(plan)} would reuse what --out {args.out} holds "
+            "(marked REUSED above; the totals count them as if run); pass "
+            "--force or a fresh --out to compute everything"
+        )
