@@ -1,21 +1,52 @@
-"""The suite's compiled programs go to a folder of its own, not the user's.
+"""One compilation cache per test run, shared by its workers, not the user's.
 
 `aicsm-jax run` and the experiments turn JAX's persistent compilation cache on
 (`aicsm_jax._cache`), in `~/.cache/aicsm_jax/xla` unless `$AICSM_JAX_CACHE_DIR`
 names another folder. Tests that call them, in this process or in a subprocess
 (which inherits the environment), would fill the user's cache and read what an
 earlier run left there, so a run's time would depend on the runs before it.
-Each test process (each pytest-xdist worker) gets a fresh folder, removed at
-its end; a test that needs another folder sets the variable itself.
+
+So a run gets a fresh folder, made by the process pytest was started in and
+removed at its end. Its pytest-xdist workers inherit that process's
+environment and use the same folder, so a program one worker (or one of its
+subprocesses) compiled is read, not compiled again, by the other: most tests
+build the same toy study, and compiling it is most of their time. The tests'
+own processes use the cache too (through JAX's environment variables, read
+when JAX is imported), and every program is kept, however fast it compiled,
+since the many small ones of a toy study add up. A run still starts cold: the
+folder is empty at its start. A cached program is the compiled program itself,
+so no number changes (the byte-identical regression tests run with it). A test
+that needs another folder sets the variables itself.
 """
 
 import atexit
 import os
 import shutil
+import sys
 import tempfile
 
 from aicsm_jax._cache import ENV_VAR
 
-_CACHE = tempfile.mkdtemp(prefix="aicsm-jax-test-cache-")
+# The run's folder, as the first process made it; its workers inherit it.
+_RUN_CACHE = "_AICSM_JAX_SUITE_CACHE"
+
+
+def _run_cache() -> str:
+    inherited = os.environ.get(_RUN_CACHE)
+    if os.environ.get("PYTEST_XDIST_WORKER") and inherited:
+        return inherited  # the folder belongs to the process that made it
+    folder = tempfile.mkdtemp(prefix="aicsm-jax-test-cache-")
+    os.environ[_RUN_CACHE] = folder
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+_CACHE = _run_cache()
 os.environ[ENV_VAR] = _CACHE
-atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
+os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
+os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
+if "jax" in sys.modules:  # imported before this file (a plugin): set it directly
+    from aicsm_jax._cache import enable_compilation_cache
+
+    enable_compilation_cache(_CACHE, min_compile_time_s=0)
