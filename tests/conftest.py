@@ -50,3 +50,34 @@ if "jax" in sys.modules:  # imported before this file (a plugin): set it directl
     from aicsm_jax._cache import enable_compilation_cache
 
     enable_compilation_cache(_CACHE, min_compile_time_s=0)
+
+
+# The files that take longest, longest first (by the sums of their tests'
+# durations in a run of the whole suite on 2 cores). pytest-xdist gives each
+# worker a whole file (`--dist loadfile`) in the order of collection
+# (`--no-loadscope-reorder`: its default order is by number of tests, which put
+# the files of a few long studies last); starting the long ones first lets the
+# short ones fill in, so the workers finish together. A file missing here only
+# starts later; the order never changes what is tested.
+LONG_FILES = (
+    "test_experiments_regression.py",
+    "test_scripts.py",
+    "test_reliability.py",
+    "test_study.py",
+    "test_learners.py",
+    "test_examples.py",
+    "test_divergence.py",
+    "test_cli.py",
+    "test_active_vs_random.py",
+    "test_checkpoint.py",
+    "test_choose_learner.py",
+    "test_loggers.py",
+    "test_task_protocol.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return  # one process (`-n 0`): the order of the files stays theirs
+    rank = {name: i for i, name in enumerate(LONG_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
