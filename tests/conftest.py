@@ -60,19 +60,23 @@ if "jax" in sys.modules:  # imported before this file (a plugin): set it directl
 # short ones fill in, so the workers finish together. A file missing here only
 # starts later; the order never changes what is tested.
 LONG_FILES = (
+    "test_learners.py",
+    "test_study.py",
+    "test_policy_search.py",
+    "test_ball_in_cup.py",
+    "test_mjx_parity.py",
+    "test_examples.py",
+    "test_gp.py",
+    "test_c_backend.py",
     "test_experiments_regression.py",
+    "test_basketball.py",
+    "test_divergence.py",
+    "test_choose_learner.py",
+    "test_csm.py",
+    "test_dmp.py",
     "test_scripts.py",
     "test_reliability.py",
-    "test_study.py",
-    "test_learners.py",
-    "test_examples.py",
-    "test_divergence.py",
     "test_cli.py",
-    "test_active_vs_random.py",
-    "test_checkpoint.py",
-    "test_choose_learner.py",
-    "test_loggers.py",
-    "test_task_protocol.py",
 )
 
 
