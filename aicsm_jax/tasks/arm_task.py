@@ -132,7 +132,6 @@ class ArmTask:
         jnt = mujoco.mjtObj.mjOBJ_JOINT
         arm_j = ids(m, jnt, scene.ARM_JOINTS)
         plan_j = ids(m, jnt, planar_joints)
-        self._arm_qadr = m.jnt_qposadr[arm_j]
         self._arm_vadr = m.jnt_dofadr[arm_j]
         self._plan_joints = plan_j
         self._plan_qadr = m.jnt_qposadr[plan_j]
