@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
@@ -21,12 +22,13 @@ _BAND_TEXT = {"std": "mean ± 1 std over seeds", "ci95": "mean and 95 % CI over 
 
 
 def subplots(*args, figsize=None, layout=None, **kw):
-    """``matplotlib.pyplot.subplots`` without pyplot: a ``Figure`` (drawn by
-    whatever canvas saves it, Agg for PNG) and its axes. Nothing here picks
+    """``matplotlib.pyplot.subplots`` without pyplot: a ``Figure`` on an Agg
+    canvas of its own, and its axes. Nothing here picks
     or switches matplotlib's backend, so importing this module leaves a
     notebook's or a GUI's backend as it was, and the figures need no
     ``plt.close``."""
     fig = Figure(figsize=figsize, layout=layout)
+    FigureCanvasAgg(fig)  # its own canvas: fig.canvas.draw() renders
     return fig, fig.subplots(*args, **kw)
 
 
