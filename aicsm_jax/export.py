@@ -235,7 +235,7 @@ def csm_policy(
             f"tau must lie in [{task.tau_low:g}, {task.tau_high:g}] {task.units}, "
             f"got {tau:g}"
         )
-    db = jax.tree.map(lambda a: a[seed], saved_database(results))
+    db = saved_database(results, seed=seed)
     model = csm.fit(jax.random.PRNGKey(0), learner.csm_cfg, db)
     theta = np.asarray(
         csm.predict(learner.csm_cfg, model, np.float32(tau)[None]), np.float32
@@ -248,18 +248,21 @@ def csm_policy(
     return theta
 
 
-def saved_database(results: dict, block: int | None = None):
+def saved_database(results: dict, block: int | None = None, seed: int | None = None):
     """Every seed's saved policy database (``db_*`` of ``results.npz``) as one
-    ``csm.Database`` with a leading seed axis (S, ...): as the study ended, or,
-    with ``block``, as it was when the learner had committed blocks 0..block
-    (later entries masked out, ``count = block + 1``)."""
+    ``csm.Database`` with a leading seed axis (S, ...), or with ``seed`` that
+    seed's alone (no seed axis; only its rows are read): as the study ended,
+    or, with ``block``, as it was when the learner had committed blocks
+    0..block (later entries masked out, ``count = block + 1``)."""
+    import jax
     import jax.numpy as jnp
 
     from aicsm_jax import csm
     from aicsm_jax.spec import DB_KEYS
 
     _check_results(results, "saved_database")
-    arrays = {f: np.asarray(results[k]) for f, k in DB_KEYS.items()}
+    rows = slice(None) if seed is None else slice(seed, seed + 1)
+    arrays = {f: np.asarray(results[k][rows]) for f, k in DB_KEYS.items()}
     stamp = arrays["stamp"]
     if block is None:
         count = stamp.max(axis=1) + 1
@@ -268,7 +271,8 @@ def saved_database(results: dict, block: int | None = None):
         arrays["valid"] = arrays["valid"] & kept
         arrays["stamp"] = np.where(kept, stamp, -1)
         count = np.full(stamp.shape[0], block + 1)
-    return csm.Database(
+    db = csm.Database(
         **{f: jnp.asarray(a) for f, a in arrays.items()},
         count=jnp.asarray(count.astype(np.int32)),
     )
+    return db if seed is None else jax.tree.map(lambda a: a[0], db)
