@@ -13,8 +13,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
+from aicsm_jax import _validate
 from aicsm_jax.learners import LearnerConfig
 from aicsm_jax.tasks import TASK_NAMES, protocol
 
@@ -137,19 +136,16 @@ class StudySpec:
     def check(self) -> None:
         """Raises ValueError for settings that cannot run (before anything is built)."""
         for name in ("n_seeds", "chunk", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer):
-                raise ValueError(f"{name} must be an integer, got {v!r}")  # noqa: TRY004
-        if self.n_seeds < 1:
-            raise ValueError(f"n_seeds must be >= 1, got {self.n_seeds}")
-        if self.chunk < 1:
-            raise ValueError(f"chunk must be >= 1, got {self.chunk}")
-        if not 0 <= self.seed < SEED_LIMIT:
-            # PRNGKey would keep the low 32 bits: 2**32 would silently be seed 0.
-            raise ValueError(
-                f"seed must lie in [0, 2**32 - 1] = [0, {SEED_LIMIT - 1}], "
-                f"got {self.seed}"
-            )
+            _validate.of_type(name, getattr(self, name), integer=True)
+        _validate.at_least("n_seeds", self.n_seeds, 1)
+        _validate.at_least("chunk", self.chunk, 1)
+        # PRNGKey would keep the low 32 bits: 2**32 would silently be seed 0.
+        _validate.require(
+            0 <= self.seed < SEED_LIMIT,
+            "seed",
+            self.seed,
+            f"lie in [0, 2**32 - 1] = [0, {SEED_LIMIT - 1}]",
+        )
         self._check_task()
         for name, c in (("learner", self.learner),):
             if not isinstance(c, LearnerConfig):

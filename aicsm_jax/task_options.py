@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 from typing import Literal
+
+from aicsm_jax import _validate
 
 BatchMode = Literal["auto", "vmap", "map"]
 Backend = Literal["mjx", "c"]
@@ -64,12 +65,11 @@ def check_numbers(o: TaskOptions) -> None:
     """Raises ValueError, naming the field, for a seed outside 32 bits, a
     horizon that is not a finite number > 0 or a toy size outside [1, 2**31):
     the one check of these numbers, whether they come from flags or code."""
-    if not 0 <= o.seed < 2**32:
-        raise ValueError(f"seed must lie in [0, 2**32 - 1], got {o.seed}")
-    if o.horizon is not None and not (math.isfinite(o.horizon) and o.horizon > 0):
-        raise ValueError(f"horizon must be a finite number > 0, got {o.horizon}")
-    if o.toy_params is not None and not 1 <= o.toy_params < 2**31:
-        raise ValueError(f"toy_params must lie in [1, 2**31 - 1], got {o.toy_params}")
+    _validate.within("seed", o.seed, 0, 2**32 - 1)
+    if o.horizon is not None:
+        _validate.finite("horizon", o.horizon, 0, strict=True)
+    if o.toy_params is not None:
+        _validate.within("toy_params", o.toy_params, 1, _validate.INT32_MAX)
 
 
 def task_kwargs(name: str, o) -> dict:

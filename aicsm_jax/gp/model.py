@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 
-from aicsm_jax import _linalg
+from aicsm_jax import _linalg, _validate
 from aicsm_jax._types import Array
 
 KernelKind = Literal["rbf", "dot", "spatiotemporal"]
@@ -112,23 +112,21 @@ class GPConfig:
             )
         if not isinstance(self.exponent, int) or self.exponent < 1:
             raise ValueError(f"exponent must be an int >= 1, got {self.exponent!r}")
-        if self.polish_steps < 0:
-            raise ValueError(f"polish_steps must be >= 0, got {self.polish_steps}")
-        if self.low_noise_restarts < 0 or not self.low_noise_gain >= 0:
-            raise ValueError(
-                "low_noise_restarts and low_noise_gain must be >= 0, got "
-                f"{self.low_noise_restarts} and {self.low_noise_gain}"
-            )
-        if not (self.init_lengthscale > 0 and self.init_noise > 0):
-            raise ValueError(
-                "init_lengthscale and init_noise must be > 0, got "
-                f"{self.init_lengthscale} and {self.init_noise}"
-            )
-        if self.n_steps < 1 or self.n_restarts < 1:
-            raise ValueError(
-                "n_steps and n_restarts must be >= 1, got "
-                f"{self.n_steps} and {self.n_restarts}"
-            )
+        _validate.at_least("polish_steps", self.polish_steps, 0)
+        _validate.at_least(
+            ("low_noise_restarts", "low_noise_gain"),
+            (self.low_noise_restarts, self.low_noise_gain),
+            0,
+        )
+        _validate.at_least(
+            ("init_lengthscale", "init_noise"),
+            (self.init_lengthscale, self.init_noise),
+            0,
+            strict=True,
+        )
+        _validate.at_least(
+            ("n_steps", "n_restarts"), (self.n_steps, self.n_restarts), 1
+        )
         if self.scale_y and not self.center_y:
             raise ValueError("scale_y needs center_y=True")
         bad = [f for f in self.fixed if f not in _FIELDS]
@@ -142,8 +140,7 @@ class GPConfig:
             "time_lengthscale",
         ):
             lo, hi = getattr(self, name + "_bounds")
-            if not lo <= hi:
-                raise ValueError(f"{name}_bounds must have low <= high, got {lo, hi}")
+            _validate.require(lo <= hi, f"{name}_bounds", (lo, hi), "have low <= high")
 
 
 class GPParams(NamedTuple):

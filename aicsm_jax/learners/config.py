@@ -12,9 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
-from aicsm_jax import gp, learning_rate, policy_search, power
+from aicsm_jax import _validate, gp, learning_rate, policy_search, power
 
 LearnerKind = Literal["active", "random", "dasilva"]
 
@@ -146,21 +144,7 @@ class LearnerConfig:
                 f"n_updates ({self.n_updates}) must be >= n_init_updates "
                 f"({self.n_init_updates})"
             )
-        for name in (
-            "delta",
-            "dasilva_task_updates",
-            "n_rollouts",
-            "n_best",
-            "n_parallel",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if not self.explore_bonus >= 0:
-            raise ValueError(f"explore_bonus must be >= 0, got {self.explore_bonus}")
-        if self.max_region_streak < 0:
-            raise ValueError(
-                f"max_region_streak must be >= 0 (0: off), got {self.max_region_streak}"
-            )
+        check_numbers(self)  # before the arithmetic below (n_rollouts % n_parallel)
         if self.lr_refit and self.lr_model == "logistic":
             raise ValueError(
                 "lr_refit needs an exponential lr_model ('exponential' or "
@@ -180,7 +164,6 @@ class LearnerConfig:
                     f"per task, got n_rollouts {self.n_rollouts} and n_parallel "
                     f"{self.n_parallel}"
                 )
-        check_numbers(self)
         policy_search.check_name(self.policy_search, self.n_rollouts // self.n_parallel)
 
     @property
@@ -215,12 +198,12 @@ _NUMBER_RANGES = {
     "gp_init_noise": (0.0, None, True),
     "gp_polish_steps": (0, None, False),
     "gp_low_noise_restarts": (0, None, False),
-    "explore_bonus": (0.0, None, False),
+    "explore_bonus": (0, None, False),
     "max_region_streak": (0, None, False),
     "n_parallel": (1, None, False),
 }
-_INT32_MAX = 2**31 - 1
-_F32_MAX = float(np.finfo(np.float32).max)
+# What a refusal adds to a field's rule.
+_NOTES = {"max_region_streak": " (0: off)"}
 
 
 def check_numbers(cfg: LearnerConfig) -> None:
@@ -229,19 +212,15 @@ def check_numbers(cfg: LearnerConfig) -> None:
     for name, (lo, hi, open_lo) in _NUMBER_RANGES.items():
         v = getattr(cfg, name)
         want_int = isinstance(getattr(LearnerConfig, name), int)
-        if isinstance(v, bool) or not isinstance(
-            v, (int, np.integer) if want_int else (int, float, np.integer, np.floating)
-        ):
-            kind = "an integer" if want_int else "a real number"
-            raise ValueError(f"{name} must be {kind}, got {v!r}")  # noqa: TRY004
-        if not want_int and not (np.isfinite(v) and abs(v) <= _F32_MAX):
-            raise ValueError(f"{name} must be a finite number (float32), got {v!r}")
-        if want_int and v > _INT32_MAX:
-            raise ValueError(f"{name} must be at most 2**31 - 1, got {v}")
-        if lo is not None and (v <= lo if open_lo else v < lo):
-            raise ValueError(f"{name} must be {'>' if open_lo else '>='} {lo}, got {v}")
-        if hi is not None and v > hi:
-            raise ValueError(f"{name} must be <= {hi}, got {v}")
+        _validate.of_type(name, v, integer=want_int)
+        if want_int:
+            _validate.at_most(name, v, _validate.INT32_MAX, words="at most")
+        else:
+            _validate.finite_f32(name, v)
+        if lo is not None:
+            _validate.at_least(name, v, lo, strict=open_lo, note=_NOTES.get(name, ""))
+        if hi is not None:
+            _validate.at_most(name, v, hi)
 
 
 # Settings in which the configs of a joint learner may differ: the ones that only
@@ -275,6 +254,16 @@ def preset_overrides(name: str, task: str | None = None) -> dict:
     return over
 
 
+def _gp_fit(cfg: LearnerConfig) -> dict:
+    """The ``gp.GPConfig`` fields of the fit that every reward GP of ``cfg``
+    shares: Adam's steps, the restarts, the polish."""
+    return {
+        "n_steps": cfg.gp_steps,
+        "n_restarts": cfg.gp_restarts,
+        "polish_steps": cfg.gp_polish_steps,
+    }
+
+
 def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
     """The reward GP R(tau; beta_R) of Algorithm 2, line 8, as ``cfg`` sets it."""
     return gp.GPConfig(
@@ -284,11 +273,9 @@ def reward_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
         scale_y=cfg.gp_normalize,
         init_lengthscale=cfg.gp_init_lengthscale,
         init_noise=cfg.gp_init_noise,
-        n_steps=cfg.gp_steps,
-        n_restarts=cfg.gp_restarts,
         learning_rate=cfg.gp_learning_rate,
-        polish_steps=cfg.gp_polish_steps,
         low_noise_restarts=cfg.gp_low_noise_restarts,
+        **_gp_fit(cfg),
     )
 
 
@@ -296,14 +283,7 @@ def dasilva_gp_config(cfg: LearnerConfig) -> gp.GPConfig:
     """da Silva's spatio-temporal reward GP: raw targets, so ``gp.GPConfig``'s
     own start and step (the reward GP's are in normalised units); the steps,
     restarts and polish are the reward GP's."""
-    return gp.GPConfig(
-        kind="spatiotemporal",
-        noise=True,
-        center_y=True,
-        n_steps=cfg.gp_steps,
-        n_restarts=cfg.gp_restarts,
-        polish_steps=cfg.gp_polish_steps,
-    )
+    return gp.GPConfig(kind="spatiotemporal", noise=True, center_y=True, **_gp_fit(cfg))
 
 
 def lr_config(cfg: LearnerConfig) -> learning_rate.LRConfig:
