@@ -25,7 +25,7 @@ from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
     Experiment,
     ExperimentError,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     save_figure,
     staged_run,
@@ -99,7 +99,7 @@ def describe(learner: dict) -> str:
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 64  # seeds per variant
     updates: int = 40  # policy-update budget
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)

@@ -37,7 +37,7 @@ from aicsm_jax.experiments.active_vs_random_figures import (
 from aicsm_jax.experiments.common import (
     MIN_SEEDS_FOR_TESTS,
     Experiment,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     comparison,
     staged_run,
@@ -67,7 +67,7 @@ THESIS_RUNS = 5  # the thesis averages 5 runs per learner
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 128  # seeds per learner
     updates: int = 40  # policy-update budget
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)

@@ -10,13 +10,11 @@ The parser reads them from the flag table (``aicsm_jax._flags``), so parsing and
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import sys
 
 from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
-from aicsm_jax.task_options import TaskOptions, default_backend, task_arg
+from aicsm_jax.task_options import default_backend, task_arg
 
 _TABLE = _flags.table()
 # Where experiments write unless --out names a folder: one of the user's, beside
@@ -220,40 +218,28 @@ def add_parser(subparsers, help: str) -> None:
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
 
-def check_numbers(args: argparse.Namespace) -> None:
-    """Exits with one line for a numeric flag out of its range or not finite.
-
-    The task options' numbers (``--seed``, ``--horizon``, ``--toy-params``) are
-    checked by ``TaskOptions`` itself; the time model's and the experiment's
-    own counts here, before any experiment module is imported.
-    """
-
-    def fail(msg: str):
-        raise SystemExit(f"error: {msg}")
-
+def check_out(args: argparse.Namespace) -> None:
+    """Exits with one line for an ``--out`` that names no folder (the numbers
+    are checked by the dataclasses they go into, ``resolve``)."""
     if not str(args.out).strip():
-        fail(f"--out must name a folder, got {args.out!r}")
-    fields = [f.name for f in dataclasses.fields(TaskOptions)]
-    given = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
+        raise SystemExit(f"error: --out must name a folder, got {args.out!r}")
+
+
+def resolve(args: argparse.Namespace):
+    """The flags as dataclasses, once: every experiment's options (the
+    ``--scale`` preset with the flags given on top) and the driver's.
+
+    A number that a dataclass refuses (``TaskOptions``, the experiments'
+    ``ExperimentOptions``, ``TimeModel``: the one check of each) exits with
+    its message in one line, naming the flag.
+    """
+    from aicsm_jax.experiments import runner
+
     try:
-        TaskOptions(**given)
+        return runner.resolve_all(args), runner.driver_options(args)
     except ValueError as e:
-        fail(_flags.flag_error(str(e), fields))
-    for name in ("step_ms", "world_us", "c_step_us"):
-        v = getattr(args, name)
-        if not (math.isfinite(v) and v >= 0):
-            fail(f"--{name.replace('_', '-')} must be a finite number >= 0, got {v}")
-    ints = ["seeds"]
-    if args.exp != "all":
-        fields = _TABLE["experiments"][args.exp]["fields"]
-        ints += [name for name, kind in fields if kind != "variants"]
-    for name in ints:
-        v = getattr(args, name, None)
-        if isinstance(v, bool) or v is None:
-            continue
-        for x in v if isinstance(v, list) else [v]:
-            if not 1 <= x < 2**31:
-                fail(f"--{name.replace('_', '-')} must lie in [1, 2**31 - 1], got {x}")
+        # a field refused is a flag of the same name (args' names)
+        raise SystemExit(f"error: {_flags.flag_error(str(e), vars(args))}") from None
 
 
 def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
@@ -297,7 +283,7 @@ def _without_gpu() -> bool:
 
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
-    check_numbers(args)
+    check_out(args)
     from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, runner
     from aicsm_jax.io import os_error_text
     from aicsm_jax.study import DivergenceError, ResultsError, allowing_divergence
@@ -305,6 +291,7 @@ def main(args: argparse.Namespace) -> int:
 
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
+    options, d = resolve(args)
     if not args.no_compile_cache:
         compile_cache(args.cache_dir)
     if args.exp == "all":
@@ -314,8 +301,7 @@ def main(args: argparse.Namespace) -> int:
             plan += [(name, t) for t in (args.task[:1] if first_only else args.task)]
     else:
         plan = [(args.exp, t) for t in args.task]
-    # the flags as dataclasses, once: every experiment's options, the driver's
-    drv = runner.Driver(runner.resolve_all(args), runner.driver_options(args))
+    drv = runner.Driver(options, d)
     for name, t in plan:  # before anything runs: a refusal costs nothing
         try:
             drv.check(name, t)

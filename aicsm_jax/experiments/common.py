@@ -12,14 +12,15 @@ import dataclasses
 import io
 import json
 from collections.abc import Callable
+from numbers import Integral
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from aicsm_jax import _validate, plots
 from aicsm_jax import io as aio
-from aicsm_jax import plots
 from aicsm_jax.task_options import TaskOptions
 from aicsm_jax.task_options import task_kwargs as task_kwargs  # the experiments'
 
@@ -45,13 +46,33 @@ def own_fields(o) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(o) if f.name not in COMMON)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ExperimentOptions(TaskOptions):
+    """An experiment's options: the task options, and its own beyond them (a
+    subclass's fields, ``own_fields``).
+
+    Every count among its own (an integer field, each entry of a tuple of
+    them; None: the experiment's default) must lie in [1, 2**31 - 1]: the one
+    check of these numbers, whether they come from flags (the ``--scale``
+    preset with the flags given on top) or code.
+    """
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in own_fields(self):
+            v = getattr(self, name)
+            for x in v if isinstance(v, tuple | list) else (v,):
+                if isinstance(x, Integral) and not isinstance(x, bool):
+                    _validate.within(name, x, 1, _validate.INT32_MAX)
+
+
 @dataclasses.dataclass(frozen=True)
 class Experiment:
     """One experiment of chapter 5, declared in one place (its module)."""
 
     name: str  # the subcommand, e.g. "csm-optima"
     section: str  # the thesis's section, e.g. "5.1.1"
-    options: type  # frozen dataclass, a subclass of TaskOptions
+    options: type  # frozen dataclass, a subclass of ExperimentOptions
     presets: dict  # --scale -> options instance
     thesis: dict  # the thesis's numbers it compares with
     plan: Callable  # (task, options) -> [(count, worlds)] of sequential batches

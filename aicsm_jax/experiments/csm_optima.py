@@ -20,7 +20,7 @@ from aicsm_jax import analysis, csm
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     comparison,
     fig_name,
@@ -49,7 +49,7 @@ COLORS = {"gpdmp3": "tab:blue", "rbf3": "tab:orange", "rbf6": "tab:green"}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 16  # independent PoWER runs per task parameter
     updates: int = 20  # PoWER updates per run
     rollouts: int = 10  # rollouts per update

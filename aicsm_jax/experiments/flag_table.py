@@ -61,7 +61,13 @@ def _rows(cls, choices: dict | None = None) -> list[dict]:
 
 def collect() -> dict:
     """The table, read from the modules that define the flags (imports JAX)."""
-    from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, ablation, runner
+    from aicsm_jax.experiments import (
+        EXPERIMENTS,
+        REGISTRY,
+        SCALES,
+        ablation,
+        time_model,
+    )
     from aicsm_jax.experiments.common import COMMON
     from aicsm_jax.learners import PRESETS, LearnerConfig
     from aicsm_jax.task_options import TaskOptions
@@ -100,9 +106,9 @@ def collect() -> dict:
         "scales": list(SCALES),
         "variants": list(ablation.VARIANTS),
         "time_model": {
-            "step_ms": runner.STEP_MS,
-            "world_us": runner.WORLD_US,
-            "c_step_us": runner.C_STEP_US,
+            "step_ms": time_model.STEP_MS,
+            "world_us": time_model.WORLD_US,
+            "c_step_us": time_model.C_STEP_US,
         },
     }
 

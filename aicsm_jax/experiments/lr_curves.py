@@ -22,7 +22,7 @@ from aicsm_jax import analysis, learning_rate
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     comparison,
     fig_name,
@@ -40,7 +40,7 @@ THESIS = {"power_converged": {"ball_in_cup": 6, "basketball": 5}}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 16  # independent PoWER runs per task parameter
     updates: int = 20  # PoWER updates per run
     rollouts: int = 10  # rollouts per update

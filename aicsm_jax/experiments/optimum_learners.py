@@ -19,7 +19,7 @@ from aicsm_jax.analysis import updates_to_success
 from aicsm_jax.experiments import stats
 from aicsm_jax.experiments.common import (
     Experiment,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     comparison,
     fig_name,
@@ -53,7 +53,7 @@ THESIS_RUNS = 3  # 5.1.2's random orders (compared as 5.4 does with its 5)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 32  # independent runs (task orders)
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     to_optimum: int = 6  # PoWER updates per task ("to the optimum")

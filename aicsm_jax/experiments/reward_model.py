@@ -19,7 +19,7 @@ import numpy as np
 from aicsm_jax import acquisition, gp, learning_rate
 from aicsm_jax.experiments.common import (
     Experiment,
-    TaskOptions,
+    ExperimentOptions,
     claim,
     grid_index,
     save_figure,
@@ -46,7 +46,7 @@ THESIS: dict = {}  # 5.3 gives a figure, no number
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Options(TaskOptions):
+class Options(ExperimentOptions):
     seeds: int = 128  # seeds of the active study read
     init_updates: int | None = None  # PoWER updates on tau0 (default 6 / 5)
     delta: int = 2  # PoWER updates per selected task (Delta)

@@ -45,7 +45,7 @@ from aicsm_jax.experiments.common import (
 from aicsm_jax.experiments.power_runs import power_key, power_runs
 from aicsm_jax.experiments.studies import divergence_of, init_updates
 from aicsm_jax.experiments.task_cache import TaskCache
-from aicsm_jax.experiments.time_model import C_STEP_US, STEP_MS, WORLD_US, estimate
+from aicsm_jax.experiments.time_model import TimeModel, estimate
 from aicsm_jax.experiments.time_model import batches_time as batches_time
 from aicsm_jax.experiments.time_model import (
     calibrate_c_step_us as calibrate_c_step_us,
@@ -69,9 +69,7 @@ class DriverOptions:
     scale: str = "full"
     force: bool = False  # recompute finished results
     reanalyse: bool = False  # analyse finished results again from their studies
-    step_ms: float = STEP_MS
-    world_us: float = WORLD_US
-    c_step_us: float = C_STEP_US
+    time_model: TimeModel = TimeModel()
     command: tuple[str, ...] = SCRIPT  # the command line result.json records
 
 
@@ -105,9 +103,11 @@ def driver_options(args) -> DriverOptions:
         scale=args.scale,
         force=bool(args.force),
         reanalyse=bool(args.reanalyse),
-        step_ms=float(args.step_ms),
-        world_us=float(args.world_us),
-        c_step_us=float(args.c_step_us),
+        time_model=TimeModel(
+            step_ms=float(args.step_ms),
+            world_us=float(args.world_us),
+            c_step_us=float(args.c_step_us),
+        ),
         command=tuple(getattr(args, "prog", SCRIPT)) + tuple(args.argv),
     )
 
@@ -285,8 +285,9 @@ class Driver:
             n_taus = len(shared)
         if shared is not None and name == lr_curves.NAME:
             skip.append("power")
+        m = d.time_model
         est = estimate(
-            name, task, o, d.step_ms, d.world_us, tuple(skip), n_taus, d.c_step_us
+            name, task, o, m.step_ms, m.world_us, tuple(skip), n_taus, m.c_step_us
         )
         note = f"  (reuses {', '.join(skip)})" if skip else ""
         log.info(

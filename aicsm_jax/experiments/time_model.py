@@ -9,10 +9,12 @@ included.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import statistics
 from pathlib import Path
 
+from aicsm_jax import _validate
 from aicsm_jax.experiments import REGISTRY, csm_optima, lr_curves
 from aicsm_jax.experiments.common import steps_per_rollout
 
@@ -26,6 +28,27 @@ STEP_MS, WORLD_US = 0.8, 0.12
 # defaults, the per-step cost is the same); C runs worlds one after another on
 # the CPU's threads, so the time grows with the rollouts, not with the batches.
 C_STEP_US = 7.7
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TimeModel:
+    """The --dry-run time model's constants (``estimate``).
+
+    Attributes:
+      step_ms: --dry-run time model of MJX: ms per physics step of a small batch.
+      world_us: --dry-run time model of MJX: extra us per step per world in a
+        batch.
+      c_step_us: --dry-run time model of --backend c: us per physics step and
+        world.
+    """
+
+    step_ms: float = STEP_MS
+    world_us: float = WORLD_US
+    c_step_us: float = C_STEP_US
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):  # the one check of these numbers
+            _validate.finite(f.name, getattr(self, f.name), 0)
 
 
 def calibrate_c_step_us(paths) -> float | None:
