@@ -133,14 +133,16 @@ def add_dataclass_flags(
     only=None,
     given=None,
     types=None,
+    aliases=None,
 ) -> list[str]:
     """Adds one flag per field of a dataclass, from its rows of the flag table
     (this module's ``table``: kind, choices, docstring, default), helped by its
     docstring, defaults shown; returns the fields.
 
     ``--field-name`` for every field (``legacy`` maps a field to an older flag
-    that is kept as well); Literal types give choices, bools a
-    ``--x/--no-x`` pair. A row with ``shown`` has a default that follows other
+    that is kept as well, and shown first); Literal types give choices, bools a
+    ``--x/--no-x`` pair, a tuple of numbers or strings (a row with ``nargs``)
+    one or more values. A row with ``shown`` has a default that follows other
     flags (``derived_defaults``): it parses to None. A field in ``several``
     with choices takes a comma-separated list of them and parses to a tuple
     (its default too).
@@ -152,8 +154,11 @@ def add_dataclass_flags(
         command, or an experiment's preset, decides).
       types: field -> (argparse type, metavar) in place of the row's kind
         (e.g. ``preset_arg``, which imports the presets only when given).
+      aliases: field -> more flags of it, shown after its own (another
+        command's name for the quantity).
     """
     legacy, given, types = legacy or {}, given or {}, types or {}
+    aliases = aliases or {}
     title = f"{name} (every field)" if only is None else name
     group = parser.add_argument_group(title)
     names = []
@@ -161,12 +166,12 @@ def add_dataclass_flags(
         field = row["name"]
         if only is not None and field not in only:
             continue
-        flags = [f"--{field.replace('_', '-')}"]
-        if field in legacy:
-            flags.insert(0, legacy[field])
+        own = f"--{field.replace('_', '-')}"
+        flags = [*([legacy[field]] if field in legacy else []), own]
+        flags += aliases.get(field, [])
         kw = _flag_kwargs(row, given.get(field), types.get(field))
         if field in several and "choices" in kw:
-            kw["type"] = comma_list(flags[-1], kw.pop("choices"))
+            kw["type"] = comma_list(own, kw.pop("choices"))
             kw["metavar"] += "[,...]"
         group.add_argument(*flags, **kw)
         names.append(field)
@@ -186,6 +191,8 @@ def _flag_kwargs(row: dict, given: tuple | None, typed: tuple | None) -> dict:
     else:
         kw["type"] = {"int": int, "float": float, "str": str}[row["kind"]]
         kw["metavar"] = row["kind"].upper()
+    if "nargs" in row:
+        kw["nargs"] = row["nargs"]
     if given is not None:
         kw["default"], shown = given
     elif "shown" in row:

@@ -304,4 +304,5 @@ EXPERIMENT = Experiment(
     run=staged_run(compute, analyse, figures, claims, _rollouts, _studies),
     first_task_only=True,
     reanalysable=("variants",),
+    docs={"variants": f"subset of {list(VARIANTS)}"},
 )

@@ -22,26 +22,6 @@ _TABLE = _flags.table()
 DEFAULT_OUT = "runs/experiments"
 EXP_HELP = "an experiment of the thesis's chapter 5, or all of them in sequence"
 
-HELPS = {
-    "seeds": "independent runs",
-    "updates": "policy updates (PoWER iterations) per run",
-    "rollouts": "PoWER rollouts per update",
-    "n_best": "PoWER importance sampler: best n rollouts",
-    "init_updates": "PoWER updates on tau0 first (default 6 / 5 per task)",
-    "delta": "PoWER updates per selected task (Delta)",
-    "gp_steps": "Adam steps per reward-GP fit",
-    "gp_restarts": "restarts per reward-GP fit",
-    "chunk": "updates per checkpoint (default: a divisor in 5..10)",
-    "n_taus": "task parameters spread over the range",
-    "blocks": "task blocks of Algorithm 2 before the snapshot",
-    "to_optimum": "PoWER updates per task ('to the optimum')",
-    "tasks_learned": "tasks learned after the initial one",
-    "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
-    "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
-    "variants": f"subset of {_TABLE['variants']}",
-}
-
-
 # TaskOptions flags not given parse to None: the --scale preset's value stays
 # (runner.resolve_options); the help shows the presets' own.
 _NOT_GIVEN = {
@@ -142,52 +122,24 @@ def _add_actions(p: argparse.ArgumentParser) -> None:
 
 
 def _add_time_model(p: argparse.ArgumentParser) -> None:
-    """``--dry-run``'s time model (``runner.STEP_MS`` and friends)."""
-    model = _TABLE["time_model"]
-    p.add_argument(
-        "--step-ms",
-        type=float,
-        default=model["step_ms"],
-        help="--dry-run time model of MJX: ms per physics step of a small batch",
-    )
-    p.add_argument(
-        "--world-us",
-        type=float,
-        default=model["world_us"],
-        help="--dry-run time model of MJX: extra us per step per world in a batch",
-    )
-    p.add_argument(
-        "--c-step-us",
-        type=float,
-        default=model["c_step_us"],
-        help="--dry-run time model of --backend c: us per physics step and world",
-    )
+    """``--dry-run``'s time model: the fields of ``time_model.TimeModel``."""
+    _flags.add_dataclass_flags(p, "TimeModel", _TABLE["time_model"])
 
 
 def _add_own(p: argparse.ArgumentParser, name: str) -> None:
     """The fields of experiment ``name``'s options beyond ``TaskOptions``; not
     given, each keeps the ``--scale`` preset's value. ``--seeds`` is also
     ``--n-seeds`` (``aicsm-jax run``'s and ``StudySpec.n_seeds``' quantity)."""
-    p.add_argument(
-        "--seeds",
-        "--n-seeds",
-        dest="seeds",
-        type=int,
-        default=None,
-        help=HELPS["seeds"],
+    rows = _TABLE["experiments"][name]["options"]
+    fields = [r["name"] for r in rows]
+    _flags.add_dataclass_flags(
+        p,
+        f"{name}'s own options",
+        rows,
+        only=fields,
+        given=dict.fromkeys(fields, (None, "the --scale preset's")),
+        aliases={"seeds": ["--n-seeds"]},
     )
-    for field, kind in _TABLE["experiments"][name]["fields"]:
-        if field == "seeds":
-            continue
-        flag, h = "--" + field.replace("_", "-"), HELPS.get(field)
-        if kind == "bool":
-            p.add_argument(flag, action="store_true", help=h)
-        elif kind == "variants":
-            p.add_argument(flag, nargs="+", default=None, help=h)
-        elif kind == "report_seeds":
-            p.add_argument(flag, type=int, nargs="+", default=None, help=h)
-        else:
-            p.add_argument(flag, type=int, default=None, help=h)
 
 
 def populate(sub) -> None:

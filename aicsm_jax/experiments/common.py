@@ -34,6 +34,27 @@ BIC_RANGE = (29.0, 43.0)  # ball-in-a-cup's string lengths, cm
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
+# The help of the experiments' own options (their flags, through the flag
+# table), one text per quantity, whichever experiments have it; not given, a
+# flag keeps the --scale preset's value. An experiment adds its own
+# (``Experiment.docs``).
+OPTION_DOCS = {
+    "seeds": "independent runs",
+    "updates": "policy updates (PoWER iterations) per run",
+    "rollouts": "PoWER rollouts per update",
+    "n_best": "PoWER importance sampler: best n rollouts",
+    "init_updates": "PoWER updates on tau0 first (None: 6 / 5 per task)",
+    "delta": "PoWER updates per selected task (Delta)",
+    "gp_steps": "Adam steps per reward-GP fit",
+    "gp_restarts": "restarts per reward-GP fit",
+    "chunk": "updates per checkpoint (None: a divisor in 5..10)",
+    "n_taus": "task parameters spread over the range",
+    "blocks": "task blocks of Algorithm 2 before the snapshot",
+    "to_optimum": "PoWER updates per task ('to the optimum')",
+    "tasks_learned": "tasks learned after the initial one",
+    "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
+    "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
+}
 
 
 class ExperimentError(ValueError):
@@ -80,6 +101,7 @@ class Experiment:
     first_task_only: bool = False  # ``all`` runs it on the first --task only
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
     vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
+    docs: dict = dataclasses.field(default_factory=dict)  # help beyond OPTION_DOCS
 
 
 def kwargs_key(kw: dict) -> str:

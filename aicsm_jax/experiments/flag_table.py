@@ -23,8 +23,11 @@ TABLE_FILE = Path(_flags.__file__).with_name("_flags_table.py")
 
 def _field_kind(cls, f, hint) -> dict:
     """A dataclass field as a flag: its kind (choices, bool, int, float, str)
-    and, for a Literal, its choices (an Optional field's None aside)."""
+    and, for a Literal, its choices (an Optional field's None aside); a tuple
+    of one kind (``tuple[int, ...]``) takes one or more values (``nargs``)."""
     args = typing.get_args(hint)
+    if typing.get_origin(hint) is tuple and len(args) == 2 and args[1] is Ellipsis:
+        return {**_field_kind(cls, f, args[0]), "nargs": "+"}
     base = [a for a in args if a is not type(None)] or [hint]
     if typing.get_origin(hint) is typing.Literal:
         base = [hint]
@@ -37,16 +40,19 @@ def _field_kind(cls, f, hint) -> dict:
     raise TypeError(f"{cls.__name__}.{f.name}: no flag for type {hint}")
 
 
-def _rows(cls, choices: dict | None = None) -> list[dict]:
+def _rows(cls, choices: dict | None = None, docs=None, only=None) -> list[dict]:
     """The flag table's rows of dataclass ``cls``: per field its kind, help
-    (its docstring's ``Attributes:``) and default; ``choices`` gives a field's
-    choices where its type cannot (a name table kept elsewhere)."""
+    (its docstring's ``Attributes:``, else ``docs``) and default; ``choices``
+    gives a field's choices where its type cannot (a name table kept
+    elsewhere); ``only``: the fields that are flags (default: every one)."""
     choices = choices or {}
     hints = typing.get_type_hints(cls)
-    docs = _flags.docstring_attributes(cls)
+    docs = {**(docs or {}), **_flags.docstring_attributes(cls)}
     derived = _flags.derived_defaults() if cls.__name__ == "LearnerConfig" else {}
     rows = []
     for f in dataclasses.fields(cls):
+        if only is not None and f.name not in only:
+            continue
         if f.name in choices:
             row = {"name": f.name, "kind": "choices", "choices": choices[f.name]}
         else:
@@ -61,14 +67,8 @@ def _rows(cls, choices: dict | None = None) -> list[dict]:
 
 def collect() -> dict:
     """The table, read from the modules that define the flags (imports JAX)."""
-    from aicsm_jax.experiments import (
-        EXPERIMENTS,
-        REGISTRY,
-        SCALES,
-        ablation,
-        time_model,
-    )
-    from aicsm_jax.experiments.common import COMMON
+    from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, time_model
+    from aicsm_jax.experiments.common import OPTION_DOCS, own_fields
     from aicsm_jax.learners import PRESETS, LearnerConfig
     from aicsm_jax.task_options import TaskOptions
     from aicsm_jax.tasks import TASK_NAMES
@@ -78,22 +78,15 @@ def collect() -> dict:
         TaskOptions, {"physics": sorted(PHYSICS_PRESETS), "impl": list(IMPLS)}
     )
 
-    def kind(f) -> str:
-        if f.type in ("bool", bool):
-            return "bool"
-        return f.name if f.name in ("variants", "report_seeds") else "int"
-
     experiments = {
         name: {
-            "section": REGISTRY[name].section,
-            "first_task_only": REGISTRY[name].first_task_only,
-            "fields": [
-                [f.name, kind(f)]
-                for f in dataclasses.fields(REGISTRY[name].options)
-                if f.name not in COMMON
-            ],
+            "section": e.section,
+            "first_task_only": e.first_task_only,
+            "options": _rows(
+                e.options, docs={**OPTION_DOCS, **e.docs}, only=own_fields(e.options)
+            ),
         }
-        for name in EXPERIMENTS
+        for name, e in ((n, REGISTRY[n]) for n in EXPERIMENTS)
     }
     return {
         "learner_config": _rows(LearnerConfig),
@@ -104,12 +97,7 @@ def collect() -> dict:
         "task_names": list(TASK_NAMES),
         "experiments": experiments,
         "scales": list(SCALES),
-        "variants": list(ablation.VARIANTS),
-        "time_model": {
-            "step_ms": time_model.STEP_MS,
-            "world_us": time_model.WORLD_US,
-            "c_step_us": time_model.C_STEP_US,
-        },
+        "time_model": _rows(time_model.TimeModel),
     }
 
 

@@ -79,7 +79,7 @@ def resolve_options(name: str, args):
     given = {}
     for f in dataclasses.fields(o):
         v = getattr(args, f.name, None)
-        if v is not None and v is not False:
+        if v is not None:  # a flag not given parses to None
             given[f.name] = tuple(v) if isinstance(v, list) else v
     o = dataclasses.replace(o, **given)
     if hasattr(o, "n_best") and o.n_best is None:
