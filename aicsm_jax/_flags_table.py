@@ -296,6 +296,15 @@ TABLE = {
             "default": None,
         },
     ],
+    "study_spec": [
+        {"name": "n_seeds", "kind": "int", "doc": "independent runs.", "default": 2},
+        {
+            "name": "chunk",
+            "kind": "int",
+            "doc": "policy updates per chunk (progress and checkpoint granularity).",
+            "default": 5,
+        },
+    ],
     "learner_presets": ["thesis"],
     "physics_presets": ["default", "fast", "it1", "warp"],
     "impls": ["jax", "warp"],

@@ -27,7 +27,7 @@ def cmd_run(args) -> int:
         spec = StudySpec(
             task=args.task,
             learner=cfg,
-            n_seeds=args.seeds,
+            n_seeds=args.n_seeds,
             seed=args.seed,
             chunk=args.chunk,
             task_kwargs=options.task_kwargs(args),

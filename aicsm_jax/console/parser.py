@@ -124,16 +124,14 @@ def _add_run(sub) -> None:
         metavar="TASK",
         help=f"{TASK_HELP} (default: ball_in_cup)",
     )
-    r.add_argument(
-        "--seeds",
-        "--n-seeds",
-        dest="seeds",
-        type=int,
-        default=2,
-        help="independent runs (StudySpec.n_seeds) (default: 2)",
-    )
-    r.add_argument(
-        "--chunk", type=int, default=5, help="updates per checkpoint (default: 5)"
+    # StudySpec's fields that are no other dataclass's: the seed count (also
+    # --seeds, as the experiments call it) and the chunk
+    _flags.add_dataclass_flags(
+        r,
+        "StudySpec",
+        _flags.table()["study_spec"],
+        {"n_seeds": "--seeds"},
+        only=("n_seeds", "chunk"),
     )
     _add_task_flags(r, ("seed", "horizon", "batch_mode", "backend", "physics", "impl"))
     _add_run_output(r)

@@ -70,6 +70,7 @@ def collect() -> dict:
     from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, SCALES, time_model
     from aicsm_jax.experiments.common import OPTION_DOCS, own_fields
     from aicsm_jax.learners import PRESETS, LearnerConfig
+    from aicsm_jax.spec import StudySpec
     from aicsm_jax.task_options import TaskOptions
     from aicsm_jax.tasks import TASK_NAMES
     from aicsm_jax.tasks.scene import IMPLS, PHYSICS_PRESETS
@@ -91,6 +92,9 @@ def collect() -> dict:
     return {
         "learner_config": _rows(LearnerConfig),
         "task_options": task_options,
+        # StudySpec's other fields are TaskOptions' (seed, batch_mode), the
+        # learners' or not numbers (task, task_kwargs)
+        "study_spec": _rows(StudySpec, only=("n_seeds", "chunk")),
         "learner_presets": sorted(PRESETS),
         "physics_presets": sorted(PHYSICS_PRESETS),
         "impls": list(IMPLS),
