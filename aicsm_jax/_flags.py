@@ -15,7 +15,8 @@ tests/test_cli.py fails while the stored table and the modules differ.
 ``add_dataclass_flags`` turns a dataclass's rows of the table into flags (its
 docstring's ``Attributes:`` give the help, ``docstring_attributes``); every
 parser of the package (``aicsm-jax run``, the experiments' subcommands, the
-scripts) builds its dataclass flags here.
+scripts) builds its dataclass flags here, and the flag that ``run`` and the
+experiments share beyond them (``add_allow_divergence``).
 """
 
 from __future__ import annotations
@@ -56,6 +57,18 @@ def preset_arg(text: str) -> str:
             f"invalid choice: {text!r} (choose from {', '.join(sorted(PRESETS))})"
         )
     return text
+
+
+def add_allow_divergence(parser) -> None:
+    """``--allow-divergence``, one flag for ``run`` and the experiments
+    (``run_study(..., allow_divergence=True)``)."""
+    parser.add_argument(
+        "--allow-divergence",
+        action="store_true",
+        help="go on where more than the share of one update's rollouts that "
+        'docs/design.md sets ("Diverged rollouts") diverged; by default a '
+        "study stops there",
+    )
 
 
 def flag_error(msg: str, fields) -> str:

@@ -157,13 +157,7 @@ def _add_run_output(r: argparse.ArgumentParser) -> None:
         "$AICSM_JAX_CACHE_DIR or ~/.cache/aicsm_jax/xla)",
     )
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    r.add_argument(
-        "--allow-divergence",
-        action="store_true",
-        help="go on where more than the share of one update's rollouts that "
-        'docs/design.md sets ("Diverged rollouts") diverged; by default the '
-        "study stops there",
-    )
+    _flags.add_allow_divergence(r)
     r.add_argument(
         "--log",
         action="append",

@@ -91,13 +91,7 @@ def _add_actions(p: argparse.ArgumentParser) -> None:
     """What to do with the runs: recompute, go on past divergence, re-analyse,
     only plan; the compilation cache."""
     p.add_argument("--force", action="store_true", help="recompute finished results")
-    p.add_argument(
-        "--allow-divergence",
-        action="store_true",
-        help="go on where more than the share of one update's rollouts that "
-        'docs/design.md sets ("Diverged rollouts") diverged; by default a '
-        "study stops there",
-    )
+    _flags.add_allow_divergence(p)
     p.add_argument(
         "--reanalyse",
         action="store_true",
