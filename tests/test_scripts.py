@@ -511,6 +511,55 @@ def test_power_runs_batched_equals_alone_and_eager():
     )
 
 
+def test_all_runs_the_power_experiments_of_a_task_as_one_batch(tmp_path, monkeypatch):
+    """all: the driver runs csm-optima's and learning-rate's PoWER of the first
+    task as one batch into its PowerRunCache, hands that cache to both
+    experiments, and their taus come from it without another batch; without
+    a cache power_runs keeps nothing."""
+    from aicsm_jax.experiments import csm_optima
+
+    args = TE.build_parser().parse_args(["all", *SMALL, "--out", str(tmp_path)])
+    args.argv = []
+    options = runner.resolve_all(args)
+    lr = options[lr_exp.NAME]  # the small presets differ in updates: make them share
+    options[lr_exp.NAME] = dataclasses.replace(lr, updates=_small("csm-optima").updates)
+    drv = runner.Driver(options, runner.driver_options(args))
+    batches = []
+    make = power_curves.make_power_curves
+    monkeypatch.setattr(
+        power_curves, "make_power_curves", lambda *a: batches.append(a) or make(*a)
+    )
+    drv.run_shared_power("toy")
+    assert len(batches) == 1
+    task = drv.task(csm_optima.NAME, "toy")
+    for mod in (csm_optima, lr_exp):
+        o = drv.options[mod.NAME]
+        taus = mod.power_taus(task, o)
+        cur, _ = power_runs(task, taus, o, drv.power)
+        assert cur.reward_exp.shape == (o.updates + 1, o.seeds, len(taus))
+    assert len(batches) == 1  # both from the shared batch
+    o = drv.options[csm_optima.NAME]
+    power_runs(task, csm_optima.power_taus(task, o), o)
+    assert len(batches) == 2  # no cache: nothing kept between calls
+    handed = {}
+
+    def run(name):
+        def fake(task, o, out, source=None, **shared):
+            handed[name] = shared
+            return {"summary": "", "rollouts": 0}
+
+        return fake
+
+    for name in X.EXPERIMENTS:
+        e = X.REGISTRY[name]
+        monkeypatch.setitem(
+            runner.REGISTRY, name, dataclasses.replace(e, run=run(name))
+        )
+        drv.run_experiment(name, "toy")
+    assert {n for n, kw in handed.items() if kw} == {"csm-optima", "learning-rate"}
+    assert all(kw["power"] is drv.power for kw in handed.values() if kw)
+
+
 def test_first_reaching_and_task_order():
     curve = np.array([[0.0, 0.5, 0.96, 1.0, 0.99], [0.0, 0.0, 0.0, 0.2, 0.1]])
     np.testing.assert_array_equal(common.first_reaching(curve), [2, 3])

@@ -102,6 +102,8 @@ class Experiment:
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
     vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
     docs: dict = dataclasses.field(default_factory=dict)  # help beyond OPTION_DOCS
+    # its compute takes the driver's PoWER runs (``power=``, a PowerRunCache)
+    shares_power_runs: bool = False
 
 
 def kwargs_key(kw: dict) -> str:
@@ -240,21 +242,24 @@ def staged_run(
     rollouts: Callable,
     studies: Callable | None = None,
 ) -> Callable:
-    """``run(task, o, out, source=None) -> record`` of an experiment from its stages.
+    """``run(task, o, out, source=None, **shared) -> record`` of an experiment
+    from its stages.
 
     Each stage takes the task, the options and what the stages before it made,
     in this order:
 
-    - ``compute(task, o, out, source) -> c``: the runs (studies in ``out``;
-      ``source`` is what their specs name for the task, ``studies.make_spec``);
+    - ``compute(task, o, out, source, **shared) -> c``: the runs (studies in
+      ``out``; ``source`` is what their specs name for the task,
+      ``studies.make_spec``; ``shared``: what the driver hands the experiment,
+      e.g. ``power``, its ``PowerRunCache``);
     - ``analyse(task, o, c) -> numbers``;
     - ``figures(task, o, c, numbers, out) -> {label: PNG file name}``;
     - ``claims(task, o, c, numbers) -> (comparisons, claims, summary)``;
     - ``rollouts(c) -> int`` and ``studies(c, out) -> {name: folder}``.
     """
 
-    def run(task, o, out: Path, source: str | None = None) -> dict:
-        c = compute(task, o, out, source)
+    def run(task, o, out: Path, source: str | None = None, **shared) -> dict:
+        c = compute(task, o, out, source, **shared)
         n = analyse(task, o, c)
         rec = record(
             n,

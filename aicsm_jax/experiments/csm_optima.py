@@ -77,14 +77,15 @@ def plan(task, o: Options, n_taus: int | None = None) -> list:
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None, power=None) -> dict:
     """The optima of PoWER and the three CSMs' rewards on the task grid
-    (``source`` is unused: no learner study runs)."""
+    (``source`` is unused: no learner study runs); the PoWER runs come from
+    the driver's ``power`` (a ``PowerRunCache``) where it ran them already."""
     taus6 = power_taus(task, o)
     taus3 = scaled_taus(task, CSM_TAUS3)
     if len(set(taus6.tolist())) != 6:
         raise ValueError(f"the task grid is too coarse for 6 optima: {taus6}")
-    cur, rollouts = power_runs(task, taus6, o)
+    cur, rollouts = power_runs(task, taus6, o, power)
     S, P = int(o.seeds), task.n_params
     # The optimum of (seed, tau): the best mean policy PoWER visited (eq. 41).
     best_t = np.argmax(cur.reward_exp, axis=0)  # (S, 6)
@@ -282,5 +283,6 @@ EXPERIMENT = Experiment(
     thesis=THESIS,
     plan=plan,
     run=staged_run(compute, analyse, figures, claims, itemgetter("rollouts")),
+    shares_power_runs=True,
     first_task_only=True,
 )

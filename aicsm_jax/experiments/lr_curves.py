@@ -131,11 +131,12 @@ def translation_analysis(
 
 
 # ---------------------------------------------------------------- computation
-def compute(task, o: Options, out: Path, source: str | None = None) -> dict:
+def compute(task, o: Options, out: Path, source: str | None = None, power=None) -> dict:
     """PoWER curves on the task parameters and the three models fitted to them
-    (``source`` is unused: no learner study runs)."""
+    (``source`` is unused: no learner study runs); the PoWER runs come from
+    the driver's ``power`` (a ``PowerRunCache``) where it ran them already."""
     taus = power_taus(task, o)
-    cur, rollouts = power_runs(task, taus, o)
+    cur, rollouts = power_runs(task, taus, o, power)
     U = int(o.updates)
     t = np.arange(U + 1, dtype=np.float32)
     J41 = np.moveaxis(cur.reward_exp, 0, -1)  # (S, T, U+1)
@@ -342,4 +343,5 @@ EXPERIMENT = Experiment(
     thesis=THESIS,
     plan=plan,
     run=staged_run(compute, analyse, figures, claims, itemgetter("rollouts")),
+    shares_power_runs=True,
 )

@@ -1,4 +1,9 @@
-"""The PoWER runs of 5.1.1 and 5.2: every (seed, tau) from the demo, one batch."""
+"""The PoWER runs of 5.1.1 and 5.2: every (seed, tau) from the demo, one batch.
+
+``power_runs`` runs them; a ``PowerRunCache`` (the driver owns one per
+console run, ``runner.Driver``) keeps them, so that ``all`` runs
+csm-optima's and learning-rate's taus of one task once.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +20,26 @@ from aicsm_jax.study import seed_keys
 
 log = logging.getLogger(__name__)
 
-_CACHE: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
+
+class PowerRunCache:
+    """PoWER runs kept in memory, by what fixes a batch (``power_key``): a
+    later call for a subset of a batch's taus takes its curves from here."""
+
+    def __init__(self) -> None:
+        self._runs: dict[tuple, tuple[list[float], power_curves.PowerCurves]] = {}
+
+    def get(self, key: tuple, taus: list[float]) -> power_curves.PowerCurves | None:
+        """The curves of ``taus`` (leaves (U+1, S, T, ...)) from a batch of
+        ``key`` that ran every one of them, else None."""
+        hit = self._runs.get(key)
+        if hit is None or not set(taus) <= set(hit[0]):
+            return None
+        idx = np.array([hit[0].index(t) for t in taus])
+        return jax.tree.map(lambda x: x[:, :, idx], hit[1])
+
+    def put(self, key: tuple, taus: list[float], cur: power_curves.PowerCurves):
+        """Keeps the curves of a batch of ``key`` on ``taus``."""
+        self._runs[key] = (list(taus), cur)
 
 
 def power_key(task, o) -> tuple:
@@ -37,14 +61,15 @@ def power_rollouts(n_seeds: int, n_taus: int, n_updates: int, n_rollouts: int):
     return n_seeds * n_taus * (1 + n_updates * (n_rollouts + 1))
 
 
-def power_runs(task, taus: np.ndarray, o) -> tuple[power_curves.PowerCurves, int]:
+def power_runs(
+    task, taus: np.ndarray, o, cache: PowerRunCache | None = None
+) -> tuple[power_curves.PowerCurves, int]:
     """PoWER on every (seed, tau): curves with leaves (U+1, S, T, ...).
 
     The key of (seed s, tau) is fold_in(seed key s, grid index of tau), so a
-    curve does not depend on which other seeds or taus run beside it; runs are
-    kept in memory and a later call for a subset of their taus (same sizes)
-    takes them from there (``all`` runs csm-optima's and learning-rate's taus
-    of one task as one batch).
+    curve does not depend on which other seeds or taus run beside it; with a
+    ``cache``, the runs are kept there and a later call for a subset of their
+    taus (same sizes) takes them from it.
 
     Returns:
       (curves, the rollouts they rest on).
@@ -58,11 +83,10 @@ def power_runs(task, taus: np.ndarray, o) -> tuple[power_curves.PowerCurves, int
     cfg = power_curves.config(task, U, N, int(o.n_best))
     rollouts = power_rollouts(S, T, U, N)
     key = power_key(task, o)
-    hit = _CACHE.get(key)
     want = [float(t) for t in taus]
-    if hit is not None and set(want) <= set(hit[0]):
-        idx = np.array([hit[0].index(t) for t in want])
-        return jax.tree.map(lambda x: x[:, :, idx], hit[1]), rollouts
+    hit = None if cache is None else cache.get(key, want)
+    if hit is not None:
+        return hit, rollouts
     keys = seed_keys(int(o.seed), S)
     gidx = jnp.asarray(grid_index(task, taus))
     item_keys = jax.vmap(lambda k: jax.vmap(lambda i: jax.random.fold_in(k, i))(gidx))(
@@ -76,7 +100,8 @@ def power_runs(task, taus: np.ndarray, o) -> tuple[power_curves.PowerCurves, int
         lambda x: np.asarray(x).reshape(x.shape[0], S, T, *x.shape[2:]), cur
     )
     _warn_divergence(task, cur, N, taus)
-    _CACHE[key] = (want, cur)
+    if cache is not None:
+        cache.put(key, want, cur)
     return cur, rollouts
 
 

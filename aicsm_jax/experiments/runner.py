@@ -42,7 +42,7 @@ from aicsm_jax.experiments.common import (
     task_kwargs,
     write_json,
 )
-from aicsm_jax.experiments.power_runs import power_key, power_runs
+from aicsm_jax.experiments.power_runs import PowerRunCache, power_key, power_runs
 from aicsm_jax.experiments.studies import divergence_of, init_updates
 from aicsm_jax.experiments.task_cache import TaskCache
 from aicsm_jax.experiments.time_model import TimeModel, estimate
@@ -210,6 +210,7 @@ class Driver:
     def __init__(self, options: Mapping[str, Any], d: DriverOptions) -> None:
         self.options, self.d = dict(options), d
         self.tasks = TaskCache()
+        self.power = PowerRunCache()  # the PoWER runs experiments share
 
     def task(self, name: str, task_name: str):
         """The task ``name`` runs on, made once (``TaskCache.get``)."""
@@ -270,7 +271,7 @@ class Driver:
             o = self.options[csm_optima.NAME]
             taus = shared.tolist()
             log.info(f"[power/{task_name}] PoWER from the demo on tau = {taus}")
-            power_runs(self.task(csm_optima.NAME, task_name), shared, o)
+            power_runs(self.task(csm_optima.NAME, task_name), shared, o, self.power)
 
     # --------------------------------------------------------------- dry run
     def plan_experiment(self, name: str, task_name: str) -> dict:
@@ -381,7 +382,8 @@ class Driver:
                     shutil.rmtree(p)
         log.info(f"[{name}/{task_name}] {cmd}")
         t0 = time.perf_counter()
-        body = e.run(task, o, out, self.tasks.source(task.name))
+        shared = {"power": self.power} if e.shares_power_runs else {}
+        body = e.run(task, o, out, self.tasks.source(task.name), **shared)
         wall = time.perf_counter() - t0
         if "studies" in body and "divergence" not in body:  # what diverged
             body["divergence"] = divergence_of(body["studies"])
