@@ -10,39 +10,17 @@ The parser reads them from the flag table (``aicsm_jax._flags``), so parsing and
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import sys
 
 from aicsm_jax import _flags
 from aicsm_jax._cache import compile_cache
-from aicsm_jax.task_options import TaskOptions, default_backend, task_arg
+from aicsm_jax.task_options import default_backend, task_arg
 
 _TABLE = _flags.table()
 # Where experiments write unless --out names a folder: one of the user's, beside
 # `aicsm-jax run`'s runs/ (ignored by git), never the committed results/.
 DEFAULT_OUT = "runs/experiments"
 EXP_HELP = "an experiment of the thesis's chapter 5, or all of them in sequence"
-
-HELPS = {
-    "seeds": "independent runs",
-    "updates": "policy updates (PoWER iterations) per run",
-    "rollouts": "PoWER rollouts per update",
-    "n_best": "PoWER importance sampler: best n rollouts",
-    "init_updates": "PoWER updates on tau0 first (default 6 / 5 per task)",
-    "delta": "PoWER updates per selected task (Delta)",
-    "gp_steps": "Adam steps per reward-GP fit",
-    "gp_restarts": "restarts per reward-GP fit",
-    "chunk": "updates per checkpoint (default: a divisor in 5..10)",
-    "n_taus": "task parameters spread over the range",
-    "blocks": "task blocks of Algorithm 2 before the snapshot",
-    "to_optimum": "PoWER updates per task ('to the optimum')",
-    "tasks_learned": "tasks learned after the initial one",
-    "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
-    "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
-    "variants": f"subset of {_TABLE['variants']}",
-}
-
 
 # TaskOptions flags not given parse to None: the --scale preset's value stays
 # (runner.resolve_options); the help shows the presets' own.
@@ -113,13 +91,7 @@ def _add_actions(p: argparse.ArgumentParser) -> None:
     """What to do with the runs: recompute, go on past divergence, re-analyse,
     only plan; the compilation cache."""
     p.add_argument("--force", action="store_true", help="recompute finished results")
-    p.add_argument(
-        "--allow-divergence",
-        action="store_true",
-        help="go on where more than the share of one update's rollouts that "
-        'docs/design.md sets ("Diverged rollouts") diverged; by default a '
-        "study stops there",
-    )
+    _flags.add_allow_divergence(p)
     p.add_argument(
         "--reanalyse",
         action="store_true",
@@ -144,52 +116,24 @@ def _add_actions(p: argparse.ArgumentParser) -> None:
 
 
 def _add_time_model(p: argparse.ArgumentParser) -> None:
-    """``--dry-run``'s time model (``runner.STEP_MS`` and friends)."""
-    model = _TABLE["time_model"]
-    p.add_argument(
-        "--step-ms",
-        type=float,
-        default=model["step_ms"],
-        help="--dry-run time model of MJX: ms per physics step of a small batch",
-    )
-    p.add_argument(
-        "--world-us",
-        type=float,
-        default=model["world_us"],
-        help="--dry-run time model of MJX: extra us per step per world in a batch",
-    )
-    p.add_argument(
-        "--c-step-us",
-        type=float,
-        default=model["c_step_us"],
-        help="--dry-run time model of --backend c: us per physics step and world",
-    )
+    """``--dry-run``'s time model: the fields of ``time_model.TimeModel``."""
+    _flags.add_dataclass_flags(p, "TimeModel", _TABLE["time_model"])
 
 
 def _add_own(p: argparse.ArgumentParser, name: str) -> None:
     """The fields of experiment ``name``'s options beyond ``TaskOptions``; not
     given, each keeps the ``--scale`` preset's value. ``--seeds`` is also
     ``--n-seeds`` (``aicsm-jax run``'s and ``StudySpec.n_seeds``' quantity)."""
-    p.add_argument(
-        "--seeds",
-        "--n-seeds",
-        dest="seeds",
-        type=int,
-        default=None,
-        help=HELPS["seeds"],
+    rows = _TABLE["experiments"][name]["options"]
+    fields = [r["name"] for r in rows]
+    _flags.add_dataclass_flags(
+        p,
+        f"{name}'s own options",
+        rows,
+        only=fields,
+        given=dict.fromkeys(fields, (None, "the --scale preset's")),
+        aliases={"seeds": ["--n-seeds"]},
     )
-    for field, kind in _TABLE["experiments"][name]["fields"]:
-        if field == "seeds":
-            continue
-        flag, h = "--" + field.replace("_", "-"), HELPS.get(field)
-        if kind == "bool":
-            p.add_argument(flag, action="store_true", help=h)
-        elif kind == "variants":
-            p.add_argument(flag, nargs="+", default=None, help=h)
-        elif kind == "report_seeds":
-            p.add_argument(flag, type=int, nargs="+", default=None, help=h)
-        else:
-            p.add_argument(flag, type=int, default=None, help=h)
 
 
 def populate(sub) -> None:
@@ -220,40 +164,28 @@ def add_parser(subparsers, help: str) -> None:
     p.set_defaults(fn=main, prog=("aicsm-jax", "experiment"))
 
 
-def check_numbers(args: argparse.Namespace) -> None:
-    """Exits with one line for a numeric flag out of its range or not finite.
-
-    The task options' numbers (``--seed``, ``--horizon``, ``--toy-params``) are
-    checked by ``TaskOptions`` itself; the time model's and the experiment's
-    own counts here, before any experiment module is imported.
-    """
-
-    def fail(msg: str):
-        raise SystemExit(f"error: {msg}")
-
+def check_out(args: argparse.Namespace) -> None:
+    """Exits with one line for an ``--out`` that names no folder (the numbers
+    are checked by the dataclasses they go into, ``resolve``)."""
     if not str(args.out).strip():
-        fail(f"--out must name a folder, got {args.out!r}")
-    fields = [f.name for f in dataclasses.fields(TaskOptions)]
-    given = {k: getattr(args, k) for k in fields if getattr(args, k) is not None}
+        raise SystemExit(f"error: --out must name a folder, got {args.out!r}")
+
+
+def resolve(args: argparse.Namespace):
+    """The flags as dataclasses, once: every experiment's options (the
+    ``--scale`` preset with the flags given on top) and the driver's.
+
+    A number that a dataclass refuses (``TaskOptions``, the experiments'
+    ``ExperimentOptions``, ``TimeModel``: the one check of each) exits with
+    its message in one line, naming the flag.
+    """
+    from aicsm_jax.experiments import runner
+
     try:
-        TaskOptions(**given)
+        return runner.resolve_all(args), runner.driver_options(args)
     except ValueError as e:
-        fail(_flags.flag_error(str(e), fields))
-    for name in ("step_ms", "world_us", "c_step_us"):
-        v = getattr(args, name)
-        if not (math.isfinite(v) and v >= 0):
-            fail(f"--{name.replace('_', '-')} must be a finite number >= 0, got {v}")
-    ints = ["seeds"]
-    if args.exp != "all":
-        fields = _TABLE["experiments"][args.exp]["fields"]
-        ints += [name for name, kind in fields if kind != "variants"]
-    for name in ints:
-        v = getattr(args, name, None)
-        if isinstance(v, bool) or v is None:
-            continue
-        for x in v if isinstance(v, list) else [v]:
-            if not 1 <= x < 2**31:
-                fail(f"--{name.replace('_', '-')} must lie in [1, 2**31 - 1], got {x}")
+        # a field refused is a flag of the same name (args' names)
+        raise SystemExit(f"error: {_flags.flag_error(str(e), vars(args))}") from None
 
 
 def mjx_on_cpu_note(args: argparse.Namespace) -> str | None:
@@ -297,7 +229,7 @@ def _without_gpu() -> bool:
 
 def main(args: argparse.Namespace) -> int:
     """Runs (or with --dry-run plans) the experiments ``args`` name."""
-    check_numbers(args)
+    check_out(args)
     from aicsm_jax.experiments import EXPERIMENTS, REGISTRY, runner
     from aicsm_jax.io import os_error_text
     from aicsm_jax.study import DivergenceError, ResultsError, allowing_divergence
@@ -305,6 +237,7 @@ def main(args: argparse.Namespace) -> int:
 
     if not hasattr(args, "argv"):
         args.argv = sys.argv[2:]  # the console script: aicsm-jax experiment ...
+    options, d = resolve(args)
     if not args.no_compile_cache:
         compile_cache(args.cache_dir)
     if args.exp == "all":
@@ -314,8 +247,7 @@ def main(args: argparse.Namespace) -> int:
             plan += [(name, t) for t in (args.task[:1] if first_only else args.task)]
     else:
         plan = [(args.exp, t) for t in args.task]
-    # the flags as dataclasses, once: every experiment's options, the driver's
-    drv = runner.Driver(runner.resolve_all(args), runner.driver_options(args))
+    drv = runner.Driver(options, d)
     for name, t in plan:  # before anything runs: a refusal costs nothing
         try:
             drv.check(name, t)

@@ -12,14 +12,15 @@ import dataclasses
 import io
 import json
 from collections.abc import Callable
+from numbers import Integral
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from aicsm_jax import _validate, plots
 from aicsm_jax import io as aio
-from aicsm_jax import plots
 from aicsm_jax.task_options import TaskOptions
 from aicsm_jax.task_options import task_kwargs as task_kwargs  # the experiments'
 
@@ -33,6 +34,27 @@ BIC_RANGE = (29.0, 43.0)  # ball-in-a-cup's string lengths, cm
 
 
 COMMON = tuple(f.name for f in dataclasses.fields(TaskOptions))
+# The help of the experiments' own options (their flags, through the flag
+# table), one text per quantity, whichever experiments have it; not given, a
+# flag keeps the --scale preset's value. An experiment adds its own
+# (``Experiment.docs``).
+OPTION_DOCS = {
+    "seeds": "independent runs",
+    "updates": "policy updates (PoWER iterations) per run",
+    "rollouts": "PoWER rollouts per update",
+    "n_best": "PoWER importance sampler: best n rollouts",
+    "init_updates": "PoWER updates on tau0 first (None: 6 / 5 per task)",
+    "delta": "PoWER updates per selected task (Delta)",
+    "gp_steps": "Adam steps per reward-GP fit",
+    "gp_restarts": "restarts per reward-GP fit",
+    "chunk": "updates per checkpoint (None: a divisor in 5..10)",
+    "n_taus": "task parameters spread over the range",
+    "blocks": "task blocks of Algorithm 2 before the snapshot",
+    "to_optimum": "PoWER updates per task ('to the optimum')",
+    "tasks_learned": "tasks learned after the initial one",
+    "fit_csm_hyper": "fit the CSM GP's hyper-parameters by evidence",
+    "report_seeds": "also report statistics of the first n seeds (thesis: 5)",
+}
 
 
 class ExperimentError(ValueError):
@@ -45,13 +67,33 @@ def own_fields(o) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(o) if f.name not in COMMON)
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ExperimentOptions(TaskOptions):
+    """An experiment's options: the task options, and its own beyond them (a
+    subclass's fields, ``own_fields``).
+
+    Every count among its own (an integer field, each entry of a tuple of
+    them; None: the experiment's default) must lie in [1, 2**31 - 1]: the one
+    check of these numbers, whether they come from flags (the ``--scale``
+    preset with the flags given on top) or code.
+    """
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in own_fields(self):
+            v = getattr(self, name)
+            for x in v if isinstance(v, tuple | list) else (v,):
+                if isinstance(x, Integral) and not isinstance(x, bool):
+                    _validate.within(name, x, 1, _validate.INT32_MAX)
+
+
 @dataclasses.dataclass(frozen=True)
 class Experiment:
     """One experiment of chapter 5, declared in one place (its module)."""
 
     name: str  # the subcommand, e.g. "csm-optima"
     section: str  # the thesis's section, e.g. "5.1.1"
-    options: type  # frozen dataclass, a subclass of TaskOptions
+    options: type  # frozen dataclass, a subclass of ExperimentOptions
     presets: dict  # --scale -> options instance
     thesis: dict  # the thesis's numbers it compares with
     plan: Callable  # (task, options) -> [(count, worlds)] of sequential batches
@@ -59,6 +101,9 @@ class Experiment:
     first_task_only: bool = False  # ``all`` runs it on the first --task only
     reanalysable: tuple[str, ...] = ()  # options that only choose what is reported
     vector_tau: bool = False  # also runs on tasks whose tau is a vector (K, k grid)
+    docs: dict = dataclasses.field(default_factory=dict)  # help beyond OPTION_DOCS
+    # its compute takes the driver's PoWER runs (``power=``, a PowerRunCache)
+    shares_power_runs: bool = False
 
 
 def kwargs_key(kw: dict) -> str:
@@ -197,21 +242,24 @@ def staged_run(
     rollouts: Callable,
     studies: Callable | None = None,
 ) -> Callable:
-    """``run(task, o, out, source=None) -> record`` of an experiment from its stages.
+    """``run(task, o, out, source=None, **shared) -> record`` of an experiment
+    from its stages.
 
     Each stage takes the task, the options and what the stages before it made,
     in this order:
 
-    - ``compute(task, o, out, source) -> c``: the runs (studies in ``out``;
-      ``source`` is what their specs name for the task, ``studies.make_spec``);
+    - ``compute(task, o, out, source, **shared) -> c``: the runs (studies in
+      ``out``; ``source`` is what their specs name for the task,
+      ``studies.make_spec``; ``shared``: what the driver hands the experiment,
+      e.g. ``power``, its ``PowerRunCache``);
     - ``analyse(task, o, c) -> numbers``;
     - ``figures(task, o, c, numbers, out) -> {label: PNG file name}``;
     - ``claims(task, o, c, numbers) -> (comparisons, claims, summary)``;
     - ``rollouts(c) -> int`` and ``studies(c, out) -> {name: folder}``.
     """
 
-    def run(task, o, out: Path, source: str | None = None) -> dict:
-        c = compute(task, o, out, source)
+    def run(task, o, out: Path, source: str | None = None, **shared) -> dict:
+        c = compute(task, o, out, source, **shared)
         n = analyse(task, o, c)
         rec = record(
             n,

@@ -42,10 +42,10 @@ from aicsm_jax.experiments.common import (
     task_kwargs,
     write_json,
 )
-from aicsm_jax.experiments.power_runs import power_key, power_runs
+from aicsm_jax.experiments.power_runs import PowerRunCache, power_key, power_runs
 from aicsm_jax.experiments.studies import divergence_of, init_updates
 from aicsm_jax.experiments.task_cache import TaskCache
-from aicsm_jax.experiments.time_model import C_STEP_US, STEP_MS, WORLD_US, estimate
+from aicsm_jax.experiments.time_model import TimeModel, estimate
 from aicsm_jax.experiments.time_model import batches_time as batches_time
 from aicsm_jax.experiments.time_model import (
     calibrate_c_step_us as calibrate_c_step_us,
@@ -69,9 +69,7 @@ class DriverOptions:
     scale: str = "full"
     force: bool = False  # recompute finished results
     reanalyse: bool = False  # analyse finished results again from their studies
-    step_ms: float = STEP_MS
-    world_us: float = WORLD_US
-    c_step_us: float = C_STEP_US
+    time_model: TimeModel = TimeModel()
     command: tuple[str, ...] = SCRIPT  # the command line result.json records
 
 
@@ -81,7 +79,7 @@ def resolve_options(name: str, args):
     given = {}
     for f in dataclasses.fields(o):
         v = getattr(args, f.name, None)
-        if v is not None and v is not False:
+        if v is not None:  # a flag not given parses to None
             given[f.name] = tuple(v) if isinstance(v, list) else v
     o = dataclasses.replace(o, **given)
     if hasattr(o, "n_best") and o.n_best is None:
@@ -105,9 +103,11 @@ def driver_options(args) -> DriverOptions:
         scale=args.scale,
         force=bool(args.force),
         reanalyse=bool(args.reanalyse),
-        step_ms=float(args.step_ms),
-        world_us=float(args.world_us),
-        c_step_us=float(args.c_step_us),
+        time_model=TimeModel(
+            step_ms=float(args.step_ms),
+            world_us=float(args.world_us),
+            c_step_us=float(args.c_step_us),
+        ),
         command=tuple(getattr(args, "prog", SCRIPT)) + tuple(args.argv),
     )
 
@@ -210,6 +210,7 @@ class Driver:
     def __init__(self, options: Mapping[str, Any], d: DriverOptions) -> None:
         self.options, self.d = dict(options), d
         self.tasks = TaskCache()
+        self.power = PowerRunCache()  # the PoWER runs experiments share
 
     def task(self, name: str, task_name: str):
         """The task ``name`` runs on, made once (``TaskCache.get``)."""
@@ -270,7 +271,7 @@ class Driver:
             o = self.options[csm_optima.NAME]
             taus = shared.tolist()
             log.info(f"[power/{task_name}] PoWER from the demo on tau = {taus}")
-            power_runs(self.task(csm_optima.NAME, task_name), shared, o)
+            power_runs(self.task(csm_optima.NAME, task_name), shared, o, self.power)
 
     # --------------------------------------------------------------- dry run
     def plan_experiment(self, name: str, task_name: str) -> dict:
@@ -285,8 +286,9 @@ class Driver:
             n_taus = len(shared)
         if shared is not None and name == lr_curves.NAME:
             skip.append("power")
+        m = d.time_model
         est = estimate(
-            name, task, o, d.step_ms, d.world_us, tuple(skip), n_taus, d.c_step_us
+            name, task, o, m.step_ms, m.world_us, tuple(skip), n_taus, m.c_step_us
         )
         note = f"  (reuses {', '.join(skip)})" if skip else ""
         log.info(
@@ -380,7 +382,8 @@ class Driver:
                     shutil.rmtree(p)
         log.info(f"[{name}/{task_name}] {cmd}")
         t0 = time.perf_counter()
-        body = e.run(task, o, out, self.tasks.source(task.name))
+        shared = {"power": self.power} if e.shares_power_runs else {}
+        body = e.run(task, o, out, self.tasks.source(task.name), **shared)
         wall = time.perf_counter() - t0
         if "studies" in body and "divergence" not in body:  # what diverged
             body["divergence"] = divergence_of(body["studies"])
