@@ -289,9 +289,78 @@ REWARD_VECTORS_JUDGE = [
 ]
 
 
-# The default suite checks the 40 vectors drawn after the choice; the 20 the
-# settings were chosen on (a weaker check of the same property, about 40 s on
-# 2 busy cores) run with -m slow.
+# scikit-learn's optimum of each confirmation vector's evidence, as
+# `python tests/test_learners.py` recorded it (the settings and scikit-learn's
+# version are in the file): the default suite compares the fit against these,
+# and `test_recorded_sklearn_optima_are_sklearns` (-m slow) fits them again.
+SKLEARN_OPTIMA = Path(__file__).parent / "data" / "reward_vectors_confirm_sklearn.json"
+SKLEARN_RESTARTS = 20
+
+
+def _reward_vectors(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (inputs scaled to [-1, 1] as ``TaskGrid.scaled`` does, rewards) of a
+    recorded file, one pair per vector."""
+    with np.load(path) as z:
+        n = sum(k.startswith("y") for k in z.files)
+        data = [(z[f"tau{i}"], z[f"y{i}"]) for i in range(n)]
+    return [
+        ((2.0 * (tau - tau.min()) / (tau.max() - tau.min()) - 1.0)[:, None], y)
+        for tau, y in data
+    ]
+
+
+def _sklearn_optimum(x: np.ndarray, y: np.ndarray, jitter: float) -> float:
+    """scikit-learn's best log evidence of (x, y): constant x RBF + white noise,
+    normalize_y, ``SKLEARN_RESTARTS`` L-BFGS restarts."""
+    import warnings
+
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+    from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+    kern = C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(1e-2, (1e-5, 1e5))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # convergence warnings at bounds
+        ref = GaussianProcessRegressor(
+            kern,
+            alpha=jitter,
+            normalize_y=True,
+            n_restarts_optimizer=SKLEARN_RESTARTS,
+            random_state=0,
+        ).fit(x.astype(np.float64), y.astype(np.float64))
+    return float(ref.log_marginal_likelihood_value_)
+
+
+def _fitted_evidence(cfg, data) -> np.ndarray:
+    """The reward-GP fit's log evidence on each vector (float32, key i for
+    vector i), every vector in one vmapped call: padded to the longest, the
+    padding masked out as the learner's database capacity is."""
+    from aicsm_jax import gp
+
+    n = max(len(y) for _, y in data)
+    X = np.zeros((len(data), n, 1), np.float32)
+    Y = np.zeros((len(data), n, 1), np.float32)
+    M = np.zeros((len(data), n), bool)
+    for i, (x, y) in enumerate(data):
+        X[i, : len(y)], Y[i, : len(y), 0], M[i, : len(y)] = x, y, True
+
+    def one(key, x, y, m):
+        return gp.log_marginal_likelihood(cfg, gp.fit(key, cfg, x, y, m), x, y, m)
+
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(len(data)))
+    return np.asarray(jax.jit(jax.vmap(one))(keys, X, Y, M), np.float64)
+
+
+def _recorded_sklearn_optima() -> list[float]:
+    import json
+
+    return json.loads(SKLEARN_OPTIMA.read_text())["log_marginal_likelihood"]
+
+
+# The default suite checks the 40 vectors drawn after the choice (against
+# scikit-learn's recorded optima); the 20 the settings were chosen on (a
+# weaker check of the same property) and the judging vectors run with -m slow,
+# scikit-learn fitting them there.
 @pytest.mark.parametrize(
     "path, low_noise",
     [
@@ -304,54 +373,40 @@ REWARD_VECTORS_JUDGE = [
 def test_reward_gp_reaches_sklearns_evidence_optimum_on_recorded_rewards(
     path, low_noise
 ):
-    """The active learner's reward-GP fit (its default settings, float32, the
-    inputs scaled to [-1, 1] as ``TaskGrid.scaled`` does) against
-    scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
+    """The active learner's reward-GP fit (its default settings, float32)
+    against scikit-learn's optimum of the same evidence (normalize_y, 20 L-BFGS
     restarts) on eq. (44) reward vectors recorded from ball-in-a-cup and
     basketball studies: 20 on which the settings were chosen and 40 drawn
     after the choice (docs/design.md); and, with four low-noise restarts
     (``gp_low_noise_restarts``), the 58 judging vectors of the third pass."""
-    import warnings
-
-    from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import RBF, WhiteKernel
-    from sklearn.gaussian_process.kernels import ConstantKernel as C
-
-    from aicsm_jax import gp
     from aicsm_jax.learners import reward_gp_config
 
     cfg = reward_gp_config(LearnerConfig(gp_low_noise_restarts=low_noise))
-    fit = jax.jit(lambda k, x, y, m: gp.fit(k, cfg, x, y, m))
-    lml = jax.jit(lambda p, x, y, m: gp.log_marginal_likelihood(cfg, p, x, y, m))
-    gaps = []
-    with np.load(path) as z:
-        n = sum(k.startswith("y") for k in z.files)
-        data = [(z[f"tau{i}"], z[f"y{i}"]) for i in range(n)]
-    assert n >= 18
-    for i, (tau, y) in enumerate(data):
-        x = (2.0 * (tau - tau.min()) / (tau.max() - tau.min()) - 1.0)[:, None]
-        kern = C(1.0, (1e-5, 1e5)) * RBF(1.0, (1e-5, 1e5)) + WhiteKernel(
-            1e-2, (1e-5, 1e5)
-        )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # convergence warnings at bounds
-            ref = GaussianProcessRegressor(
-                kern,
-                alpha=cfg.jitter,
-                normalize_y=True,
-                n_restarts_optimizer=20,
-                random_state=0,
-            ).fit(x.astype(np.float64), y.astype(np.float64))
-        X, Y = jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32)[:, None]
-        m = jnp.ones(len(y), bool)
-        p = fit(jax.random.PRNGKey(i), X, Y, m)
-        gaps.append(ref.log_marginal_likelihood_value_ - float(lml(p, X, Y, m)))
+    data = _reward_vectors(path)
+    assert len(data) >= 18
+    if path == REWARD_VECTORS_CONFIRM:
+        refs = np.asarray(_recorded_sklearn_optima())
+        assert len(refs) == len(data)
+    else:
+        refs = np.asarray([_sklearn_optimum(x, y, cfg.jitter) for x, y in data])
+    gaps = refs - _fitted_evidence(cfg, data)
     # Measured: every gap below 0.02 nats on the first set (and on 3 other
     # keys per vector), below 0.001 on the second; the earlier settings (8
     # restarts from lengthscale 1, noise 1e-2, step 0.1) missed by up to 0.53
     # and 0.60 nats.
-    gaps = np.asarray(gaps)
     assert np.all(gaps < 0.1), np.round(gaps, 3)
+
+
+@pytest.mark.slow
+def test_recorded_sklearn_optima_are_sklearns():
+    """The recorded optima the default suite compares against are what
+    scikit-learn gives on the confirmation vectors now (same settings)."""
+    from aicsm_jax.learners import reward_gp_config
+
+    jitter = reward_gp_config(LearnerConfig()).jitter
+    data = _reward_vectors(REWARD_VECTORS_CONFIRM)
+    now = [_sklearn_optimum(x, y, jitter) for x, y in data]
+    np.testing.assert_allclose(now, _recorded_sklearn_optima(), rtol=1e-6, atol=1e-6)
 
 
 # ------------------------------------------------- task parameters in 2-D
@@ -593,3 +648,29 @@ def test_parallel_picks_practise_two_tasks_per_block_at_equal_rollouts():
         )
         assert taus[0, 0] == pytest.approx(float(h.task[i, u]))
     assert np.asarray(h.sp_exp)[:, -1].mean() > np.asarray(h.sp_exp)[:, 0].mean()
+
+
+if __name__ == "__main__":  # records SKLEARN_OPTIMA
+    import json
+
+    import sklearn
+
+    from aicsm_jax.learners import reward_gp_config
+
+    jitter = reward_gp_config(LearnerConfig()).jitter
+    optima = [
+        _sklearn_optimum(x, y, jitter) for x, y in _reward_vectors(REWARD_VECTORS_CONFIRM)
+    ]
+    record = {
+        "vectors": REWARD_VECTORS_CONFIRM.name,
+        "what": "scikit-learn's best log marginal likelihood per vector: "
+        "ConstantKernel(1, (1e-5, 1e5)) * RBF(1, (1e-5, 1e5)) + "
+        "WhiteKernel(1e-2, (1e-5, 1e5)), alpha = the reward GP's jitter, "
+        f"normalize_y, {SKLEARN_RESTARTS} L-BFGS restarts, random_state 0, "
+        "float64; inputs scaled to [-1, 1]",
+        "jitter": jitter,
+        "sklearn": sklearn.__version__,
+        "log_marginal_likelihood": optima,
+    }
+    SKLEARN_OPTIMA.write_text(json.dumps(record, indent=1) + "\n")
+    print("wrote", SKLEARN_OPTIMA)
