@@ -21,6 +21,32 @@ OLD = Path(__file__).parent / "data" / "old_checkpoint"
 UNINTERRUPTED = Path(__file__).parent / "data" / "old_checkpoint_uninterrupted.npz"
 
 
+# The leaves of the old fixture's checkpoint, in their positional order.
+OLD_LAYOUT = [
+    "key",
+    "update",
+    "block_end",
+    "task_idx",
+    "n_blocks",
+    *(f"power.{f}" for f in ("theta", "sigma", "mem_theta", "mem_return")),
+    "power.mem_valid",
+    "power.iteration",
+    *(f"db.{f}" for f in ("taus", "thetas", "valid", "stamp", "count")),
+    *(f"lr.{f}" for f in "abcd"),
+    "init_rewards",
+    "r_exp",
+    "r_lin",
+    "eisp",
+    "obs_x",
+    "obs_y",
+    "obs_mask",
+    "rollouts",
+    "next_thetas",
+    "next_reward",
+    "learner_idx",
+]
+
+
 def _spec() -> StudySpec:
     return StudySpec.from_json(json.loads((OLD / "config.json").read_text())["spec"])
 
@@ -106,6 +132,10 @@ def test_a_named_checkpoint_is_checked_by_name(resumed, tmp_path):
                 lambda a: a.update({"state.power.extra": np.zeros(2)}),
                 "holds unknown state.power.extra",
             ),
+            (  # only the leaves older layouts held are left out unread
+                lambda a: a.update({"state.obs_z": np.zeros(2)}),
+                "holds unknown state.obs_z",
+            ),
             (
                 lambda a: a.update(
                     {"state.power.theta": a["state.power.theta"].astype(np.float64)}
@@ -128,3 +158,39 @@ def test_leaf_names_follow_the_state():
     tree = {"a": (np.zeros(1), np.ones(2)), "b": np.zeros(3)}
     assert leaf_names(tree) == ["state['a'][0]", "state['a'][1]", "state['b']"]
     assert len(leaf_names(tree)) == len(jax.tree.leaves(tree))
+
+
+def _template():
+    """The shape of the old fixture's study's learner state today."""
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.study import seed_keys
+
+    return jax.eval_shape(
+        jax.vmap(Learner("toy", _spec().learner).init), seed_keys(0, 2)
+    )
+
+
+def test_a_positional_checkpoint_is_read_by_the_layout_it_was_written_in():
+    from aicsm_jax.results import leaf_names
+    from aicsm_jax.results.checkpoint import state_from_arrays
+
+    with np.load(OLD / "checkpoint.npz") as ck:
+        old = {k: ck[k] for k in ck.files if k.startswith("leaf_")}
+    state = state_from_arrays(_template(), old)
+    got = dict(zip(leaf_names(state), jax.tree.leaves(state), strict=True))
+    for i, n in enumerate(OLD_LAYOUT):  # each leaf the state has, by position
+        if f"state.{n}" in got:
+            np.testing.assert_array_equal(got[f"state.{n}"], old[f"leaf_{i:04d}"], n)
+    assert not np.any(state.next_diverged)  # recorded since: none flagged
+    for edit, msg in [
+        (lambda a: a.pop("leaf_0005"), "lacks state.power.theta"),
+        (lambda a: a.update({"leaf_0040": np.zeros(2)}), "holds unknown leaf_0040"),
+        (
+            lambda a: a.update({"leaf_0022": a["leaf_0022"][:, :3]}),
+            "state.r_lin is float32 (2, 3), expected float32 (2, 15)",
+        ),
+    ]:
+        broken = dict(old)
+        edit(broken)
+        with pytest.raises(ResultsError, match=re.escape(msg)):
+            state_from_arrays(_template(), broken)

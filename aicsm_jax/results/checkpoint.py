@@ -2,8 +2,12 @@
 
 Entries are named by their path in the learner state ("state.power.theta"),
 so a checkpoint says what it holds and a reordered or renamed field is refused
-by name. Checkpoints written before held the leaves in flattening order as
-"leaf_0000", ...; they are still read that way. Besides the state it holds
+by name. A checkpoint holds the leaves its learner carries
+(``learners.state.carried``); one that holds more (written before a field
+became a learner's own, or by a joint study before its learners' folders kept
+only theirs) resumes without them. Checkpoints written before named leaves
+held them in flattening order as "leaf_0000", ...; they are still read, by
+the layout of the state then. Besides the state a checkpoint holds
 ``updates_done`` and the study's ``fingerprint``.
 """
 
@@ -26,6 +30,52 @@ _OLD_LEAF = "leaf_"
 # older checkpoint gets the value they had in effect then: no rollout carried
 # into the next update was flagged diverged (its flags were not kept).
 _ADDED_LEAVES = ("state.next_diverged",)
+# Leaves older checkpoints hold that a learner no longer carries
+# (``learners.state.carried``): every learner's state held da Silva's
+# observations, the CSM's latest rewards of both kinds, the count of finished
+# blocks and a joint learner's config index; a joint study wrote its refit
+# into every learner's folder. Where this study's state lacks them they are
+# not read; any other leaf this study's state lacks is refused.
+_DROPPED_LEAVES = frozenset(
+    f"{_STATE}.{n}"
+    for n in (
+        "n_blocks",
+        "r_exp",
+        "r_lin",
+        "obs_x",
+        "obs_y",
+        "obs_mask",
+        "learner_idx",
+        "refit.start",
+        "refit.before",
+        "refit.after",
+        "refit.mask",
+    )
+)
+# The learner state's fields in flattening order when checkpoints held
+# positional leaves (version 0.1.0); ``power``, ``db`` and ``lr`` have the
+# structure they have now. Fields added since followed them.
+_POSITIONAL_FIELDS = (
+    "key",
+    "update",
+    "block_end",
+    "task_idx",
+    "n_blocks",
+    "power",
+    "db",
+    "lr",
+    "init_rewards",
+    "r_exp",
+    "r_lin",
+    "eisp",
+    "obs_x",
+    "obs_y",
+    "obs_mask",
+    "rollouts",
+    "next_thetas",
+    "next_reward",
+    "learner_idx",
+)
 
 
 def leaf_names(tree) -> list[str]:
@@ -90,13 +140,20 @@ def state_from_arrays(template, arrays: dict):
     leaves, treedef = jax.tree.flatten(template)
     names = leaf_names(template)
     if any(k.startswith(_OLD_LEAF) for k in arrays):
-        stored = [f"{_OLD_LEAF}{i:04d}" for i in range(len(leaves))]
-        extra = sorted(k for k in arrays if k.startswith(_OLD_LEAF))[len(leaves) :]
+        layout = _positional_layout(names)
+        keys = [f"{_OLD_LEAF}{i:04d}" for i in range(len(layout))]
+        extra = sorted(k for k in arrays if k.startswith(_OLD_LEAF) and k not in keys)
+        arrays = {
+            n: arrays[k] for n, k in zip(layout, keys, strict=True) if k in arrays
+        }
     else:
-        stored = names
-        extra = sorted(k for k in arrays if k.startswith(_STATE) and k not in names)
-    arrays = _added_leaves(arrays, names, stored, leaves)
-    missing = [n for n, k in zip(names, stored, strict=True) if k not in arrays]
+        extra = sorted(
+            k
+            for k in arrays
+            if k.startswith(_STATE) and k not in names and k not in _DROPPED_LEAVES
+        )
+    arrays = _added_leaves(arrays, names, leaves)
+    missing = [n for n in names if n not in arrays]
     if missing or extra:
         what = f"lacks {', '.join(missing)}" if missing else ""
         what += " and " if missing and extra else ""
@@ -104,7 +161,7 @@ def state_from_arrays(template, arrays: dict):
         raise ResultsError(
             f"checkpoint does not match this study's learner state: it {what}"
         )
-    loaded = [arrays[k] for k in stored]
+    loaded = [arrays[n] for n in names]
     for n, a, t in zip(names, loaded, leaves, strict=True):
         if a.shape != t.shape or a.dtype != t.dtype:
             raise ResultsError(
@@ -122,12 +179,23 @@ def state_from_arrays(template, arrays: dict):
     return state
 
 
-def _added_leaves(arrays: dict, names: list, stored: list, leaves: list) -> dict:
+def _positional_layout(names: list[str]) -> list[str]:
+    """The leaf names of a positional checkpoint, ``leaf_0000``'s first: the
+    fields of ``_POSITIONAL_FIELDS`` (a field ``names`` lacks as its one leaf,
+    which is then not read), then the later fields of ``names``."""
+    layout = []
+    for field in _POSITIONAL_FIELDS:
+        top = f"{_STATE}.{field}"
+        layout += [n for n in names if n == top or n.startswith(top + ".")] or [top]
+    return layout + [n for n in names if n not in layout]
+
+
+def _added_leaves(arrays: dict, names: list, leaves: list) -> dict:
     """``arrays`` with the ``_ADDED_LEAVES`` an older checkpoint lacks, as zeros."""
     out = dict(arrays)
-    for n, k, t in zip(names, stored, leaves, strict=True):
-        if n in _ADDED_LEAVES and k not in out:
-            out[k] = np.zeros(t.shape, t.dtype)
+    for n, t in zip(names, leaves, strict=True):
+        if n in _ADDED_LEAVES and n not in out:
+            out[n] = np.zeros(t.shape, t.dtype)
     return out
 
 
