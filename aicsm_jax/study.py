@@ -376,9 +376,9 @@ def _run(spec: StudySpec, opts: _Options):
             note=opts.report.note,
             task=task,
             keys=keys,
-            template=lambda: jax.eval_shape(one.init, keys),
+            template=lambda i=i: learner.part_state(jax.eval_shape(one.init, keys), i),
         )
-        for k, p in parts.items()
+        for i, (k, p) in enumerate(parts.items())
     }
     if spec.learners:
         for st in studies.values():
@@ -413,11 +413,11 @@ def _loop(spec, opts, task, learner, runners, studies: dict, keys) -> dict:
     S, L, report = spec.n_seeds, len(studies), opts.report
 
     def part(state, i):
-        """Learner i's runs, as its separate study's state (config index 0)."""
+        """Learner i's runs, as its separate study's state."""
         if L == 1:
             return state
         rows = jax.tree.map(lambda x: x[i * S : (i + 1) * S], state)
-        return one.pad(rows._replace(learner_idx=jnp.zeros_like(rows.learner_idx)))
+        return one.pad(learner.part_state(rows, i))
 
     done, n_total = next(iter(studies.values())).done, spec.learner.n_updates
     t_start = time.perf_counter()
@@ -450,7 +450,8 @@ def _loop(spec, opts, task, learner, runners, studies: dict, keys) -> dict:
 
 def _start_state(runner: _Runner, studies: list[StudyFolder], keys, done: int):
     """The state the loop starts from: fresh runs, or the resumed states of
-    the learners' folders as one batch (learner i's config index i)."""
+    the learners' folders as one batch (learner i's config index i, in the
+    joint learner's layout)."""
     L, S = len(studies), keys.shape[0]
     if done == 0 and all(st.state is None for st in studies):
         idx = jnp.repeat(jnp.arange(L, dtype=jnp.int32), S)
@@ -458,9 +459,7 @@ def _start_state(runner: _Runner, studies: list[StudyFolder], keys, done: int):
     if L == 1:
         return studies[0].state
     rows = [
-        jax.tree.map(lambda x: x[:S], st.state)._replace(
-            learner_idx=jnp.full((S,), i, jnp.int32)
-        )
+        runner.learner.joint_state(jax.tree.map(lambda x: x[:S], st.state), i)
         for i, st in enumerate(studies)
     ]
     return runner.pad(jax.tree.map(lambda *x: jnp.concatenate(x), *rows))

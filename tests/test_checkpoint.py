@@ -1,5 +1,7 @@
-"""Checkpoints name each leaf by its path in the learner state, and a
-checkpoint written before that (positional ``leaf_NNNN``) still resumes."""
+"""Checkpoints name each leaf by its path in the learner state and hold only
+what the learner carries; checkpoints written before that (positional
+``leaf_NNNN``, or named with the leaves every learner's state held) still
+resume."""
 
 import json
 import re
@@ -21,7 +23,8 @@ OLD = Path(__file__).parent / "data" / "old_checkpoint"
 UNINTERRUPTED = Path(__file__).parent / "data" / "old_checkpoint_uninterrupted.npz"
 
 
-# The leaves of the old fixture's checkpoint, in their positional order.
+# The leaves of every learner's checkpoint before a state held only what its
+# choosers read: the old fixture's positional leaves, in this order.
 OLD_LAYOUT = [
     "key",
     "update",
@@ -45,6 +48,13 @@ OLD_LAYOUT = [
     "next_reward",
     "learner_idx",
 ]
+# What the default (active) learner's state carries now: no da Silva
+# observations, eq. (41) rewards, finished-block count or joint config index.
+ACTIVE_LEAVES = [
+    n
+    for n in OLD_LAYOUT
+    if n not in ("n_blocks", "r_exp", "obs_x", "obs_y", "obs_mask", "learner_idx")
+] + ["next_diverged"]
 
 
 def _spec() -> StudySpec:
@@ -107,12 +117,44 @@ def test_the_resumed_study_writes_named_leaves(resumed):
     out, _hist, _notes = resumed
     with np.load(out / "checkpoint.npz") as ck:
         names = set(ck.files)
-    assert not any(n.startswith("leaf_") for n in names)
-    for n in ("state.key", "state.power.theta", "state.db.thetas", "state.lr.a"):
-        assert n in names, sorted(names)
+    # the leaves the active learner carries, no more (no da Silva observations)
+    assert names == {f"state.{n}" for n in ACTIVE_LEAVES} | {
+        "updates_done",
+        "fingerprint",
+    }
     with np.load(out / "checkpoint.npz") as ck:
         assert ck["state.power.theta"].shape == (2, 8)
         assert ck["state.key"].dtype == np.uint32
+
+
+@pytest.fixture(scope="module")
+def resumed_named(tmp_path_factory):
+    """The old fixture's checkpoint as a named one of the layout before (every
+    learner's state held da Silva's observations), resumed."""
+    out = tmp_path_factory.mktemp("named") / "study"
+    shutil.copytree(OLD, out)
+    with np.load(out / "checkpoint.npz") as ck:
+        arrays = {f"state.{n}": ck[f"leaf_{i:04d}"] for i, n in enumerate(OLD_LAYOUT)}
+        assert len(arrays) + 2 == len(ck.files)
+        arrays |= {"updates_done": ck["updates_done"], "fingerprint": ck["fingerprint"]}
+    arrays["state.next_diverged"] = np.zeros((2, 4), bool)
+    np.savez(out / "checkpoint.npz", **arrays)
+    return out, run_study(_spec(), out, resume=True, progress=None)
+
+
+def test_an_old_named_checkpoint_resumes_without_the_leaves_it_no_longer_needs(
+    resumed_named, resumed, fresh
+):
+    out, hist = resumed_named
+    _, hist_positional, _ = resumed
+    for k in History._fields:
+        # as the uninterrupted run on this machine
+        np.testing.assert_allclose(hist[k], fresh[k], rtol=1e-5, atol=1e-6)
+        # the same state as the positional checkpoint's: the same bytes
+        np.testing.assert_array_equal(hist[k], hist_positional[k], err_msg=k)
+    with np.load(out / "checkpoint.npz") as ck:
+        assert not any(n.startswith("state.obs_") for n in ck.files), ck.files
+        assert len(ck.files) == len(ACTIVE_LEAVES) + 2
 
 
 def _break(out: Path, edit) -> None:
@@ -182,6 +224,9 @@ def test_a_positional_checkpoint_is_read_by_the_layout_it_was_written_in():
         if f"state.{n}" in got:
             np.testing.assert_array_equal(got[f"state.{n}"], old[f"leaf_{i:04d}"], n)
     assert not np.any(state.next_diverged)  # recorded since: none flagged
+    # obs_x (position 24) is not read; the others are, by their position
+    del old["leaf_0024"]
+    state_from_arrays(_template(), old)
     for edit, msg in [
         (lambda a: a.pop("leaf_0005"), "lacks state.power.theta"),
         (lambda a: a.update({"leaf_0040": np.zeros(2)}), "holds unknown leaf_0040"),
@@ -194,3 +239,27 @@ def test_a_positional_checkpoint_is_read_by_the_layout_it_was_written_in():
         edit(broken)
         with pytest.raises(ResultsError, match=re.escape(msg)):
             state_from_arrays(_template(), broken)
+
+
+def test_a_checkpoint_holds_the_leaves_its_learner_carries():
+    from aicsm_jax.learners import Learner
+    from aicsm_jax.results.checkpoint import checkpoint_arrays, state_from_arrays
+    from aicsm_jax.study import seed_keys
+
+    keys = seed_keys(0, 2)
+    for kind in ("active", "random", "dasilva"):
+        lrn = Learner("toy", _spec().learner.replace(learner=kind))
+        arrays = checkpoint_arrays(jax.vmap(lrn.init)(keys), 0, "fp")
+        state = {k: v for k, v in arrays.items() if k.startswith("state")}
+        obs = {"state.obs_x", "state.obs_y", "state.obs_mask"}
+        assert (obs <= state.keys()) == (kind == "dasilva"), kind
+        assert not obs & state.keys() or kind == "dasilva", kind
+        assert "state.learner_idx" not in state  # a joint learner's alone
+        template = jax.eval_shape(jax.vmap(lrn.init), keys)
+        back = state_from_arrays(template, state)
+        for a, b in zip(jax.tree.leaves(back), state.values(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        if kind == "dasilva":  # the leaves da Silva's chooser reads are needed
+            del state["state.obs_x"]
+            with pytest.raises(ResultsError, match="lacks state.obs_x"):
+                state_from_arrays(template, state)

@@ -277,6 +277,85 @@ def test_joint_learner_refuses_configs_that_differ_elsewhere():
         Learner(TASK, SMALL, joint=(SMALL.replace(learner="dasilva"),))
 
 
+# Every learner's state (the others only where a piece of its configs reads them).
+COMMON_FIELDS = {
+    "key",
+    "update",
+    "block_end",
+    "task_idx",
+    "power",
+    "db",
+    "lr",
+    "init_rewards",
+    "eisp",
+    "rollouts",
+    "next_thetas",
+    "next_reward",
+    "next_diverged",
+}
+OBS_FIELDS = {"obs_x", "obs_y", "obs_mask"}
+# A joint learner of the active and da Silva's choosers (one block schedule).
+ACT3 = SMALL.replace(delta=3, dasilva_task_updates=3, csm_selection="all")
+
+
+def _carried_fields(lrn) -> set:
+    s = jax.eval_shape(lrn.init, jax.ShapeDtypeStruct((2,), jnp.uint32))
+    return {f for f in s._fields if getattr(s, f) is not None}
+
+
+def test_a_state_carries_only_what_its_choosers_read():
+    act, rnd = SMALL.replace(learner="active"), SMALL.replace(learner="random")
+    das = SMALL.replace(learner="dasilva")
+    assert _carried_fields(Learner(TASK, act)) == COMMON_FIELDS | {"r_lin"}
+    logistic = Learner(TASK, act.replace(lr_model="logistic"))
+    assert _carried_fields(logistic) == COMMON_FIELDS | {"r_exp"}
+    assert _carried_fields(Learner(TASK, rnd)) == COMMON_FIELDS
+    assert _carried_fields(Learner(TASK, das)) == COMMON_FIELDS | OBS_FIELDS | {
+        "n_blocks"
+    }
+    refit = Learner(TASK, act.replace(lr_refit=True))
+    assert _carried_fields(refit) == COMMON_FIELDS | {"r_lin", "n_blocks", "refit"}
+    # a joint learner carries what any of its configs reads, and its index
+    ar = Learner(TASK, act, joint=(rnd,))
+    assert _carried_fields(ar) == COMMON_FIELDS | {"r_lin", "learner_idx"}
+    ad = Learner(TASK, ACT3, joint=(ACT3.replace(learner="dasilva"),))
+    assert _carried_fields(ad) == COMMON_FIELDS | OBS_FIELDS | {
+        "r_lin",
+        "n_blocks",
+        "learner_idx",
+    }
+
+
+def test_a_joint_learners_part_states_are_its_configs_own():
+    """``part_state`` is what config i's learner alone carries (what a joint
+    study saves in its folder); ``joint_state`` puts it back, with zeros in
+    the fields only the other configs read."""
+    das = ACT3.replace(learner="dasilva")
+    joint = Learner(TASK, ACT3, joint=(das,))
+    s = jax.vmap(joint.init)(jax.random.split(jax.random.PRNGKey(2), 2), jnp.arange(2))
+    s = s._replace(obs_y=s.obs_y + 1.0, n_blocks=s.n_blocks + 2)  # not init's zeros
+    for i, cfg in enumerate((ACT3, das)):
+        part = joint.part_state(s, i)
+        assert {f for f in part._fields if getattr(part, f) is not None} == (
+            _carried_fields(Learner(TASK, cfg))
+        ), cfg.learner
+        back = joint.joint_state(part, i)
+        assert jax.tree.structure(back) == jax.tree.structure(s)
+        np.testing.assert_array_equal(back.learner_idx, [i, i])
+        # what config i reads comes back; what only the other reads is zeros
+        others = {"active": ("obs_y", "n_blocks"), "dasilva": ("r_lin",)}
+        for f in ("key", "update", "power", "db", "r_lin", "obs_y", "n_blocks"):
+            got, want = (
+                jax.tree.leaves(getattr(back, f)),
+                jax.tree.leaves(getattr(s, f)),
+            )
+            for a, b in zip(got, want, strict=True):
+                if f in others[cfg.learner]:
+                    assert not np.any(a), (cfg.learner, f)
+                else:
+                    np.testing.assert_array_equal(a, b, err_msg=f)
+
+
 REWARD_VECTORS = Path(__file__).parent / "data" / "reward_vectors.npz"
 # Drawn by scripts/record_reward_vectors.py (its provenance_json says from
 # where) after the fit's settings were chosen on REWARD_VECTORS.
@@ -413,7 +492,7 @@ def test_two_dimensional_learner_matches_its_csm_and_task():
     fitted on the database, with (k,) task parameters throughout."""
     cfg = SMALL2.replace(learner="random")
     learner = Learner(TASK2, cfg)
-    state, _ = jax.jit(lambda k: learner.advance(learner.init(k), 8, 0))(
+    state, h = jax.jit(lambda k: learner.advance(learner.init(k), 8, 0))(
         jax.random.PRNGKey(1)
     )
     assert state.db.taus.shape == (learner.capacity, 2)
@@ -422,7 +501,7 @@ def test_two_dimensional_learner_matches_its_csm_and_task():
     assert n >= 2  # the initial block and at least one more
     thetas = learner.csm_thetas(jax.random.PRNGKey(0), state.db)
     res = TASK2.evaluate(thetas, jnp.asarray(TASK2.tau_values))
-    np.testing.assert_allclose(res.reward_exp, state.r_exp, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(res.reward_exp, h.reward_exp[-1], rtol=1e-5, atol=1e-7)
 
 
 def test_vector_task_checks():

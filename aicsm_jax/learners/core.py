@@ -21,7 +21,7 @@ from aicsm_jax.learners import active, blocks, dasilva, refit
 from aicsm_jax.learners import random as random_chooser
 from aicsm_jax.learners.config import JOINT_FIELDS, LearnerConfig
 from aicsm_jax.learners.context import Context, make_context
-from aicsm_jax.learners.state import History, LearnerState
+from aicsm_jax.learners.state import OPTIONAL, History, LearnerState, carried
 from aicsm_jax.learners.task_grid import TaskGrid
 from aicsm_jax.tasks.protocol import Task
 
@@ -112,9 +112,10 @@ class Learner:
         self.reward_gp, self.dasilva_gp = ctx.reward_gp, ctx.dasilva_gp
         self._model_reward = ctx.model_reward
         self._choosers = [_chooser(c) for c in self.contexts]
-        # Carried where any of the configs needs it (a joint learner's state
-        # is one pytree for all).
-        self._keep_refit = any(c.lr_refit for c in self.configs)
+        # The optional state fields a piece of any config reads (a joint
+        # learner's state is one pytree for all); the others are None.
+        self.carried = carried(self.configs)
+        self._keep_refit = "refit" in self.carried
         if self.n_par > 1:
             self.blocks = blocks.ParallelTasks(
                 task,
@@ -224,7 +225,7 @@ class Learner:
             jnp.zeros(self.cfg.n_init_updates + 1).at[0].set(res.reward_lin[self.idx0])
         )
         obs_x, obs_y, obs_mask = dasilva.empty(self.capacity, self.tau_dim)
-        return LearnerState(
+        state = LearnerState(
             key=key,
             update=jnp.int32(0),
             block_end=jnp.int32(self.cfg.n_init_updates),
@@ -257,6 +258,35 @@ class Learner:
             par=self.blocks.empty(self.theta_demo),
             next_diverged=jnp.zeros(N, bool),
         )
+        return self._carry(state)
+
+    def _carry(self, s: LearnerState) -> LearnerState:
+        """``s`` with None in the optional fields this learner does not carry."""
+        return s._replace(**{f: None for f in OPTIONAL if f not in self.carried})
+
+    def part_state(self, state: LearnerState, i: int) -> LearnerState:
+        """A state of config i's runs (leading axes kept) as the learner of
+        config i alone carries it: what a joint study saves in its folder."""
+        own = carried(self.configs[i : i + 1])
+        return state._replace(**{f: None for f in OPTIONAL if f not in own})
+
+    def joint_state(self, state: LearnerState, i: int) -> LearnerState:
+        """``part_state``'s inverse: a state of config i's runs (leading axes
+        kept) in this learner's layout, config index i; a field that only the
+        other configs read starts as zeros (no piece of config i reads it)."""
+        lead = state.update.shape
+        key = jax.ShapeDtypeStruct(state.key.shape[len(lead) :], state.key.dtype)
+        shapes = jax.eval_shape(self.init, key)
+        fill = {
+            f: jax.tree.map(
+                lambda t: jnp.zeros(lead + t.shape, t.dtype), getattr(shapes, f)
+            )
+            for f in OPTIONAL
+            if getattr(state, f) is None and getattr(shapes, f) is not None
+        }
+        if "learner_idx" in fill:
+            fill["learner_idx"] = jnp.full(lead, i, jnp.int32)
+        return state._replace(**fill)
 
     def _choose(self, key: Array, s: LearnerState) -> tuple[Array, Array, Array]:
         """Returns (task index () or (n_parallel,), EISP values (K,), the
@@ -360,14 +390,20 @@ class Learner:
             s.init_rewards,
         )
         # da Silva's observations: the reward of each learned task, at its time.
-        obs_x, obs_y, obs_mask = dasilva.observe(self.grid, s, tau, task_idx, ev, end)
+        obs_x = obs_y = obs_mask = n_blocks = None
+        if s.obs_x is not None:
+            obs_x, obs_y, obs_mask = dasilva.observe(
+                self.grid, s, tau, task_idx, ev, end
+            )
+        if s.n_blocks is not None:
+            n_blocks = jnp.where(end, s.n_blocks + 1, s.n_blocks)
         next_thetas, next_reward, next_diverged = nxt
-        return LearnerState(
+        state = LearnerState(
             key=key,
             update=s.update + 1,
             block_end=jnp.broadcast_to(block_end, s.block_end.shape),
             task_idx=task_idx,
-            n_blocks=jnp.where(end, s.n_blocks + 1, s.n_blocks),
+            n_blocks=n_blocks,
             power=up.power,
             db=db,
             lr=lr,
@@ -386,6 +422,7 @@ class Learner:
             par=up.par,
             next_diverged=next_diverged,
         )
+        return self._carry(state)
 
     def _record_refit(self, s, ev, task_idx, par, start, end):
         """``refit.record`` where a config refits J(t), else None."""
