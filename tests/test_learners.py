@@ -738,7 +738,8 @@ if __name__ == "__main__":  # records SKLEARN_OPTIMA
 
     jitter = reward_gp_config(LearnerConfig()).jitter
     optima = [
-        _sklearn_optimum(x, y, jitter) for x, y in _reward_vectors(REWARD_VECTORS_CONFIRM)
+        _sklearn_optimum(x, y, jitter)
+        for x, y in _reward_vectors(REWARD_VECTORS_CONFIRM)
     ]
     record = {
         "vectors": REWARD_VECTORS_CONFIRM.name,
