@@ -33,6 +33,8 @@ LEARNER_LEGACY_FLAGS = {
     "csm_kernel": "--kernel",
     "csm_selection": "--selection",
 }
+# StudySpec's: the seed count is --seeds, as the experiments call it.
+STUDY_LEGACY_FLAGS = {"n_seeds": "--seeds"}
 
 
 def table() -> dict:
@@ -71,13 +73,15 @@ def add_allow_divergence(parser) -> None:
     )
 
 
-def flag_error(msg: str, fields) -> str:
+def flag_error(msg: str, fields, legacy=None) -> str:
     """A dataclass's refusal in the console's words: the field of ``fields``
     it starts with (``horizon must be ...``) becomes its flag (``--horizon
-    must be ...``); another message is left as it is."""
+    must be ...``, or the older flag ``legacy`` maps it to, which ``--help``
+    shows first); another message is left as it is."""
     field, _, rest = msg.partition(" ")
     if field in fields and rest:
-        return f"--{field.replace('_', '-')} {rest}"
+        flag = (legacy or {}).get(field, f"--{field.replace('_', '-')}")
+        return f"{flag} {rest}"
     return msg
 
 

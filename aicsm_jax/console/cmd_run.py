@@ -35,8 +35,8 @@ def cmd_run(args) -> int:
             learners=args.learner if len(args.learner) > 1 else (),
         )
         spec.check()
-    except ValueError as e:
-        fail(str(e))
+    except ValueError as e:  # named by the flag that set it, not the field
+        fail(_run_flag_error(str(e)))
     log = _loggers(args, spec)
     if not args.no_compile_cache:
         compile_cache()
@@ -144,3 +144,16 @@ def _summary(hist, out, spec) -> dict:
         "median_updates_to_all_success_ci95": km["ci"],
         "divergence": _divergence_summary(hist, spec, out),
     }
+
+
+def _run_flag_error(msg: str) -> str:
+    """A refusal of the study's spec or learner config, by ``run``'s flags."""
+    import dataclasses
+
+    from aicsm_jax import _flags
+    from aicsm_jax.learners import LearnerConfig
+    from aicsm_jax.study import StudySpec
+
+    fields = {f.name for c in (StudySpec, LearnerConfig) for f in dataclasses.fields(c)}
+    legacy = {**_flags.STUDY_LEGACY_FLAGS, **_flags.LEARNER_LEGACY_FLAGS}
+    return _flags.flag_error(msg, fields, legacy)

@@ -130,7 +130,7 @@ def _add_run(sub) -> None:
         r,
         "StudySpec",
         _flags.table()["study_spec"],
-        {"n_seeds": "--seeds"},
+        _flags.STUDY_LEGACY_FLAGS,
         only=("n_seeds", "chunk"),
     )
     _add_task_flags(r, ("seed", "horizon", "batch_mode", "backend", "physics", "impl"))
