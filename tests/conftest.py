@@ -68,7 +68,6 @@ LONG_FILES = (
     "test_examples.py",
     "test_gp.py",
     "test_c_backend.py",
-    "test_experiments_regression.py",
     "test_basketball.py",
     "test_divergence.py",
     "test_choose_learner.py",

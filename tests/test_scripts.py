@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+import experiments_regression as REG
 import jax
 import numpy as np
 import pytest
@@ -58,7 +59,9 @@ def _load(name: str):
 
 TE = _load("thesis_experiments")
 RR = _load("results_report")
-SMALL = ["--task", "toy", "--scale", "small"]
+# The regression records' arguments (PoWER's best 4 of the small preset, as
+# when they were made): every test here runs or reuses that one folder.
+SMALL = REG.SMALL
 
 
 def _small(exp: str):
@@ -66,12 +69,28 @@ def _small(exp: str):
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    """Every subcommand once, at the small preset, into one folder."""
+def ran(tmp_path_factory):
+    """Every subcommand once, at the small preset, into one folder, and the
+    regression records of their numbers, read before a test here adds to that
+    folder."""
     out = tmp_path_factory.mktemp("thesis")
-    for exp in X.EXPERIMENTS:
-        assert TE.main([exp, *SMALL, "--out", str(out)]) == 0
-    return out
+    return out, REG.run_all(out)
+
+
+@pytest.fixture(scope="module")
+def results(ran):
+    return ran[0]
+
+
+@pytest.mark.parametrize("exp", REG.EXPERIMENTS)
+def test_experiment_numbers_unchanged(ran, exp):
+    """The numbers and histories of each experiment equal its record
+    (tests/data/experiments_regression/, tolerances in experiments_regression)."""
+    assert set(REG.EXPERIMENTS) == set(X.EXPERIMENTS)
+    old = json.loads((REG.DATA / f"{exp}.json").read_text())
+    errors: list[str] = []
+    REG.compare(ran[1][exp], old, exp, errors)
+    assert not errors, "\n".join(errors[:20])
 
 
 def _result(out: Path, exp: str) -> dict:

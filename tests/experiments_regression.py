@@ -1,8 +1,11 @@
-"""Every thesis experiment gives the numbers it gave before the move into
-``aicsm_jax/experiments/`` (toy task, ``--scale small``, seed 0).
+"""The regression records of the thesis experiments and how a run is compared
+with them: every experiment gives the numbers it gave before the move into
+``aicsm_jax/experiments/`` (toy task, ``--scale small``, seed 0). The check
+itself is ``test_scripts.test_experiment_numbers_unchanged``, on the run of
+every experiment that test file's other checks read too (one run, not two).
 
 The records in ``tests/data/experiments_regression/`` were written by this file
-(``python tests/test_experiments_regression.py``) from the code as it was
+(``python tests/experiments_regression.py``) from the code as it was
 before the move, and written again when the reward GP's defaults changed
 (normalised targets, 8 restarts): against the records made before the move,
 the da Silva learner's choices changed, every other history moved by at most
@@ -41,8 +44,6 @@ import math
 import re
 import sys
 from pathlib import Path
-
-import pytest
 
 from aicsm_jax.study import load_results
 
@@ -127,19 +128,20 @@ if __name__ == "__main__":
             print("wrote", DATA / f"{exp}.json")
 
 
-def _compare(new, old, path: str, errors: list[str]) -> None:
+def compare(new, old, path: str, errors: list[str]) -> None:
+    """Appends to ``errors`` where ``new`` differs from the record ``old``."""
     if isinstance(old, dict):
         if not isinstance(new, dict) or set(new) != set(old):
             errors.append(f"{path}: keys {sorted(new)} != {sorted(old)}")
             return
         for k in old:
-            _compare(new[k], old[k], f"{path}.{k}", errors)
+            compare(new[k], old[k], f"{path}.{k}", errors)
     elif isinstance(old, list):
         if not isinstance(new, list) or len(new) != len(old):
             errors.append(f"{path}: {new!r} != {old!r}")
             return
         for i, (a, b) in enumerate(zip(new, old, strict=True)):
-            _compare(a, b, f"{path}[{i}]", errors)
+            compare(a, b, f"{path}[{i}]", errors)
     elif isinstance(old, float) or isinstance(new, float):
         ok = (
             isinstance(new, (int, float))
@@ -208,16 +210,3 @@ def _mask(text: str) -> str:
 
 # Computed numbers agree to float32 round-off.
 RTOL, ATOL = 1e-5, 1e-6
-
-
-@pytest.fixture(scope="module")
-def records(tmp_path_factory):
-    return run_all(tmp_path_factory.mktemp("regression"))
-
-
-@pytest.mark.parametrize("exp", EXPERIMENTS)
-def test_experiment_numbers_unchanged(records, exp):
-    old = json.loads((DATA / f"{exp}.json").read_text())
-    errors: list[str] = []
-    _compare(records[exp], old, exp, errors)
-    assert not errors, "\n".join(errors[:20])
