@@ -297,6 +297,17 @@ def test_all_loads_finished_experiments(results, capsys):
     assert before == after
 
 
+def test_all_gives_the_options_every_experiment_has_to_each():
+    """``all --seeds/--rollouts/--n-best``: every experiment's options take
+    them; the rest stay the --scale preset's."""
+    args = TE.build_parser().parse_args(
+        ["all", "--task", "toy", "--scale", "small", "--n-seeds", "3", "--n-best", "2"]
+    )
+    for name, o in runner.resolve_all(args).items():
+        assert (o.seeds, o.n_best) == (3, 2), name
+        assert o.rollouts == _small(name).rollouts, name
+
+
 def test_other_settings_in_the_same_folder_are_refused(results):
     with pytest.raises(SystemExit, match="other settings"):
         TE.main(["csm-optima", *SMALL, "--seeds", "3", "--out", str(results)])

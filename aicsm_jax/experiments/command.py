@@ -83,6 +83,7 @@ def _add_common(p: argparse.ArgumentParser, name: str | None) -> None:
             f"(those the thesis ran on ball-in-a-cup alone: {', '.join(first_only)}) "
             "on every task",
         )
+        _add_shared(p)
         return
     _add_own(p, name)
 
@@ -132,6 +133,26 @@ def _add_own(p: argparse.ArgumentParser, name: str) -> None:
         rows,
         only=fields,
         given=dict.fromkeys(fields, (None, "the --scale preset's")),
+        aliases={"seeds": ["--n-seeds"]},
+    )
+
+
+def _add_shared(p: argparse.ArgumentParser) -> None:
+    """``all``: the own options every experiment has (the seed count, PoWER's
+    rollouts and importance sampler), given to each; not given, each keeps its
+    ``--scale`` preset's value."""
+    exps = list(_TABLE["experiments"].values())
+    names = [
+        r["name"]
+        for r in exps[0]["options"]
+        if all(r["name"] in [s["name"] for s in e["options"]] for e in exps)
+    ]
+    _flags.add_dataclass_flags(
+        p,
+        "every experiment's options",
+        exps[0]["options"],
+        only=names,
+        given=dict.fromkeys(names, (None, "each experiment's --scale preset")),
         aliases={"seeds": ["--n-seeds"]},
     )
 
