@@ -70,13 +70,16 @@ def parse(argv=None):
     p.add_argument("--cache-dir", default=None, help="XLA compilation cache")
     # the design's settings; other values only for a toy-size check
     p.add_argument("--task", nargs="+", default=list(cs.TASKS))
-    p.add_argument(
-        "--seeds",
-        "--n-seeds",
-        dest="seeds",
-        type=int,
-        default=100,
-        help="seeds per block (StudySpec.n_seeds)",
+    _flags.add_dataclass_flags(  # seeds per block, the chunk: StudySpec's
+        p,
+        "StudySpec",
+        _flags.table()["study_spec"],
+        _flags.STUDY_LEGACY_FLAGS,
+        only=("n_seeds", "chunk"),
+        given={
+            "n_seeds": (100, 100),
+            "chunk": (None, "a divisor of the updates in 5..10"),
+        },
     )
     # the learner's and the task's quantities: their flags, help and aliases
     # from the one generator (aicsm_jax._flags), the design's defaults
@@ -88,7 +91,6 @@ def parse(argv=None):
         only=("n_updates", "n_init_updates", "n_rollouts", "gp_steps", "gp_restarts"),
         given={"n_init_updates": (None, "the task's, 6 / 5")},
     )
-    p.add_argument("--chunk", type=int, default=None, help="updates per checkpoint")
     _flags.add_dataclass_flags(
         p, "TaskOptions", _flags.table()["task_options"], only=("toy_params",)
     )
@@ -103,7 +105,7 @@ def parse(argv=None):
 
 
 def settings_of(a, confirm: bool) -> dict:
-    per = {t: {"seeds": a.seeds, "updates": a.n_updates} for t in a.task}
+    per = {t: {"seeds": a.n_seeds, "updates": a.n_updates} for t in a.task}
     tasks = list(a.task)
     if confirm and "toy" not in tasks:  # a toy-size check runs the toy task alone
         for t, kw in cs.CONFIRM_EXTRA.items():

@@ -119,13 +119,16 @@ def run(physics: str, out: str, n_seeds: int, updates: int) -> None:
 
 
 def _add_seeds(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--seeds",
-        "--n-seeds",
-        dest="seeds",
-        type=int,
-        default=N_SEEDS,
-        help=f"seeds compared (StudySpec.n_seeds) (default: {N_SEEDS})",
+    """The seeds compared: StudySpec's seed count, by the one generator."""
+    from aicsm_jax import _flags
+
+    _flags.add_dataclass_flags(
+        p,
+        "StudySpec",
+        _flags.table()["study_spec"],
+        _flags.STUDY_LEGACY_FLAGS,
+        only=("n_seeds",),
+        given={"n_seeds": (N_SEEDS, N_SEEDS)},
     )
 
 
@@ -153,11 +156,11 @@ def main(argv=None) -> int:
     c.add_argument("--json", default=None, help="write the verdict here too")
     a = p.parse_args(argv)
     if a.cmd == "run":
-        if a.seeds < 2 or a.n_updates < 1:
+        if a.n_seeds < 2 or a.n_updates < 1:
             p.error("--seeds must be >= 2 and --updates >= 1")
-        run(a.physics, a.out, a.seeds, a.n_updates)
+        run(a.physics, a.out, a.n_seeds, a.n_updates)
         return 0
-    res = compare(a.reference, a.candidate, a.seeds)
+    res = compare(a.reference, a.candidate, a.n_seeds)
     for key in ("sp_exp", "success_rate"):
         for u in res[key]["failing_updates"]:
             print(f"update {u}: {key} differs by more than 1.96 SE", file=sys.stderr)

@@ -48,14 +48,22 @@ from aicsm_jax.tasks.scene import PHYSICS_PRESETS
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--seeds", type=int, default=16, help="independent PoWER runs")
-    p.add_argument("--updates", type=int, default=10, help="PoWER updates per run")
-    p.add_argument("--rollouts", type=int, default=12, help="rollouts per update N")
-    p.add_argument(
-        "--n-best",
-        type=int,
-        default=power_curves.DEFAULT_N_BEST,
-        help="importance sampler size",
+    # PoWER's sizes: the csm-optima experiment's options (the same PoWER runs
+    # from the demo), their flags from the one generator, this script's defaults
+    from aicsm_jax import _flags
+
+    _flags.add_dataclass_flags(
+        p,
+        "PoWER runs",
+        _flags.table()["experiments"]["csm-optima"]["options"],
+        only=("seeds", "updates", "rollouts", "n_best"),
+        given={
+            "seeds": (16, 16),
+            "updates": (10, 10),
+            "rollouts": (12, 12),
+            "n_best": (power_curves.DEFAULT_N_BEST, power_curves.DEFAULT_N_BEST),
+        },
+        aliases={"seeds": ["--n-seeds"]},
     )
     p.add_argument(
         "--sigma-scale",

@@ -1,5 +1,5 @@
 """One compilation cache per test run, shared by its workers, not the user's;
-XLA's CPU programs compiled at LLVM's optimisation level 1 (below).
+XLA's CPU programs compiled without its fusion emitters (below).
 
 `aicsm-jax run` and the experiments turn JAX's persistent compilation cache on
 (`aicsm_jax._cache`), in `~/.cache/aicsm_jax/xla` unless `$AICSM_JAX_CACHE_DIR`
@@ -47,17 +47,18 @@ os.environ[ENV_VAR] = _CACHE
 os.environ["JAX_COMPILATION_CACHE_DIR"] = _CACHE
 os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
 os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
-# XLA's CPU programs are compiled at LLVM's optimisation level 1, not its
-# default: most of the suite's time is compiling the many small programs of
-# toy studies, which then run for milliseconds, and level 1 compiles them in
-# less time (test_learners' chunk and fused-call tests: 84 s of CPU instead of
-# 116, measured on 2 cores). The numbers are the same: the whole suite,
-# its byte-identical and regression records included, passes at either level
-# (and the records were written at the default). A run that sets the flag
+# XLA's CPU programs are compiled without its fusion emitters (the older loop
+# emitters instead): most of the suite's time is compiling the many small
+# programs of toy studies, which then run for milliseconds, and these compile
+# faster (test_learners' chunk and fused-call tests, one process on an idle
+# 2-core machine: 45 s of CPU instead of 69 with XLA's defaults; LLVM's
+# optimisation level 1 instead of 2 gained nothing there). The numbers are the
+# same: the whole suite, its byte-identical and regression records (written
+# with XLA's defaults) included, passes either way. A run that sets the flag
 # itself keeps its own.
 _XLA_FLAGS = os.environ.get("XLA_FLAGS", "")
-if "xla_backend_optimization_level" not in _XLA_FLAGS:
-    os.environ["XLA_FLAGS"] = f"{_XLA_FLAGS} --xla_backend_optimization_level=1".strip()
+if "xla_cpu_use_fusion_emitters" not in _XLA_FLAGS:
+    os.environ["XLA_FLAGS"] = f"{_XLA_FLAGS} --xla_cpu_use_fusion_emitters=false".strip()
 if "jax" in sys.modules:  # imported before this file (a plugin): set it directly
     from aicsm_jax._cache import enable_compilation_cache
 

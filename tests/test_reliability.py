@@ -777,11 +777,11 @@ def test_ctrl_c_while_starting_is_one_line_and_never_swallowed(tmp_path):
 @pytest.mark.parametrize(
     "flag,value,match",
     [
-        ("--gp-learning-rate", "nan", "gp_learning_rate must be a finite"),
-        ("--gp-learning-rate", "-0.2", "gp_learning_rate must be > 0"),
-        ("--gp-init-noise", "inf", "gp_init_noise must be a finite"),
-        ("--sigma-decay", "inf", "sigma_decay must be a finite"),
-        ("--c-d", "-inf", "c_d must be a finite"),
+        ("--gp-learning-rate", "nan", "--gp-learning-rate must be a finite"),
+        ("--gp-learning-rate", "-0.2", "--gp-learning-rate must be > 0"),
+        ("--gp-init-noise", "inf", "--gp-init-noise must be a finite"),
+        ("--sigma-decay", "inf", "--sigma-decay must be a finite"),
+        ("--c-d", "-inf", "--c-d must be a finite"),
         ("--updates", "3000000000", "at most 2**31 - 1"),
         ("--horizon", "nan", "--horizon must be a finite number"),
     ],
