@@ -57,8 +57,9 @@ os.environ["JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"] = "0"
 # with XLA's defaults) included, passes either way. A run that sets the flag
 # itself keeps its own.
 _XLA_FLAGS = os.environ.get("XLA_FLAGS", "")
+_NO_FUSION_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
 if "xla_cpu_use_fusion_emitters" not in _XLA_FLAGS:
-    os.environ["XLA_FLAGS"] = f"{_XLA_FLAGS} --xla_cpu_use_fusion_emitters=false".strip()
+    os.environ["XLA_FLAGS"] = f"{_XLA_FLAGS} {_NO_FUSION_EMITTERS}".strip()
 if "jax" in sys.modules:  # imported before this file (a plugin): set it directly
     from aicsm_jax._cache import enable_compilation_cache
 
