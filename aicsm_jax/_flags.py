@@ -4,7 +4,7 @@
 fields of its options dataclass; both live in modules that import JAX, scipy and
 matplotlib, which take seconds to load. ``aicsm_jax.experiments.flag_table``
 reads the flags from those modules and writes them into
-``aicsm_jax/_flags_table.py``, which this module reads, so that parsing and
+``aicsm_jax/flags_table.json``, which this module reads, so that parsing and
 ``--help`` import none of them. After a change to a field, a preset, an
 experiment or a physics setting, write the table again:
 
@@ -22,7 +22,10 @@ experiments share beyond them (``add_allow_divergence``).
 from __future__ import annotations
 
 import argparse
+import functools
+import json
 import re
+from pathlib import Path
 
 # LearnerConfig fields whose flags predate the generated ones: the old name is
 # kept (and shown first), the field's own name works too.
@@ -37,11 +40,14 @@ LEARNER_LEGACY_FLAGS = {
 STUDY_LEGACY_FLAGS = {"n_seeds": "--seeds"}
 
 
-def table() -> dict:
-    """The stored table (imports nothing heavy)."""
-    from aicsm_jax._flags_table import TABLE
+TABLE_NAME = "flags_table.json"  # package data beside this module
 
-    return TABLE
+
+@functools.cache
+def table() -> dict:
+    """The stored table (reads one JSON file; imports nothing heavy)."""
+    text = (Path(__file__).parent / TABLE_NAME).read_text(encoding="utf-8")
+    return json.loads(text)
 
 
 def preset_metavar() -> str:

@@ -85,12 +85,13 @@ def test_version_and_help_answer_from_package_metadata_without_jax(flag):
 
 def test_the_flag_table_is_in_step_with_the_modules_that_define_the_flags():
     """The parsers read LearnerConfig's and the experiments' fields from
-    aicsm_jax/_flags_table.py; after a change, write it again."""
+    aicsm_jax/flags_table.json; after a change, write it again."""
     from aicsm_jax import _flags
     from aicsm_jax.experiments import flag_table
 
     again = "python -m aicsm_jax.experiments.flag_table"
-    assert _flags.table() == flag_table.collect(), f"run: {again}"
+    fresh = json.loads(flag_table.dumps(flag_table.collect()))  # tuples as lists
+    assert _flags.table() == fresh, f"run: {again}"
 
 
 HEAVY = ("jax", "jaxlib", "mujoco", "scipy", "matplotlib", "optax")

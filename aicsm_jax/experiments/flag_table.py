@@ -9,16 +9,13 @@ JAX); tests/test_cli.py checks the stored table against it.
 from __future__ import annotations
 
 import dataclasses
-import pprint
-import shutil
-import subprocess
-import sys
+import json
 import typing
 from pathlib import Path
 
 from aicsm_jax import _flags
 
-TABLE_FILE = Path(_flags.__file__).with_name("_flags_table.py")
+TABLE_FILE = Path(_flags.__file__).with_name(_flags.TABLE_NAME)
 
 
 def _field_kind(cls, f, hint) -> dict:
@@ -105,17 +102,32 @@ def collect() -> dict:
     }
 
 
+def _flat(x) -> bool:
+    """A value JSON writes on one line: a scalar, or a list or dict of scalars
+    and lists of scalars (a row of the table)."""
+    if isinstance(x, dict):
+        return all(_flat(v) and not isinstance(v, dict) for v in x.values())
+    if isinstance(x, list):
+        return all(not isinstance(v, (dict, list)) for v in x)
+    return True
+
+
+def dumps(x, indent: int = 0) -> str:
+    """JSON of ``x``, a row of the table to a line, so that its diffs show
+    which flags changed."""
+    if _flat(x) or not x:
+        return json.dumps(x, ensure_ascii=False)
+    pad, end = " " * (indent + 1), " " * indent
+    if isinstance(x, dict):
+        items = [f"{pad}{json.dumps(k)}: {dumps(v, indent + 1)}" for k, v in x.items()]
+        return "{\n" + ",\n".join(items) + "\n" + end + "}"
+    items = [pad + dumps(v, indent + 1) for v in x]
+    return "[\n" + ",\n".join(items) + "\n" + end + "]"
+
+
 def write() -> None:
-    """Writes ``collect()`` into ``_flags_table.py``."""
-    text = pprint.pformat(collect(), width=84, sort_dicts=False)
-    TABLE_FILE.write_text(
-        '"""Written by python -m aicsm_jax.experiments.flag_table; do not edit."""\n\n'
-        f"TABLE = {text}\n"
-    )
-    beside = Path(sys.executable).with_name("ruff")  # a virtual environment's
-    ruff = shutil.which("ruff") or (str(beside) if beside.exists() else None)
-    if ruff:  # the committed file is ruff-formatted: keep its diffs small
-        subprocess.run([ruff, "format", "-q", str(TABLE_FILE)], check=False)
+    """Writes ``collect()`` into ``aicsm_jax/flags_table.json``."""
+    TABLE_FILE.write_text(dumps(collect()) + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":
