@@ -336,8 +336,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", default="ball_in_cup,basketball")
     p.add_argument("--batches", default="1024,4096,16384,32768")
     p.add_argument("--study-seeds", default="32,256,1024")
-    p.add_argument("--updates", type=int, default=40)
-    p.add_argument("--horizon", type=float, default=None)
+    from aicsm_jax import _flags  # the studies' sizes: the one generator's rows
+
+    _flags.add_dataclass_flags(
+        p,
+        "PoWER runs",
+        _flags.table()["experiments"]["csm-optima"]["options"],
+        only=("updates",),
+        given={"updates": (40, 40)},
+    )
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=("horizon",),
+        given={"horizon": (None, "the task's")},
+    )
     p.add_argument("--repeat", type=int, default=3, help="timed repeats (sim)")
     p.add_argument("--study-out", default=None, help="keep the studies' results here")
     p.add_argument("--study-learners", default="active,random")

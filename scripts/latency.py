@@ -171,7 +171,15 @@ def main(argv=None) -> None:
     p.add_argument("--task", default="ball_in_cup")
     p.add_argument("--configs", default="c,jax_default,jax_fast,warp")
     p.add_argument("--batches", default="64,256,1024,4096,16384,32768")
-    p.add_argument("--horizon", type=float, default=0.5, help="episode length, s")
+    from aicsm_jax import _flags  # the task's horizon: the one generator's row
+
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=("horizon",),
+        given={"horizon": (0.5, 0.5)},
+    )
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument(
         "--budget-s", type=float, default=240, help="time limit per configuration"

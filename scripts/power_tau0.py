@@ -71,7 +71,6 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=1.0,
         help="multiplies the task's exploration std",
     )
-    p.add_argument("--horizon", type=float, default=None, help="episode length, s")
     p.add_argument(
         "--task", choices=("ball_in_cup", "basketball"), default="ball_in_cup"
     )
@@ -90,8 +89,17 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=None,
         help="solver settings of the scene (docs/scenes.md) (default: the scene's)",
     )
-    p.add_argument("--batch-mode", choices=("auto", "vmap", "map"), default="auto")
-    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the study")
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=("seed", "horizon", "batch_mode"),
+        given={
+            "seed": (0, 0),
+            "horizon": (None, "the task's"),
+            "batch_mode": ("auto", "auto"),
+        },
+    )
     p.add_argument("--out", type=Path, default=Path("power_tau0.json"))
     p.add_argument(
         "--save-thetas", type=Path, default=None, help=".npy of the final mean policies"

@@ -53,21 +53,41 @@ PASS_FRACTION = 0.75  # of the seeds, K1
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--forms", nargs="+", choices=REWARD_FORMS, default=REWARD_FORMS)
-    p.add_argument("--seeds", type=int, default=16)
-    p.add_argument("--seed", type=int, default=0, help="first seed")
-    p.add_argument("--updates", type=int, default=10, help="PoWER updates, phase B")
+    # PoWER's sizes (phase B) and the task options: their flags from the one
+    # generator (csm-optima's and TaskOptions' rows), this script's defaults
+    from aicsm_jax import _flags
+
+    _flags.add_dataclass_flags(
+        p,
+        "PoWER runs",
+        _flags.table()["experiments"]["csm-optima"]["options"],
+        only=("seeds", "updates", "rollouts", "n_best"),
+        given={
+            "seeds": (16, 16),
+            "updates": (10, 10),
+            "rollouts": (10, 10),
+            "n_best": (power_curves.DEFAULT_N_BEST, power_curves.DEFAULT_N_BEST),
+        },
+    )
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=("seed", "horizon", "backend"),
+        given={
+            "seed": (0, 0),
+            "horizon": (None, "the task's"),
+            "backend": ("mjx", "mjx"),
+        },
+    )
     p.add_argument("--tau0-updates", type=int, default=10, help="phase A updates")
-    p.add_argument("--rollouts", type=int, default=10)
-    p.add_argument("--n-best", type=int, default=power_curves.DEFAULT_N_BEST)
     p.add_argument(
         "--no-reuse",
         action="store_true",
         help="PoWER ranks only each update's rollouts (power.PowerConfig.reuse)",
     )
     p.add_argument("--taus", type=float, nargs="*", default=None, help="default grid")
-    p.add_argument("--horizon", type=float, default=None)
     p.add_argument("--no-cap", action="store_true", help="uncapped penalties")
-    p.add_argument("--backend", choices=("mjx", "c"), default="mjx")
     p.add_argument("--k3", type=int, default=0, help="violent policies for K3 (C)")
     p.add_argument("--out", type=Path, default=Path("reward_forms"))
     return p.parse_args(argv)

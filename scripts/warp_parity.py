@@ -478,7 +478,15 @@ def _parser() -> argparse.ArgumentParser:
         "and one-step comparisons from C's state around it",
     )
     p.add_argument("--max-contact", type=int, default=8)
-    p.add_argument("--seed", type=int, default=0)
+    from aicsm_jax import _flags  # the seed: TaskOptions' row, the one generator
+
+    _flags.add_dataclass_flags(
+        p,
+        "TaskOptions",
+        _flags.table()["task_options"],
+        only=("seed",),
+        given={"seed": (0, 0)},
+    )
     p.add_argument("--out", default=None)
     return p
 
