@@ -21,7 +21,13 @@ from aicsm_jax.learners import active, blocks, dasilva, refit
 from aicsm_jax.learners import random as random_chooser
 from aicsm_jax.learners.config import JOINT_FIELDS, LearnerConfig
 from aicsm_jax.learners.context import Context, make_context
-from aicsm_jax.learners.state import OPTIONAL, History, LearnerState, carried
+from aicsm_jax.learners.state import (
+    OPTIONAL,
+    History,
+    LearnerState,
+    carried,
+    keep_only,
+)
 from aicsm_jax.learners.task_grid import TaskGrid
 from aicsm_jax.tasks.protocol import Task
 
@@ -262,13 +268,12 @@ class Learner:
 
     def _carry(self, s: LearnerState) -> LearnerState:
         """``s`` with None in the optional fields this learner does not carry."""
-        return s._replace(**{f: None for f in OPTIONAL if f not in self.carried})
+        return keep_only(s, self.carried)
 
     def part_state(self, state: LearnerState, i: int) -> LearnerState:
         """A state of config i's runs (leading axes kept) as the learner of
         config i alone carries it: what a joint study saves in its folder."""
-        own = carried(self.configs[i : i + 1])
-        return state._replace(**{f: None for f in OPTIONAL if f not in own})
+        return keep_only(state, carried(self.configs[i : i + 1]))
 
     def joint_state(self, state: LearnerState, i: int) -> LearnerState:
         """``part_state``'s inverse: a state of config i's runs (leading axes

@@ -110,6 +110,11 @@ OPTIONAL = (
 )
 
 
+def keep_only(state: LearnerState, fields) -> LearnerState:
+    """``state`` with None in the ``OPTIONAL`` fields not in ``fields``."""
+    return state._replace(**{f: None for f in OPTIONAL if f not in fields})
+
+
 class RefitState(NamedTuple):
     """Improvements observed on the practised tasks (``lr_refit``)."""
 
