@@ -290,26 +290,6 @@ def test_run_turns_the_cache_on_unless_opted_out(opt_out, tmp_path, monkeypatch)
     assert calls == ([] if opt_out else [1])
 
 
-@pytest.mark.parametrize(
-    "flags, said",
-    [
-        (["--seeds", "0"], "error: --seeds must be >= 1, got 0"),
-        (["--n-seeds", "0"], "error: --seeds must be >= 1, got 0"),
-        (["--chunk", "-1"], "error: --chunk must be >= 1, got -1"),
-        (["--updates", "3"], "error: --updates (3) must be >= n_init_updates (6)"),
-    ],
-)
-def test_run_refuses_a_bad_count_by_its_flag(flags, said, tmp_path, capsys):
-    """The spec's refusal names the flag users typed (--seeds), not the
-    field it sets (n_seeds), and writes nothing."""
-    out = tmp_path / "s"
-    with pytest.raises(SystemExit) as e:
-        cli.main(["run", "--task", "toy", *flags, "--out", str(out)])
-    assert e.value.code != 0
-    assert str(e.value.code or capsys.readouterr().err).strip().splitlines()[-1] == said
-    assert not out.exists()
-
-
 def test_default_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     from aicsm_jax._cache import default_cache_dir
 

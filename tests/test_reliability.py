@@ -784,6 +784,12 @@ def test_ctrl_c_while_starting_is_one_line_and_never_swallowed(tmp_path):
         ("--c-d", "-inf", "--c-d must be a finite"),
         ("--updates", "3000000000", "at most 2**31 - 1"),
         ("--horizon", "nan", "--horizon must be a finite number"),
+        # the study spec's refusals, by the flag users type (--seeds), not
+        # the field it sets (n_seeds)
+        ("--seeds", "0", "error: --seeds must be >= 1, got 0"),
+        ("--n-seeds", "0", "error: --seeds must be >= 1, got 0"),
+        ("--chunk", "-1", "error: --chunk must be >= 1, got -1"),
+        ("--updates", "1", "error: --updates (1) must be >= n_init_updates (2)"),
     ],
 )
 def test_numeric_flags_out_of_range_are_one_line(flag, value, match, tmp_path, capsys):
