@@ -95,8 +95,10 @@ def _strip(x, out: str):
     return x
 
 
-def run_all(out: Path) -> dict[str, dict]:
-    te = _driver()
+def run_all(out: Path, te=None) -> dict[str, dict]:
+    """Every experiment at ``SMALL`` into ``out`` (by ``te``, the loaded
+    thesis_experiments script, else one loaded here); their records."""
+    te = te or _driver()
     for exp in EXPERIMENTS:
         assert te.main([exp, *SMALL, "--out", str(out)]) == 0
     recs = {}

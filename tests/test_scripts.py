@@ -74,7 +74,7 @@ def ran(tmp_path_factory):
     regression records of their numbers, read before a test here adds to that
     folder."""
     out = tmp_path_factory.mktemp("thesis")
-    return out, REG.run_all(out)
+    return out, REG.run_all(out, TE)
 
 
 @pytest.fixture(scope="module")
